@@ -1,0 +1,205 @@
+"""Generic FMI 2.0 co-simulation adapter on top of PythonFMU (no physics here).
+
+Every FMU of the project is a subclass of :class:`ModelSlave`.  The subclass declares its
+variables with units and descriptions and implements three hooks:
+
+* ``_initialize()``: build the model objects from the parameters (raise on bad values);
+* ``_step_impl(t, h)``: advance the model over one communication step;
+* ``_internal_state()`` / ``_restore_internal_state(s)``: what ``fmi2GetFMUstate`` must keep
+  beyond the FMI variables.
+
+The public ``do_step`` owns validation and error handling (the shape of scipy's
+``OdeSolver.step``/``_step_impl``), so no exception ever reaches the host as a crash.
+
+Status mapping of PythonFMU 0.7 (measured here): a Python exception becomes ``fmi2Fatal``;
+``do_step`` returning ``False`` becomes ``fmi2Discard``; the return value of
+``exit_initialization_mode`` is ignored.  Hence: a failing step logs the message with its
+traceback under ``logStatusError`` and returns ``False`` (``fmi2Discard``, the state is left
+at the last good communication point); a failing initialization logs the message and raises
+(``fmi2Fatal`` from ``fmi2ExitInitializationMode``: the instance must not be used).
+"""
+from __future__ import annotations
+
+import math
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable, ClassVar, Optional
+
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
+
+__all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS"]
+
+#: SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) and factor of every unit we use,
+#: written to ``<UnitDefinitions>`` of ``modelDescription.xml`` by the build.
+UNIT_DEFINITIONS: dict[str, dict[str, float]] = {
+    "1": {},
+    "m": {"m": 1},
+    "um": {"m": 1, "factor": 1e-6},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "A": {"A": 1},
+    "mA": {"A": 1, "factor": 1e-3},
+    "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
+    "V.s": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "Ohm": {"kg": 1, "m": 2, "s": -3, "A": -2},
+    "W": {"kg": 1, "m": 2, "s": -3},
+    "J": {"kg": 1, "m": 2, "s": -2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.m2/A2": {"kg": 1, "m": 3, "s": -2, "A": -2},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+}
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the build needs to know of a variable beyond PythonFMU's XML."""
+
+    name: str
+    unit: Optional[str]
+    causality: str
+
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "local": Fmi2Causality.local,
+}
+
+
+class ModelSlave(Fmi2Slave):
+    """Base class of all slaves: declared variables, guarded ``do_step``, FMU state.
+
+    Subclasses call :meth:`declare` in ``__init__`` and implement the hooks listed in the
+    module docstring.
+    """
+
+    #: Set by subclasses: short description written to ``modelDescription.xml``.
+    description: ClassVar[str] = ""
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1.0e-3)
+    author = "maglev-shaft-fmi contributors"
+    license = "MIT"
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.variable_info: dict[str, VariableInfo] = {}
+        self._input_names: list[str] = []
+        self._initialized = False
+        self._failed_message: Optional[str] = None
+
+    # ------------------------------------------------------------------ declaration
+    def declare(self, name: str, causality: str, unit: Optional[str], description: str,
+                start: Any = 0.0, *, kind: str = "Real", variability: Optional[str] = None,
+                getter: Optional[Callable[[], Any]] = None,
+                setter: Optional[Callable[[Any], None]] = None) -> None:
+        """Declare one FMI variable held in the attribute ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Variable and attribute name.
+        causality : {"parameter", "input", "output", "local"}
+        unit : str or None
+            Unit (a key of :data:`UNIT_DEFINITIONS`); ``None`` for strings and integers.
+        description : str
+        start : float, int or str
+            Start value (becomes the ``start`` attribute for parameters and inputs).
+        kind : {"Real", "Integer", "String"}
+        variability : {"fixed", "tunable", "constant", "continuous", "discrete"}, optional
+            Defaults: ``fixed`` for parameters, ``continuous`` for Real inputs/outputs.
+        """
+        if unit is not None and unit not in UNIT_DEFINITIONS:
+            raise ValueError(f"unit {unit!r} of {name} has no definition")
+        if name in self.variable_info:
+            raise ValueError(f"variable {name} declared twice")
+        setattr(self, name, start)
+        caus = _CAUSALITY[causality]
+        if variability is None:
+            variability = "fixed" if causality == "parameter" else (
+                "continuous" if kind == "Real" else "discrete")
+        var_kw: dict[str, Any] = dict(causality=caus, description=description,
+                                      variability=Fmi2Variability[variability],
+                                      getter=getter, setter=setter)
+        if causality == "output" or (causality == "local" and variability == "constant"):
+            var_kw["initial"] = Fmi2Initial.exact
+        cls = {"Real": Real, "Integer": Integer, "String": String}[kind]
+        self.register_variable(cls(name, **var_kw))
+        self.variable_info[name] = VariableInfo(name, unit, causality)
+        if causality == "input" and kind == "Real":
+            self._input_names.append(name)
+
+    # ------------------------------------------------------------------ hooks
+    def _initialize(self) -> None:
+        """Build the model from parameter values; raise ``ValueError`` on bad values."""
+
+    def _step_impl(self, current_time: float, step_size: float) -> None:
+        raise NotImplementedError
+
+    def _internal_state(self) -> dict[str, Any]:
+        return {}
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        pass
+
+    # ------------------------------------------------------------------ FMI entry points
+    def exit_initialization_mode(self) -> None:
+        try:
+            self._initialize()
+        except Exception as exc:  # noqa: BLE001 - every failure must reach the log
+            msg = f"{self.modelName} '{self.instance_name}': initialization failed: {exc}"
+            self.log(msg + "\n" + traceback.format_exc(), Fmi2Status.error)
+            self._failed_message = msg
+            raise
+        self._initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if not self._initialized:
+            self.log(self._failed_message or "doStep called before a successful initialization",
+                     Fmi2Status.error)
+            return False
+        bad = [n for n in self._input_names if not math.isfinite(getattr(self, n))]
+        if bad:
+            self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
+                     f"non-finite input(s) {', '.join(f'{n} = {getattr(self, n)!r}' for n in bad)}; "
+                     "step refused, state kept", Fmi2Status.error)
+            return False
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            self.log(f"communication step size {step_size!r} must be > 0", Fmi2Status.error)
+            return False
+        try:
+            self._step_impl(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001
+            self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
+                     f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
+            return False
+        return True
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self) -> dict[str, Any]:
+        state = super()._get_fmu_state()
+        state["__internal__"] = self._internal_state()
+        state["__initialized__"] = self._initialized
+        return state
+
+    def _set_fmu_state(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        internal = state.pop("__internal__", {})
+        self._initialized = bool(state.pop("__initialized__", self._initialized))
+        by_name = {v.name: v for v in self.vars.values()}
+        for name, value in state.items():
+            var = by_name.get(name)
+            if var is not None and var.setter is not None:
+                var.setter(value)
+        self._restore_internal_state(internal)

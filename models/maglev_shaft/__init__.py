@@ -1,0 +1,34 @@
+"""The one mathematical model of the electromagnetically levitated rotating shaft.
+
+Paper: J. von Loewis, J. Rudolph, F. Woittennek, "Discrete-time flatness-based control of
+an electromagnetically levitated rotating shaft".  Pure numpy; no FMI, no I/O.  Bundled into
+every FMU of the project; :data:`MODEL_SHA256` fingerprints the bundled sources so that a
+co-simulation master can refuse FMUs built from different physics.
+"""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+from .backup import BACKUP_SPECS, BackupBearings
+from .model import N_COILS, N_PAIRS, N_Q, Q_INDEX, AirGapClosedError, ShaftModel
+from .parameters import COILS, PAIRS, PARAMETER_SPECS, ParameterError, ParameterSpec, ShaftParameters
+
+
+def _fingerprint() -> str:
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for f in sorted(here.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes().replace(b"\r\n", b"\n"))
+    return h.hexdigest()
+
+
+#: SHA-256 of this package's sources (file names and contents).
+MODEL_SHA256: str = _fingerprint()
+
+__all__ = [
+    "AirGapClosedError", "BACKUP_SPECS", "BackupBearings", "COILS", "MODEL_SHA256", "N_COILS",
+    "N_PAIRS", "N_Q", "PAIRS", "PARAMETER_SPECS", "ParameterError", "ParameterSpec", "Q_INDEX",
+    "ShaftModel", "ShaftParameters",
+]

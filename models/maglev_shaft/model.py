@@ -1,0 +1,314 @@
+"""Equations of the electromagnetically levitated rotating shaft (paper eqs. 1-8, 14-16, 31-33).
+
+Everything here is pure numpy: no FMI, no I/O, no state.  Plant and controller both call
+these functions, so each equation of the paper is written exactly once.
+
+Conventions
+-----------
+Generalized coordinates ``q = (X, Y, Z, psi, theta, phi)`` and velocities
+``v = (X', Y', Z', psi', theta', omega)``; the mechanical state is ``(q, v)`` (12 values).
+Coil quantities are ordered as :data:`~maglev_shaft.parameters.COILS`, pair quantities as
+:data:`~maglev_shaft.parameters.PAIRS`.  Functions accept extra leading axes (e.g. the
+``n`` sub-samples of the mean-value discretization) wherever it is noted.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .parameters import COILS, PAIRS, ShaftParameters
+
+__all__ = ["AirGapClosedError", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
+
+Array = NDArray[np.float64]
+
+#: Index of each generalized coordinate in ``q`` (and of its rate in ``v``).
+Q_INDEX = {"X": 0, "Y": 1, "Z": 2, "psi": 3, "theta": 4, "phi": 5}
+N_Q = 6
+N_COILS = len(COILS)
+N_PAIRS = len(PAIRS)
+
+
+class AirGapClosedError(RuntimeError):
+    """A coil air gap ``sigma - s`` reached zero: the force law (2) is not defined there."""
+
+
+@dataclass(frozen=True)
+class ShaftModel:
+    """The shaft model of section 2 for one parameter set, with precomputed arrays.
+
+    Parameters
+    ----------
+    params : ShaftParameters
+        Physical parameters (already validated).
+    """
+
+    params: ShaftParameters
+
+    def __post_init__(self) -> None:
+        p = self.params
+        # Gap geometry (3): s = S q, one row per coil, columns (X, Y, Z, psi, theta, phi).
+        S = np.zeros((N_COILS, N_Q))
+        rows = {
+            "x": (1.0, 0.0, 0.0, 0.0, 0.0),
+            "vy": (0.0, 1.0, 0.0, 0.0, p.l_fv),
+            "hy": (0.0, 1.0, 0.0, 0.0, -p.l_fh),
+            "vz": (0.0, 0.0, 1.0, -p.l_fv, 0.0),
+            "hz": (0.0, 0.0, 1.0, p.l_fh, 0.0),
+        }
+        for j, pair in enumerate(PAIRS):
+            S[2 * j, :5] = rows[pair]
+            S[2 * j + 1, :5] = [-r for r in rows[pair]]
+        object.__setattr__(self, "S", S)
+        object.__setattr__(self, "k", np.array(p.k))
+        object.__setattr__(self, "sigma", np.array(p.sigma))
+        object.__setattr__(self, "R", np.array(p.R))
+        # Pair force = F_p - F_n: P @ F_coil.
+        P = np.zeros((N_PAIRS, N_COILS))
+        for j in range(N_PAIRS):
+            P[j, 2 * j], P[j, 2 * j + 1] = 1.0, -1.0
+        object.__setattr__(self, "P", P)
+        # Generalized forces of (1a)-(1e) are linear in the pair forces with lever arms
+        # linear in X:  Q = (B0 + X B1) F,  F = (F_x, F_vy, F_hy, F_vz, F_hz).
+        B0 = np.array([
+            [1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, 1.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 1.0],
+            [0.0, 0.0, 0.0, -p.l_fv, p.l_fh],
+            [0.0, p.l_fv, -p.l_fh, 0.0, 0.0],
+        ])
+        B1 = np.zeros((5, 5))
+        B1[3, 3], B1[3, 4] = 1.0, 1.0      # -(l_fv - X) F_vz + (l_fh + X) F_hz
+        B1[4, 1], B1[4, 2] = -1.0, -1.0    # (l_fv - X) F_vy - (l_fh + X) F_hy
+        object.__setattr__(self, "B0T", np.ascontiguousarray(B0.T))
+        object.__setattr__(self, "B1T", np.ascontiguousarray(B1.T))
+        object.__setattr__(self, "inertia_inv", np.array([1.0 / p.m] * 3 + [1.0 / p.Theta2] * 2))
+        object.__setattr__(self, "gravity", np.array([p.g_x, p.g_y, p.g_z, 0.0, 0.0]))
+        object.__setattr__(self, "ST", np.ascontiguousarray(S.T))
+
+    # Attributes created in __post_init__ (declared for type checkers).
+    S: Array = None  # type: ignore[assignment]
+    k: Array = None  # type: ignore[assignment]
+    sigma: Array = None  # type: ignore[assignment]
+    R: Array = None  # type: ignore[assignment]
+    P: Array = None  # type: ignore[assignment]
+    B0T: Array = None  # type: ignore[assignment]
+    B1T: Array = None  # type: ignore[assignment]
+    inertia_inv: Array = None  # type: ignore[assignment]
+    gravity: Array = None  # type: ignore[assignment]
+    ST: Array = None  # type: ignore[assignment]
+
+    # ------------------------------------------------------------------ geometry (3)
+    def displacements(self, q: Array) -> Array:
+        """Displacements ``s_c`` of the shaft from each coil's magnetic centre, eq. (3).
+
+        Parameters
+        ----------
+        q : array_like, shape (..., 6)
+            Generalized coordinates.
+
+        Returns
+        -------
+        ndarray, shape (..., 10)
+        """
+        return np.asarray(q) @ self.ST
+
+    def air_gaps(self, q: Array) -> Array:
+        """Air gaps ``sigma_c - s_c`` [m] of the ten coils, eqs. (2)-(3); shape (..., 10)."""
+        return self.sigma - self.displacements(q)
+
+    def checked_air_gaps(self, q: Array) -> Array:
+        """Air gaps of :meth:`air_gaps`, raising where one is closed.
+
+        Raises
+        ------
+        AirGapClosedError
+            If any gap is <= 0 (the force law (2) would be singular).
+        """
+        gaps = self.air_gaps(q)
+        if gaps.min() <= 0.0 or gaps.min() != gaps.min():
+            flat = np.atleast_2d(gaps)
+            c = int(np.argmin(flat.min(axis=0)))
+            raise AirGapClosedError(
+                f"air gap of coil {COILS[c]} closed (sigma - s = {flat[:, c].min():.3e} m)")
+        return gaps
+
+    # ------------------------------------------------------------------ magnetics (2), (31)-(33)
+    def coil_forces(self, i: Array, gaps: Array) -> Array:
+        """Attractive coil forces ``F_c = k_c i_c^2 / (sigma_c - s_c)^2`` [N], eq. (2)."""
+        return self.k * (np.asarray(i) / gaps) ** 2
+
+    def flux_from_current(self, i: Array, gaps: Array) -> Array:
+        """Flux linkages ``Psi_c = 2 k_c i_c / (sigma_c - s_c)`` [V s], eq. (32)."""
+        return 2.0 * self.k * np.asarray(i) / gaps
+
+    def current_from_flux(self, psi: Array, gaps: Array) -> Array:
+        """Coil currents ``i_c = Psi_c (sigma_c - s_c) / (2 k_c)`` [A], inverse of eq. (32)."""
+        return np.asarray(psi) * gaps / (2.0 * self.k)
+
+    def coil_forces_from_flux(self, psi: Array) -> Array:
+        """Coil forces ``F_c = Psi_c^2 / (4 k_c)`` [N], eqs. (2) and (32) combined."""
+        return np.asarray(psi) ** 2 / (4.0 * self.k)
+
+    def flux_rate(self, psi: Array, u: Array, gaps: Array) -> Array:
+        """Flux derivative ``Psi_c' = V_c - R_c Psi_c (sigma_c - s_c)/(2 k_c)`` [V], eq. (33)."""
+        return np.asarray(u) - self.R * self.current_from_flux(psi, gaps)
+
+    def flux_decay_rate(self, gaps: Array) -> Array:
+        """Rate ``R_c (sigma_c - s_c) / (2 k_c)`` [1/s] of the linear flux ODE (33)."""
+        return self.R * gaps / (2.0 * self.k)
+
+    def pair_forces(self, coil_forces: Array) -> Array:
+        """Pair forces ``F_. = F_.,p - F_.,n`` [N] in :data:`PAIRS` order, eq. (1); shape (..., 5)."""
+        f = np.asarray(coil_forces)
+        return f[..., 0::2] - f[..., 1::2]
+
+    # ------------------------------------------------------------------ rigid body (1), (5), (14)-(16)
+    def generalized_forces(self, X: Array | float, pair_forces: Array) -> Array:
+        """Generalized bearing forces on ``(X, Y, Z, psi, theta)``, the right-hand sides of (1a)-(1e).
+
+        ``(F_x, F_vy + F_hy, F_vz + F_hz, -(l_fv - X) F_vz + (l_fh + X) F_hz,
+        (l_fv - X) F_vy - (l_fh + X) F_hy)``, without gravity and gyroscopic terms.
+
+        Parameters
+        ----------
+        X : float or array, shape (...)
+            Axial position (the lever arms depend on it).
+        pair_forces : array, shape (..., 5)
+        """
+        F = np.asarray(pair_forces)
+        if F.ndim == 1:
+            return F @ self.B0T + X * (F @ self.B1T)
+        return F @ self.B0T + np.asarray(X)[..., None] * (F @ self.B1T)
+
+    def bearing_accelerations(self, X: Array | float, pair_forces: Array) -> Array:
+        """Accelerations due to bearing forces and gravity, ``(a_x, a_y, a_z, a_psi, a_theta)``.
+
+        Eq. (5) without the gyroscopic terms, i.e. (14)-(16): ``a_p = a_y + j a_z`` includes
+        gravity, ``a_chi = a_psi + j a_theta`` of (16) excludes the gyroscopic coupling.
+        """
+        return self.generalized_forces(X, pair_forces) * self.inertia_inv + self.gravity
+
+    def accelerations(self, q: Array, v: Array, pair_forces: Array, D_phi: float,
+                      F_dist: Array | None = None) -> Array:
+        """Second derivatives of ``q`` from the equations of motion (1a)-(1f).
+
+        ``m X'' = F_x + m g_x``, ``m Y'' = F_vy + F_hy + m g_y``, ``m Z'' = F_vz + F_hz + m g_z``,
+        ``Theta2 psi'' = -(l_fv - X) F_vz + (l_fh + X) F_hz - Theta1 phi' theta'``,
+        ``Theta2 theta'' = (l_fv - X) F_vy - (l_fh + X) F_hy + Theta1 phi' psi'``,
+        ``Theta1 phi'' = D_phi``.
+
+        Parameters
+        ----------
+        q, v : array, shape (6,)
+        pair_forces : array, shape (5,)
+            Total pair forces (magnetic plus any backup-bearing contact force).
+        D_phi : float
+            Motor torque [N m].
+        F_dist : array, shape (3,), optional
+            External force at G [N] along x, y, z.
+        """
+        p = self.params
+        a = np.empty(N_Q)
+        a[:5] = self.bearing_accelerations(float(q[0]), pair_forces)
+        if F_dist is not None:
+            a[:3] += np.asarray(F_dist) * (1.0 / p.m)
+        gyro_psi, gyro_theta = self.gyroscopic_accelerations(float(v[5]), float(v[3]), float(v[4]))
+        a[3] += gyro_psi
+        a[4] += gyro_theta
+        a[5] = D_phi / p.Theta1
+        return a
+
+    def gyroscopic_accelerations(self, omega: Array | float, psi_dot: Array | float,
+                                 theta_dot: Array | float) -> tuple[Array, Array]:
+        """Gyroscopic terms ``(-Theta1 w theta'/Theta2, +Theta1 w psi'/Theta2)`` of (1d)/(1e)."""
+        ratio = self.params.Theta1 / self.params.Theta2
+        return -ratio * omega * theta_dot, ratio * omega * psi_dot  # type: ignore[return-value]
+
+    # ------------------------------------------------------------------ inverse maps (5), (8)
+    def pair_forces_for_accelerations(self, a: Array, X: Array | float, omega: Array | float,
+                                      psi_dot: Array | float, theta_dot: Array | float
+                                      ) -> tuple[Array, Array]:
+        """Solve the linear system (5) for the pair forces and the motor torque.
+
+        Parameters
+        ----------
+        a : array, shape (..., 6)
+            Auxiliary accelerations ``(a_x, a_y, a_z, alpha_psi, alpha_theta, alpha_phi)``.
+        X, omega, psi_dot, theta_dot : float or array, shape (...)
+            Axial position (lever arms) and the rates in the gyroscopic terms.
+
+        Returns
+        -------
+        pair_forces : ndarray, shape (..., 5)
+            ``(F_x, F_vy, F_hy, F_vz, F_hz)`` [N].
+        D_phi : ndarray, shape (...)
+            Motor torque [N m].
+        """
+        p = self.params
+        a = np.asarray(a)
+        X = np.asarray(X)
+        L = p.l_fv + p.l_fh
+        Fx = p.m * (a[..., 0] - p.g_x)
+        Fy = p.m * (a[..., 1] - p.g_y)             # F_vy + F_hy
+        Fz = p.m * (a[..., 2] - p.g_z)             # F_vz + F_hz
+        gyro_psi, gyro_theta = self.gyroscopic_accelerations(omega, psi_dot, theta_dot)
+        M_theta = p.Theta2 * (a[..., 4] - gyro_theta)   # (l_fv-X) F_vy - (l_fh+X) F_hy
+        M_psi = p.Theta2 * (a[..., 3] - gyro_psi)       # -(l_fv-X) F_vz + (l_fh+X) F_hz
+        Fvy = ((p.l_fh + X) * Fy + M_theta) / L
+        Fhz = ((p.l_fv - X) * Fz + M_psi) / L
+        F = np.stack([Fx, Fvy, Fy - Fvy, Fz - Fhz, Fhz], axis=-1)
+        return F, p.Theta1 * a[..., 5]
+
+    def currents_for_pair_forces(self, pair_forces: Array, gaps: Array) -> Array:
+        """Coil currents for the pair forces with one coil per pair energized, eq. (8).
+
+        For ``F >= 0``: ``i_p = sqrt(F/k_p) (sigma_p - s_p)``, ``i_n = 0``; for ``F < 0``:
+        ``i_p = 0``, ``i_n = sqrt(-F/k_n) (sigma_n - s_n)``.  No bias currents.
+
+        Parameters
+        ----------
+        pair_forces : array, shape (..., 5)
+        gaps : array, shape (..., 10)
+            Air gaps from :meth:`air_gaps` at the position where the force is wanted.
+        """
+        F = np.asarray(pair_forces)
+        i = np.zeros(F.shape[:-1] + (N_COILS,))
+        pos = np.maximum(F, 0.0)
+        neg = np.maximum(-F, 0.0)
+        i[..., 0::2] = np.sqrt(pos / self.k[0::2]) * gaps[..., 0::2]
+        i[..., 1::2] = np.sqrt(neg / self.k[1::2]) * gaps[..., 1::2]
+        return i
+
+    # ------------------------------------------------------------------ sensors (4)
+    def sensor_outputs(self, q: Array) -> Array:
+        """Radial sensor signals ``(Y_mv, Y_mh, Z_mv, Z_mh)`` [m], eq. (4); shape (..., 4)."""
+        p = self.params
+        q = np.asarray(q)
+        Y, Z, psi, theta = q[..., 1], q[..., 2], q[..., 3], q[..., 4]
+        return np.stack([Y + p.l_mv * theta, Y - p.l_mh * theta,
+                         Z - p.l_mv * psi, Z + p.l_mh * psi], axis=-1)
+
+    def coordinates_from_sensors(self, Y_mv: float, Y_mh: float, Z_mv: float, Z_mh: float
+                                 ) -> tuple[float, float, float, float]:
+        """Solve the sensor equations (4) for ``(Y, Z, psi, theta)``."""
+        p = self.params
+        L = p.l_mv + p.l_mh
+        theta = (Y_mv - Y_mh) / L
+        psi = (Z_mh - Z_mv) / L
+        Y = (p.l_mh * Y_mv + p.l_mv * Y_mh) / L
+        Z = (p.l_mh * Z_mv + p.l_mv * Z_mh) / L
+        return Y, Z, psi, theta
+
+    # ------------------------------------------------------------------ energy
+    def joule_power(self, i: Array) -> float:
+        """Joule losses ``sum_c R_c i_c^2`` [W]."""
+        return float(np.dot(self.R, np.asarray(i) ** 2))
+
+    def hover_currents(self) -> Array:
+        """Currents of (5) and (8) that hold the shaft at rest at the centre against gravity."""
+        F, _ = self.pair_forces_for_accelerations(np.zeros(N_Q), 0.0, 0.0, 0.0, 0.0)
+        return self.currents_for_pair_forces(F, self.sigma.copy())
+

@@ -1,0 +1,1 @@
+"""FMPy-based co-simulation master, scenarios, recorder, metrics, plots and the CLI."""

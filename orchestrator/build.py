@@ -1,0 +1,190 @@
+"""Build every FMU of the project from one checkout (``orchestrate build``).
+
+Each FMU is built with PythonFMU from its slave script, with the packages it needs bundled
+under ``resources/`` (the shaft model :mod:`maglev_shaft` and the adapter :mod:`maglev_fmi`
+in every one).  The build then post-processes ``modelDescription.xml``:
+
+* adds ``<UnitDefinitions>`` and a ``unit`` on every Real variable (PythonFMU writes none);
+* replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
+  generation time, and writes the archive with sorted entries and fixed time stamps,
+
+so that building twice from the same sources gives byte-identical FMUs.
+"""
+from __future__ import annotations
+
+import hashlib
+import io
+import logging
+import shutil
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+__all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir"]
+
+log = logging.getLogger(__name__)
+
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+_GUID_NAMESPACE = uuid.UUID("7a1d3c52-5b0e-4f7e-9d62-1c0f1f3a9e11")
+_BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+class BuildError(RuntimeError):
+    """An FMU could not be built."""
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One FMU: its model name, slave script (module in a package) and bundled packages."""
+
+    model_name: str
+    package: str
+    script: str
+    bundled: tuple[str, ...]
+
+
+FMU_SPECS: tuple[FmuSpec, ...] = (
+    FmuSpec("ShaftPlantCurrent", "maglev_plant", "shaft_plant_current.py",
+            ("maglev_shaft", "maglev_fmi", "maglev_plant")),
+    FmuSpec("ShaftPlantVoltage", "maglev_plant", "shaft_plant_voltage.py",
+            ("maglev_shaft", "maglev_fmi", "maglev_plant")),
+)
+
+
+def default_build_dir() -> Path:
+    """``build/fmu`` below the current directory (ignored by git)."""
+    return Path.cwd() / "build" / "fmu"
+
+
+def _package_dir(name: str) -> Path:
+    module = __import__(name)
+    return Path(module.__file__).resolve().parent  # type: ignore[arg-type]
+
+
+def _slave_class(spec: FmuSpec) -> type:
+    module = __import__(f"{spec.package}.{Path(spec.script).stem}", fromlist=["_"])
+    return getattr(module, spec.model_name)
+
+
+def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> bytes:
+    """Add units and unit definitions, set a content-derived GUID, drop the time stamp."""
+    from maglev_fmi import UNIT_DEFINITIONS
+
+    slave = _slave_class(spec)(instance_name="build")
+    units = {name: info.unit for name, info in slave.variable_info.items()}
+    root = ET.fromstring(xml_bytes)
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("guid", "{" + str(uuid.uuid5(_GUID_NAMESPACE, spec.model_name + content_digest)) + "}")
+    used: list[str] = []
+    for sv in root.iter("ScalarVariable"):
+        name = sv.get("name", "")
+        unit = units.get(name)
+        real = sv.find("Real")
+        if real is None:
+            continue
+        if unit is None:
+            raise BuildError(f"{spec.model_name}: Real variable {name} has no unit")
+        real.set("unit", unit)
+        if unit not in used:
+            used.append(unit)
+    unit_defs = ET.Element("UnitDefinitions")
+    for unit in sorted(used):
+        u = ET.SubElement(unit_defs, "Unit", name=unit)
+        exps = UNIT_DEFINITIONS[unit]
+        attrs = {k: str(int(exps[k])) for k in _BASE_UNIT_ORDER if k in exps}
+        if "factor" in exps:
+            attrs["factor"] = repr(float(exps["factor"]))
+        if attrs:
+            ET.SubElement(u, "BaseUnit", attrs)
+    children = list(root)
+    idx = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
+    root.insert(idx, unit_defs)
+    pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+    # minidom leaves blank lines from the original pretty print; drop them
+    return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
+
+
+def _rewrite(spec: FmuSpec, raw: Path, dest: Path) -> None:
+    with zipfile.ZipFile(raw) as zin:
+        entries = {i.filename: zin.read(i) for i in zin.infolist() if not i.is_dir()}
+    md = entries.pop("modelDescription.xml")
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        digest.update(name.encode())
+        digest.update(entries[name])
+    digest.update(md.split(b"guid=")[0])
+    entries["modelDescription.xml"] = _units_and_xml(spec, md, digest.hexdigest())
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=_FIXED_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, entries[name])
+    dest.write_bytes(buf.getvalue())
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    """Build one FMU into ``out_dir``; returns the path of ``<model_name>.fmu``.
+
+    Raises
+    ------
+    BuildError
+        If PythonFMU fails or the result lacks units.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    script = _package_dir(spec.package) / spec.script
+    if not script.is_file():
+        raise BuildError(f"slave script {script} not found")
+    project_files = [_package_dir(p) for p in spec.bundled]
+    with tempfile.TemporaryDirectory(prefix="maglev_build_") as tmp:
+        staging = Path(tmp) / "src"
+        staging.mkdir()
+        # copy sources without caches so the FMU content depends on the sources only
+        copies = []
+        for pkg in project_files:
+            dst = staging / pkg.name
+            shutil.copytree(pkg, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            copies.append(dst)
+        staged_script = staging / spec.script
+        shutil.copy2(script, staged_script)
+        saved_path = list(sys.path)
+        try:
+            raw = FmuBuilder.build_FMU(staged_script, dest=Path(tmp) / "raw", project_files=copies,
+                                       canGetAndSetFMUstate=True)
+        except Exception as exc:  # noqa: BLE001
+            raise BuildError(f"PythonFMU failed to build {spec.model_name}: {exc}") from exc
+        finally:
+            sys.path[:] = saved_path
+            sys.modules.pop(Path(spec.script).stem, None)
+        dest = out_dir / f"{spec.model_name}.fmu"
+        _rewrite(spec, Path(raw), dest)
+    log.info("built %s", dest)
+    return dest
+
+
+def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None) -> list[Path]:
+    """Build the FMUs named (all by default) into ``out_dir`` (default :func:`default_build_dir`).
+
+    Raises
+    ------
+    BuildError
+        For an unknown name or a failed build.
+    """
+    out_dir = Path(out_dir) if out_dir is not None else default_build_dir()
+    specs: Iterable[FmuSpec] = FMU_SPECS
+    if names:
+        known = {s.model_name: s for s in FMU_SPECS}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(known)}")
+        specs = [known[n] for n in names]
+    return [build_fmu(s, out_dir) for s in specs]

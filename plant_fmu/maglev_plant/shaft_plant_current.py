@@ -1,0 +1,11 @@
+"""FMU slave ``ShaftPlantCurrent``: the shaft driven by ideal current amplifiers."""
+from maglev_plant.slave import ShaftPlantBase
+
+
+class ShaftPlantCurrent(ShaftPlantBase):
+    """Levitated rotating shaft (paper eqs. 1-4) with the ten coil currents as inputs."""
+
+    description = ("Electromagnetically levitated rotating shaft on five magnet pairs, coil "
+                   "currents in (von Loewis, Rudolph, Woittennek, eqs. 1-4)")
+    mode = "current"
+    coil_input = ("i", "A", "current")

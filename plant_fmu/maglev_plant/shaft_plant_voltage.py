@@ -1,0 +1,30 @@
+"""FMU slave ``ShaftPlantVoltage``: the shaft driven by coil voltages (flux linkages as states)."""
+import numpy as np
+
+from maglev_shaft import COILS
+from maglev_plant.slave import ShaftPlantBase
+
+
+class ShaftPlantVoltage(ShaftPlantBase):
+    """Levitated rotating shaft with coil flux dynamics (paper eqs. 1-4, 31-33), voltages in."""
+
+    description = ("Electromagnetically levitated rotating shaft on five magnet pairs, coil "
+                   "voltages in, flux linkages as states (von Loewis, Rudolph, Woittennek, eqs. 1-4, 31-33)")
+    mode = "voltage"
+    coil_input = ("u", "V", "voltage")
+
+    def _declare_extra_parameters(self) -> None:
+        for c in COILS:
+            self.declare(f"Psi_{c}_0", "parameter", "V.s", f"initial flux linkage of coil {c}, eq. (32)", 0.0)
+
+    def _declare_extra_outputs(self) -> None:
+        for c in COILS:
+            self.declare(f"i_{c}", "output", "A", f"measured current of coil {c}, from eq. (32)", 0.0)
+
+    def _initial_flux(self) -> np.ndarray:
+        return np.array([float(getattr(self, f"Psi_{c}_0")) for c in COILS])
+
+    def _update_extra_outputs(self) -> None:
+        assert self.sim is not None
+        for c, i in zip(COILS, self.sim.measured_currents().tolist()):
+            setattr(self, f"i_{c}", i)

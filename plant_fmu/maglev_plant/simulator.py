@@ -1,0 +1,236 @@
+"""Time integration of the shaft model between communication points (no FMI here).
+
+The plant FMUs are thin adapters around :class:`ShaftSimulator`; the in-process closed loop
+and the tests use it directly.
+
+Integration
+-----------
+The explicit 8th-order Runge-Kutta method of Dormand and Prince (the propagating solution of
+DOP853, 12 stages) with a fixed number of equal sub-steps per communication step,
+``n = ceil(dt / h_max)``.  Inputs are held constant over the communication step, so the
+right-hand side is smooth between communication points except at a backup-bearing contact.
+When any stage of a step meets a backup-bearing contact, the step is integrated again with
+the sub-step refined to ``h_max / contact_refinement`` (the contact frequency, about 1300 rad/s, is far above the
+free dynamics).  The accuracy (well below 1 nm in position over 100 ms of Fig. 2-like motion
+with ``h_max = 1 ms``; measured about 5e-12 m) is verified against an adaptive DOP853
+reference at ``rtol = 1e-12`` by the tests.  A fixed step keeps the cost per communication
+step constant and the result independent of the history of step sizes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.integrate import DOP853
+
+from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftModel, ShaftParameters
+
+# Butcher tableau of the Dormand-Prince 8(5,3) pair (the propagating 8th-order solution),
+# used here with fixed steps.  Coefficients from scipy's DOP853 (Hairer, Norsett, Wanner).
+_RK_STAGES: int = DOP853.n_stages
+_RK_A: list[Array] = [np.ascontiguousarray(DOP853.A[s, :s]) for s in range(_RK_STAGES)]
+_RK_B: Array = np.ascontiguousarray(DOP853.B)
+
+__all__ = ["InitialState", "PlantInputs", "ShaftSimulator", "SimulationError"]
+
+Array = NDArray[np.float64]
+Mode = Literal["current", "voltage"]
+
+
+class SimulationError(RuntimeError):
+    """The integration produced a non-finite state or met a closed air gap."""
+
+
+@dataclass
+class InitialState:
+    """Initial generalized coordinates, velocities and (voltage mode) flux linkages (SI)."""
+
+    q: Array = field(default_factory=lambda: np.zeros(N_Q))
+    v: Array = field(default_factory=lambda: np.zeros(N_Q))
+    psi: Array = field(default_factory=lambda: np.zeros(N_COILS))
+
+
+@dataclass
+class PlantInputs:
+    """Inputs held over one communication step.
+
+    ``coil`` holds the ten currents [A] (current mode) or voltages [V] (voltage mode).
+    """
+
+    coil: Array = field(default_factory=lambda: np.zeros(N_COILS))
+    D_phi: float = 0.0
+    F_dist: Array = field(default_factory=lambda: np.zeros(3))
+
+
+class ShaftSimulator:
+    """Shaft driven by coil currents (eqs. 1-3) or coil voltages (eqs. 1-3, 31-33).
+
+    Parameters
+    ----------
+    params : ShaftParameters
+    bearings : BackupBearings
+    mode : {"current", "voltage"}
+    initial : InitialState
+    h_max : float
+        Largest Runge-Kutta sub-step [s].
+    contact_refinement : int
+        Sub-step refinement factor near or in backup-bearing contact.
+
+    Raises
+    ------
+    ParameterError
+        For impossible parameters or an initial state outside the backup clearance.
+    """
+
+    def __init__(self, params: ShaftParameters, bearings: BackupBearings | None = None,
+                 mode: Mode = "current", initial: InitialState | None = None,
+                 h_max: float = 1.0e-3, contact_refinement: int = 10) -> None:
+        from maglev_shaft import ParameterError
+
+        if mode not in ("current", "voltage"):
+            raise ParameterError(f"mode must be 'current' or 'voltage', not {mode!r}")
+        if not (math.isfinite(h_max) and h_max > 0.0):
+            raise ParameterError(f"h_max = {h_max!r} must be finite and > 0")
+        if int(contact_refinement) < 1:
+            raise ParameterError("contact_refinement must be >= 1")
+        self.model = ShaftModel(params)
+        self.bearings = bearings or BackupBearings()
+        self.bearings.validate(self.model)
+        self.mode: Mode = mode
+        self.h_max = float(h_max)
+        self.contact_refinement = int(contact_refinement)
+        initial = initial or InitialState()
+        n = 2 * N_Q + (N_COILS if mode == "voltage" else 0)
+        x = np.zeros(n)
+        x[:N_Q] = initial.q
+        x[N_Q:2 * N_Q] = initial.v
+        if mode == "voltage":
+            x[2 * N_Q:] = initial.psi
+        if not np.all(np.isfinite(x)):
+            raise ParameterError("initial state contains NaN or Inf")
+        ax, pv, ph = self.bearings.margins(self.model, x[:N_Q])
+        if min(ax, pv, ph) < 0.0:
+            raise ParameterError(
+                f"initial state outside the backup-bearing clearance (margins axial {ax:.3e} m, "
+                f"plane v {pv:.3e} m, plane h {ph:.3e} m)")
+        self.x = x
+        self.touchdown = False
+        self.steps = 0  # Runge-Kutta sub-steps taken (cost accounting)
+
+    # ------------------------------------------------------------------ derived outputs
+    @property
+    def q(self) -> Array:
+        """Generalized coordinates ``(X, Y, Z, psi, theta, phi)``."""
+        return self.x[:N_Q]
+
+    @property
+    def v(self) -> Array:
+        """Generalized velocities."""
+        return self.x[N_Q:2 * N_Q]
+
+    def coil_currents(self, inputs: PlantInputs) -> Array:
+        """Coil currents [A]: the inputs (current mode) or from the flux linkages, eq. (32)."""
+        if self.mode == "current":
+            return np.asarray(inputs.coil, dtype=float)
+        return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
+
+    def measured_currents(self) -> Array:
+        """Voltage mode: coil currents from the flux-linkage states, eq. (32)."""
+        return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
+
+    # ------------------------------------------------------------------ dynamics
+    def rhs(self, x: Array, inputs: PlantInputs) -> tuple[Array, bool]:
+        """State derivative for held inputs; returns ``(x', touching)``.
+
+        Raises
+        ------
+        AirGapClosedError
+        """
+        model = self.model
+        q = x[:N_Q]
+        v = x[N_Q:2 * N_Q]
+        gaps = model.checked_air_gaps(q)
+        if self.mode == "current":
+            coil_forces = model.coil_forces(inputs.coil, gaps)
+        else:
+            psi = x[2 * N_Q:]
+            coil_forces = model.coil_forces_from_flux(psi)
+        F = model.pair_forces(coil_forces)
+        Fc, touching = self.bearings.contact_pair_forces(model, q, v)
+        if touching:
+            F = F + Fc
+        dx = np.empty_like(x)
+        dx[:N_Q] = v
+        dx[N_Q:2 * N_Q] = model.accelerations(q, v, F, inputs.D_phi, inputs.F_dist)
+        if self.mode == "voltage":
+            dx[2 * N_Q:] = model.flux_rate(x[2 * N_Q:], inputs.coil, gaps)
+        return dx, touching
+
+    def _integrate(self, x: Array, dt: float, h_max: float, inputs: PlantInputs) -> tuple[Array, bool]:
+        """Explicit 8th-order Runge-Kutta over ``dt`` in ``ceil(dt/h_max)`` equal sub-steps.
+
+        Returns the new state and whether any stage met a backup-bearing contact.
+        """
+        n = max(1, math.ceil(dt / h_max - 1e-9))
+        h = dt / n
+        rhs = self.rhs
+        touched = False
+        K = np.empty((_RK_STAGES, x.size))
+        for _ in range(n):
+            for s in range(_RK_STAGES):
+                xs = x + h * (_RK_A[s] @ K[:s]) if s else x
+                K[s], t = rhs(xs, inputs)
+                touched = touched or t
+            x = x + h * (_RK_B @ K)
+        self.steps += _RK_STAGES * n
+        return x, touched
+
+    def step(self, dt: float, inputs: PlantInputs) -> None:
+        """Advance the state by ``dt`` with the inputs held constant.
+
+        Raises
+        ------
+        ValueError
+            For non-finite inputs or a non-positive step.
+        SimulationError
+            If the state becomes non-finite or an air gap closes; the state is left unchanged.
+        """
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"communication step {dt!r} must be finite and > 0")
+        coil = np.asarray(inputs.coil, dtype=float)
+        if not (np.all(np.isfinite(coil)) and math.isfinite(inputs.D_phi)
+                and np.all(np.isfinite(inputs.F_dist))):
+            raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
+        try:
+            x, touched = self._integrate(self.x, dt, self.h_max, inputs)
+            if touched and self.contact_refinement > 1:
+                # contact met somewhere in the step: redo it with refined sub-steps
+                x, touched = self._integrate(self.x, dt, self.h_max / self.contact_refinement, inputs)
+        except AirGapClosedError as exc:
+            raise SimulationError(str(exc)) from exc
+        if not np.all(np.isfinite(x)):
+            raise SimulationError("integration produced a non-finite state")
+        self.x = x
+        self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
+
+    # ------------------------------------------------------------------ state save/restore
+    def get_state(self) -> dict[str, object]:
+        """JSON-serializable snapshot of the complete simulator state."""
+        return {"x": [float(v) for v in self.x], "touchdown": bool(self.touchdown), "steps": int(self.steps)}
+
+    def set_state(self, state: dict[str, object]) -> None:
+        """Restore a snapshot of :meth:`get_state`."""
+        x = np.array(state["x"], dtype=float)
+        if x.shape != self.x.shape:
+            raise ValueError(f"state has {x.size} values, expected {self.x.size}")
+        self.x = x
+        self.touchdown = bool(state["touchdown"])
+        self.steps = int(state["steps"])  # type: ignore[arg-type]
+
+    @staticmethod
+    def parameters_from_flat(values: dict[str, float]) -> ShaftParameters:
+        """Shaft parameters from flat FMU names (convenience for adapters)."""
+        return ShaftParameters.from_flat(values)
