@@ -54,6 +54,8 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
             ("maglev_shaft", "maglev_fmi", "maglev_plant")),
     FmuSpec("ShaftPlantVoltage", "maglev_plant", "shaft_plant_voltage.py",
             ("maglev_shaft", "maglev_fmi", "maglev_plant")),
+    FmuSpec("ShaftControllerCurrent", "maglev_control", "shaft_controller_current.py",
+            ("maglev_shaft", "maglev_fmi", "maglev_control")),
 )
 
 

@@ -25,7 +25,7 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Optional
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
@@ -116,7 +116,7 @@ class ModelSlave(Fmi2Slave):
         description : str
         start : float, int or str
             Start value (becomes the ``start`` attribute for parameters and inputs).
-        kind : {"Real", "Integer", "String"}
+        kind : {"Real", "Integer", "Boolean", "String"}
         variability : {"fixed", "tunable", "constant", "continuous", "discrete"}, optional
             Defaults: ``fixed`` for parameters, ``continuous`` for Real inputs/outputs.
         """
@@ -134,7 +134,7 @@ class ModelSlave(Fmi2Slave):
                                       getter=getter, setter=setter)
         if causality == "output" or (causality == "local" and variability == "constant"):
             var_kw["initial"] = Fmi2Initial.exact
-        cls = {"Real": Real, "Integer": Integer, "String": String}[kind]
+        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[kind]
         self.register_variable(cls(name, **var_kw))
         self.variable_info[name] = VariableInfo(name, unit, causality)
         if causality == "input" and kind == "Real":

@@ -1,0 +1,284 @@
+"""The discrete flatness-based controller with observer (paper sections 3, 4, 5), no FMI.
+
+Timing (DESIGN.md section 5)
+----------------------------
+At ``t_k = k Ta`` the controller samples the measurements ``y_k``.  With the input ``U_k``
+applied on ``[t_k, t_{k+1})`` (known, with its mean accelerations ``nu_k`` of (30)) the
+observer of section 5.3 predicts the state at ``t_{k+1}``; from that prediction the law
+computes ``U_{k+1}``, applied on ``[t_{k+1}, t_{k+2})``: one period of computation delay.
+``U_0`` comes from the initial estimate (the reference at ``t_0``).
+
+Control law
+-----------
+Per flat output the error dynamics (7) ``e'' + k1 e' + k0 e = 0`` (double pole at ``-s0``,
+``k0 = s0^2``, ``k1 = 2 s0``) define the auxiliary accelerations (6)
+``a = r'' - k1 (v - r') - k0 (q - r)``; (5) gives the pair forces and the motor torque,
+(8) the coil currents with one coil per pair energized.
+
+* **mean-value** (10)-(12): the error over the coming period is predicted with the exact
+  solution (12) of (7), ``e(t + tau) = exp(A_e tau) e(t)`` (matrix exponentials computed once
+  for the sub-samples ``tau_i = i Ta/(n-1)``); positions ``q = r + e`` and accelerations
+  ``a = r'' + e''`` at each ``tau_i`` give currents by (5), (8), and their mean (11) is ``U``.
+* **quasi-continuous**: ``U = u(t)`` from the predicted state and the reference at the start
+  of the period (the mean-value rule with ``n = 1``, ``tau = 0``).
+
+With ``beta_feedback`` the estimated constant disturbance accelerations ``beta`` (section
+5.2) are subtracted from the demanded accelerations, so model mismatch leaves no steady
+error.  Currents above ``i_max`` are clipped and counted.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import expm
+
+from maglev_shaft import N_COILS, ParameterError, ShaftModel
+
+from .observer import SubsystemObserver
+from .trajectory import Reference
+
+__all__ = ["ControllerOutput", "ControllerSettings", "DiscreteFlatnessController",
+           "MEAN_VALUE", "QUASI_CONTINUOUS", "Measurement"]
+
+Array = NDArray[np.float64]
+
+MEAN_VALUE = 0
+QUASI_CONTINUOUS = 1
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Tuning of the discrete controller (defaults of DESIGN.md section 4).
+
+    Attributes
+    ----------
+    Ta : float
+        Sampling period [s].
+    n_sub : int
+        Number ``n`` of sub-samples ``tau_i = i Ta/(n-1)`` of (10), (11), (30).
+    s0 : float
+        Double pole ``-s0`` [rad/s] of the error dynamics (7).
+    s_obs : float
+        Observer poles ``z = exp(-s_obs Ta)`` (triple, per subsystem) [rad/s].
+    i_max : float
+        Current limit [A].
+    beta_feedback : bool
+        Feed the disturbance estimates back into the law.
+    discretization : int
+        :data:`MEAN_VALUE` (0) or :data:`QUASI_CONTINUOUS` (1).
+    """
+
+    Ta: float = 1.0e-3
+    n_sub: int = 11
+    s0: float = 500.0
+    s_obs: float = 1250.0
+    i_max: float = 8.0
+    beta_feedback: bool = True
+    discretization: int = MEAN_VALUE
+
+    def validate(self) -> None:
+        """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
+        for name in ("Ta", "s0", "s_obs", "i_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ParameterError(f"controller parameter {name} = {value!r} must be finite and > 0")
+        if int(self.n_sub) < 1:
+            raise ParameterError(f"n_sub = {self.n_sub} must be >= 1")
+        if self.discretization not in (MEAN_VALUE, QUASI_CONTINUOUS):
+            raise ParameterError(
+                f"discretization = {self.discretization!r} must be 0 (mean-value) or 1 (quasi-continuous)")
+
+
+@dataclass
+class Measurement:
+    """Sampled plant outputs: axial position, the four radial sensors (4), spin angle and rate."""
+
+    X: float
+    Y_mv: float
+    Y_mh: float
+    Z_mv: float
+    Z_mh: float
+    omega: float = 0.0
+    phi: float = 0.0
+
+
+@dataclass
+class ControllerOutput:
+    """What the controller shows from ``t_{k+1}`` on (all SI).
+
+    ``q_hat``/``v_hat``/``beta_hat``/``nu`` are ordered ``(X, Y, Z, psi, theta)``.
+    """
+
+    t: float
+    currents: Array
+    D_phi: float
+    ref: Array
+    q_hat: Array
+    v_hat: Array
+    beta_hat: Array
+    nu: Array
+    saturated: bool = False
+    requested: Array = field(default_factory=lambda: np.zeros(N_COILS))
+
+
+def _split(z: complex) -> tuple[float, float]:
+    return z.real, z.imag
+
+
+class DiscreteFlatnessController:
+    """Discrete flatness-based controller + observer for the current-controlled shaft.
+
+    Parameters
+    ----------
+    model : ShaftModel
+        The controller's own model (its parameters may differ from the plant's).
+    reference : Reference
+        Reference trajectory of the flat output.
+    settings : ControllerSettings
+    """
+
+    def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings) -> None:
+        settings.validate()
+        self.model = model
+        self.reference = reference
+        self.settings = settings
+        self.discretization = settings.discretization
+        s0 = settings.s0
+        self.k0, self.k1 = s0 * s0, 2.0 * s0
+        Ta, n = settings.Ta, int(settings.n_sub)
+        self.taus = np.array([0.0]) if n == 1 else np.arange(n) * (Ta / (n - 1))
+        A_e = np.array([[0.0, 1.0], [-self.k0, -self.k1]])
+        E = np.array([expm(A_e * tau) for tau in self.taus])   # (12), computed once
+        self._E = E
+        z = math.exp(-settings.s_obs * Ta)
+        poles = (z, z, z)
+        p = model.params
+        self.obs_x = SubsystemObserver(Ta, poles, 0.0)
+        self.obs_p = SubsystemObserver(Ta, poles, 0.0)
+        self.obs_chi = SubsystemObserver(Ta, poles, p.Theta1 / p.Theta2)
+        self.n_saturated = 0
+        self._first_sample = True
+        self._U = np.zeros(N_COILS)
+        self._D = 0.0
+        self._nu = np.zeros(5)
+        self._omega_hat = 0.0
+        self._phi_hat = 0.0
+
+    # ------------------------------------------------------------------ law
+    def control(self, t: float, q_hat: Array, v_hat: Array, beta_hat: Array,
+                discretization: int | None = None) -> tuple[Array, float, Array, Array, bool, Array]:
+        """Constant input for the period starting at ``t`` from the state estimate at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Start of the period the input is applied on.
+        q_hat, v_hat : array, shape (6,)
+            Estimated ``(X, Y, Z, psi, theta, phi)`` and rates at ``t``.
+        beta_hat : array, shape (5,)
+            Estimated constant disturbance accelerations.
+        discretization : int, optional
+            Overrides the current setting.
+
+        Returns
+        -------
+        currents : ndarray, shape (10,)
+            Mean (11) or quasi-continuous coil currents, clipped to ``[0, i_max]``.
+        D_phi : float
+            Motor torque.
+        nu : ndarray, shape (5,)
+            Mean accelerations (30) the clipped currents produce at the predicted positions.
+        requested : ndarray, shape (10,)
+            Currents before clipping.
+        saturated : bool
+        ref : ndarray, shape (6,)
+            Reference at ``t``.
+        """
+        model = self.model
+        mode = self.discretization if discretization is None else discretization
+        # predicted trajectory on the sub-samples of the period, (12); tau_0 = 0, E(0) = I
+        r, rd, rdd = self.reference.evaluate(t + self.taus)
+        e0 = q_hat - r[0]
+        e1 = v_hat - rd[0]
+        E = self._E
+        e = E[:, 0, 0, None] * e0 + E[:, 0, 1, None] * e1
+        ed = E[:, 1, 0, None] * e0 + E[:, 1, 1, None] * e1
+        q = r + e
+        v = rd + ed
+        m = len(self.taus) if mode == MEAN_VALUE else 1     # quasi-continuous: tau = 0 only
+        a = rdd[:m] - self.k1 * ed[:m] - self.k0 * e[:m]   # (6) at the sub-samples
+        if self.settings.beta_feedback:
+            a[:, :5] -= beta_hat
+        F, D = model.pair_forces_for_accelerations(a, q[:m, 0], v[:m, 5], v[:m, 3], v[:m, 4])  # (5)
+        gaps = model.checked_air_gaps(q)
+        requested = model.currents_for_pair_forces(F, gaps[:m]).mean(axis=0)          # (8), (11)
+        currents = np.minimum(requested, self.settings.i_max)
+        saturated = bool(np.any(requested > self.settings.i_max))
+        # mean accelerations (30) of the applied constant currents at the predicted positions
+        forces = model.pair_forces(model.coil_forces(currents, gaps))
+        nu = model.bearing_accelerations(q[:, 0], forces).mean(axis=0)
+        return currents, float(D.mean()), nu, requested, saturated, r[0]
+
+    # ------------------------------------------------------------------ estimates
+    def _estimate(self) -> tuple[Array, Array, Array]:
+        xx, xp, xc = self.obs_x.x, self.obs_p.x, self.obs_chi.x
+        q = np.array([xx[0].real, xp[0].real, xp[0].imag, xc[0].real, xc[0].imag, self._phi_hat])
+        v = np.array([xx[1].real, xp[1].real, xp[1].imag, xc[1].real, xc[1].imag, self._omega_hat])
+        beta = np.array([xx[2].real, xp[2].real, xp[2].imag, xc[2].real, xc[2].imag])
+        return q, v, beta
+
+    def _output(self, t: float, q: Array, v: Array, beta: Array, r: Array, requested: Array,
+                saturated: bool) -> ControllerOutput:
+        return ControllerOutput(t=t, currents=self._U.copy(), D_phi=self._D, ref=r,
+                                q_hat=q[:5], v_hat=v[:5], beta_hat=beta, nu=self._nu.copy(),
+                                saturated=saturated, requested=requested)
+
+    def _apply(self, t: float) -> ControllerOutput:
+        q, v, beta = self._estimate()
+        U, D, nu, requested, saturated, r = self.control(t, q, v, beta)
+        if saturated:
+            self.n_saturated += 1
+        self._U, self._D, self._nu = U, D, nu
+        return self._output(t, q, v, beta, r, requested, saturated)
+
+    def initialize(self, t0: float = 0.0) -> ControllerOutput:
+        """Initial estimate = reference at ``t0`` (at rest, no disturbance); returns ``U_0``."""
+        r, rd, _ = self.reference.evaluate(t0)
+        self.obs_x.reset(r[0], rd[0])
+        self.obs_p.reset(complex(r[1], r[2]), complex(rd[1], rd[2]))
+        self.obs_chi.reset(complex(r[3], r[4]), complex(rd[3], rd[4]))
+        self._phi_hat, self._omega_hat = float(r[5]), float(rd[5])
+        self._first_sample = True
+        self.n_saturated = 0
+        return self._apply(t0)
+
+    def step(self, t_k: float, y: Measurement) -> ControllerOutput:
+        """Sample at ``t_k``, predict the state at ``t_{k+1}``, compute ``U_{k+1}``.
+
+        Returns
+        -------
+        ControllerOutput
+            ``U_{k+1}`` and the estimates for ``t_{k+1}``, to be shown from ``t_{k+1}`` on.
+        """
+        Ta = self.settings.Ta
+        Y, Z, psi, theta = self.model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
+        p_meas = complex(Y, Z)
+        chi_meas = complex(psi, theta)
+        if self._first_sample:
+            # start the observer from the first measured positions
+            self.obs_x.x[0] = complex(y.X)
+            self.obs_p.x[0] = p_meas
+            self.obs_chi.x[0] = chi_meas
+            self._first_sample = False
+        nu = self._nu
+        self.obs_x.update(complex(y.X), complex(nu[0]))
+        self.obs_p.update(p_meas, complex(nu[1], nu[2]))
+        self.obs_chi.update(chi_meas, complex(nu[3], nu[4]), omega=y.omega)
+        # spin: measured angle and rate, predicted with the applied torque
+        alpha = self._D / self.model.params.Theta1
+        self._phi_hat = y.phi + y.omega * Ta + 0.5 * alpha * Ta * Ta
+        self._omega_hat = y.omega + alpha * Ta
+        return self._apply(t_k + Ta)

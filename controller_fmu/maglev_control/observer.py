@@ -1,0 +1,203 @@
+"""Observers of section 5: complex notation, disturbance-extended models, discrete observer.
+
+Each radial subsystem is written in the complex variables of (13): ``p = Y + jZ`` and
+``chi = psi + j theta``; the axial one uses ``X`` (real).  Each is extended by a constant
+disturbance acceleration ``beta`` (21), giving the state ``(x, x', beta)`` and the model
+(19)/(20)::
+
+    x' = A(phi) x + b a,   A = [[0, 1, 0], [0, phi, 1], [0, 0, 0]],   b = (0, 1, 0)
+
+with ``phi = 0`` for ``X`` and ``p``, and ``phi(t) = j omega(t) Theta1/Theta2`` for ``chi``
+(22).  The discrete observer of section 5.3 is
+
+    x_{k+1} = exp(A Ta) x_k + b_d nu_k + l_d (y_k - y_hat_k)
+
+driven by the mean accelerations ``nu_k`` of (30), with ``exp(A Ta)`` and
+``b_d = int_0^Ta exp(A (Ta - tau)) b dtau`` in closed form and the gain ``l_d`` placed by
+Ackermann's formula in complex arithmetic (``scipy.signal.place_poles`` refuses complex
+systems).  The matrices of ``chi`` are recomputed whenever the measured ``omega`` changes.
+
+Also here, for the erratum of (28): the continuous-time gains that make the error dynamics
+(27) time-invariant, as corrected in DESIGN.md section 7, and the gains as printed.
+"""
+from __future__ import annotations
+
+import cmath
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "SubsystemObserver",
+    "ackermann_observer_gain",
+    "continuous_error_matrix",
+    "continuous_observer_gains",
+    "discrete_matrices",
+    "printed_observer_gains_28",
+]
+
+CArray = NDArray[np.complex128]
+
+
+def _g1_g2(z: complex, T: float) -> tuple[complex, complex, complex]:
+    """``e = exp(z)``, ``g1 = T (e^z - 1)/z``, ``g2 = T^2 (e^z - 1 - z)/z^2`` (series near 0)."""
+    if abs(z) < 0.1:
+        # Taylor series to z^9: truncation error below 1e-16 relative for |z| < 0.1
+        g1s, g2s, term = 0j, 0j, 1.0 + 0j
+        for n in range(10):
+            g1s += term / _FACT[n + 1]
+            g2s += term / _FACT[n + 2]
+            term *= z
+        return cmath.exp(z), T * g1s, T * T * g2s
+    e = cmath.exp(z)
+    return e, T * (e - 1.0) / z, T * T * (e - 1.0 - z) / (z * z)
+
+
+_FACT = [1.0]
+for _n in range(1, 14):
+    _FACT.append(_FACT[-1] * _n)
+
+
+def discrete_matrices(phi: complex, Ta: float) -> tuple[CArray, CArray]:
+    """``Phi = exp(A(phi) Ta)`` and ``b_d`` of section 5.3 in closed form.
+
+    With ``e = exp(phi Ta)``, ``g1 = (e - 1)/phi``, ``g2 = (e - 1 - phi Ta)/phi^2``::
+
+        Phi = [[1, g1, g2], [0, e, g1], [0, 0, 1]],   b_d = (g2, g1, 0).
+    """
+    e, g1, g2 = _g1_g2(complex(phi) * Ta, Ta)
+    Phi = np.array([[1.0, g1, g2], [0.0, e, g1], [0.0, 0.0, 1.0]], dtype=complex)
+    return Phi, np.array([g2, g1, 0.0], dtype=complex)
+
+
+def ackermann_observer_gain(Phi: CArray, poles: Sequence[complex]) -> CArray:
+    """Observer gain ``l`` with ``eig(Phi - l C) = poles`` for ``C = (1, 0, 0)`` (Ackermann).
+
+    ``l = alpha(Phi) O^{-1} e_3`` with the observability matrix ``O = [C; C Phi; C Phi^2]``
+    and the desired characteristic polynomial ``alpha``; valid in complex arithmetic.
+    """
+    Phi = np.asarray(Phi, dtype=complex)
+    n = Phi.shape[0]
+    coeffs = np.poly(np.asarray(poles, dtype=complex))  # [1, a_{n-1}, ..., a_0]
+    alpha = np.zeros_like(Phi)
+    Pk = np.eye(n, dtype=complex)
+    for c in coeffs[::-1]:
+        alpha = alpha + c * Pk
+        Pk = Pk @ Phi
+    C = np.zeros(n, dtype=complex)
+    C[0] = 1.0
+    rows = [C]
+    for _ in range(n - 1):
+        rows.append(rows[-1] @ Phi)
+    O = np.array(rows)
+    en = np.zeros(n, dtype=complex)
+    en[-1] = 1.0
+    return alpha @ np.linalg.solve(O, en)
+
+
+def continuous_observer_gains(c: Sequence[complex], phi: complex, phi_dot: complex = 0.0
+                              ) -> tuple[complex, complex, complex]:
+    """Gains of the continuous observer (24) giving the time-invariant error dynamics (27).
+
+    For the characteristic polynomial ``lambda^3 + c2 lambda^2 + c1 lambda + c0``
+    (``c = (c0, c1, c2)``): ``l1 = c2 + phi``, ``l2 = c1 - phi' + phi l1``, ``l3 = c0``
+    (DESIGN.md section 7: eq. (28) as printed does not give this polynomial).
+    """
+    c0, c1, c2 = c
+    l1 = c2 + phi
+    l2 = c1 - phi_dot + phi * l1
+    return l1, l2, c0
+
+
+def printed_observer_gains_28(c: Sequence[complex], phi: complex, phi_dot: complex = 0.0
+                              ) -> tuple[complex, complex, complex]:
+    """Eq. (28) exactly as printed in the paper (wrong; kept for the erratum regression test)."""
+    c0, c1, c2 = c
+    l1 = c0 - phi
+    return l1, c1 - phi_dot + phi * (c0 - phi), c2
+
+
+def continuous_error_matrix(l: Sequence[complex], phi: complex) -> CArray:
+    """Observer error matrix ``A_cl`` of (25) for gains ``l`` and ``phi``."""
+    l1, l2, l3 = l
+    return np.array([[-l1, 1.0, 0.0], [-l2, phi, 1.0], [-l3, 0.0, 0.0]], dtype=complex)
+
+
+@dataclass
+class SubsystemObserver:
+    """Discrete observer of one disturbance-extended subsystem ``(x, x', beta)``.
+
+    Parameters
+    ----------
+    Ta : float
+        Sampling period [s].
+    poles : sequence of complex
+        Desired eigenvalues of ``Phi - l_d C`` (inside the unit circle).
+    ratio : float
+        ``Theta1/Theta2`` for the tilt subsystem ``chi`` (``phi = j omega ratio``); 0 for
+        ``X`` and ``p``.
+    """
+
+    Ta: float
+    poles: tuple[complex, ...]
+    ratio: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.x: list[complex] = [0j, 0j, 0j]
+        self._omega: float | None = None
+        self._set_omega(0.0)
+
+    def _set_omega(self, omega: float) -> None:
+        if omega == self._omega:
+            return
+        phi = 1j * omega * self.ratio
+        Phi, bd = discrete_matrices(phi, self.Ta)
+        L = ackermann_observer_gain(Phi, self.poles)
+        self.Phi = Phi
+        self.bd = bd
+        self.L = L
+        # scalar copies for the hot path (pure-Python complex arithmetic)
+        self._p = (complex(Phi[0, 1]), complex(Phi[0, 2]), complex(Phi[1, 1]), complex(Phi[1, 2]))
+        self._b = (complex(bd[0]), complex(bd[1]))
+        self._l = (complex(L[0]), complex(L[1]), complex(L[2]))
+        self._omega = omega
+
+    def reset(self, position: complex, velocity: complex = 0j, beta: complex = 0j) -> None:
+        """Set the estimate ``(x, x', beta)``."""
+        self.x = [complex(position), complex(velocity), complex(beta)]
+
+    def update(self, y: complex, nu: complex, omega: float = 0.0) -> list[complex]:
+        """One observer step ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])``.
+
+        Parameters
+        ----------
+        y : complex
+            Measured position at ``t_k``.
+        nu : complex
+            Mean acceleration (30) of the inputs applied on ``[t_k, t_{k+1})``.
+        omega : float
+            Measured spin rate (only used when ``ratio != 0``).
+
+        Returns
+        -------
+        list of complex
+            The prediction ``(x, x', beta)`` for ``t_{k+1}``.
+        """
+        if self.ratio:
+            self._set_omega(float(omega))
+        x0, x1, x2 = self.x
+        p01, p02, p11, p12 = self._p
+        b0, b1 = self._b
+        l0, l1, l2 = self._l
+        innov = y - x0
+        self.x = [x0 + p01 * x1 + p02 * x2 + b0 * nu + l0 * innov,
+                  p11 * x1 + p12 * x2 + b1 * nu + l1 * innov,
+                  x2 + l2 * innov]
+        return self.x
+
+    def error_matrix(self) -> CArray:
+        """``Phi - l_d C``: the observer error dynamics at the current ``omega``."""
+        C = np.array([1.0, 0.0, 0.0])
+        return self.Phi - np.outer(self.L, C)

@@ -1,0 +1,158 @@
+"""FMI adapter of the current controller: FMI variables <-> :class:`DiscreteFlatnessController`.
+
+Timing (DESIGN.md section 5): the master's communication step is ``h = Ta/N``.  In the step
+that starts on a sample instant ``t_k = k Ta`` the controller samples its inputs and computes
+``U_{k+1}``; the outputs switch to ``U_{k+1}`` at the end of the step that reaches
+``t_{k+1}``, and hold until ``t_{k+2}``.  Steps in between only advance time.
+"""
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from maglev_fmi import ModelSlave
+from maglev_shaft import COILS, MODEL_SHA256, PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
+
+from .controller import ControllerOutput, ControllerSettings, DiscreteFlatnessController, Measurement
+from .trajectory import Reference
+
+__all__ = ["ControllerSlaveBase", "CONTROLLER_PARAMETER_SPECS"]
+
+_AXES = ("X", "Y", "Z", "psi", "theta")
+_AXIS_UNITS = {"X": "m", "Y": "m", "Z": "m", "psi": "rad", "theta": "rad", "phi": "rad"}
+_RATE_UNITS = {"m": "m/s", "rad": "rad/s"}
+_ACC_UNITS = {"m": "m/s2", "rad": "rad/s2"}
+
+#: (name, kind, default, unit, description, variability) of the controller's own settings.
+CONTROLLER_PARAMETER_SPECS: tuple[tuple[str, str, Any, str | None, str, str], ...] = (
+    ("Ta", "Real", 1.0e-3, "s", "sampling period Ta; the communication step must be Ta/N", "fixed"),
+    ("n_sub", "Integer", 11, None, "number n of sub-samples tau_i = i Ta/(n-1) of the mean-value discretization (10), (11), (30)", "fixed"),
+    ("discretization", "Integer", 0, None, "0 = mean-value discretization (10)-(12), 1 = quasi-continuous U_k = u(t_k); tunable", "tunable"),
+    ("s0", "Real", 500.0, "rad/s", "double pole -s0 of the tracking error dynamics (7): k0 = s0^2, k1 = 2 s0", "fixed"),
+    ("s_obs", "Real", 1250.0, "rad/s", "observer poles z = exp(-s_obs Ta) of the discrete observers (section 5.3)", "fixed"),
+    ("i_max", "Real", 8.0, "A", "coil current limit; larger currents are clipped and counted", "fixed"),
+    ("beta_feedback", "Boolean", True, None, "feed the estimated constant disturbance accelerations beta back (section 5.2)", "fixed"),
+    ("trajectory", "String", "{}", None, "reference trajectory of the flat output as JSON (see maglev_control.trajectory): "
+     "keys X, Y, Z, psi, theta ({initial, moves: [{start, duration, to}]}), ellipse {t_star, r_y, r_z, Omega, start}, spin {omega0, phi0}", "fixed"),
+)
+
+
+class ControllerSlaveBase(ModelSlave):
+    """Common FMI interface of the controller FMUs."""
+
+    #: symbol, unit and meaning of the coil outputs
+    coil_output: ClassVar[tuple[str, str, str]] = ("i", "A", "current")
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.ctl: DiscreteFlatnessController | None = None
+        self._start_time = 0.0
+        for spec in PARAMETER_SPECS:
+            self.declare(spec.name, "parameter", spec.unit, "controller model: " + spec.description, spec.default)
+        for name, kind, default, unit, desc, variability in CONTROLLER_PARAMETER_SPECS:
+            self.declare(name, "parameter", unit, desc, default, kind=kind, variability=variability)
+        for name, unit, desc in (
+                ("X", "m", "measured axial position X"),
+                ("Y_mv", "m", "measured y displacement at sensor plane v, eq. (4)"),
+                ("Y_mh", "m", "measured y displacement at sensor plane h, eq. (4)"),
+                ("Z_mv", "m", "measured z displacement at sensor plane v, eq. (4)"),
+                ("Z_mh", "m", "measured z displacement at sensor plane h, eq. (4)"),
+                ("omega", "rad/s", "measured spin rate omega"),
+                ("phi", "rad", "measured spin angle phi")):
+            self.declare(name, "input", unit, desc, 0.0)
+        self._declare_extra_inputs()
+        sym, unit, what = self.coil_output
+        self._coil_outputs = [f"{sym}_{c}" for c in COILS]
+        for c, name in zip(COILS, self._coil_outputs):
+            self.declare(name, "output", unit, f"coil {what} of coil {c} for the current sampling period", 0.0)
+        self.declare("D_phi", "output", "N.m", "motor torque D_phi, eq. (5)", 0.0)
+        for ax in _AXES + ("phi",):
+            self.declare(f"{ax}_ref", "output", _AXIS_UNITS[ax], f"reference {ax}_ref of the flat output at the current sample", 0.0)
+        for ax in _AXES:
+            self.declare(f"{ax}_hat", "output", _AXIS_UNITS[ax], f"observer estimate of {ax} at the current sample (section 5.3)", 0.0)
+        for ax in _AXES:
+            self.declare(f"{ax}_dot_hat", "output", _RATE_UNITS[_AXIS_UNITS[ax]], f"observer estimate of the rate of {ax}", 0.0)
+        for ax in _AXES:
+            self.declare(f"beta_{ax}_hat", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"estimated constant disturbance acceleration on {ax} (section 5.2)", 0.0)
+        for ax in _AXES:
+            self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"mean acceleration (30) on {ax} that the current inputs produce at the predicted positions", 0.0)
+        self.declare("n_saturated", "output", "1", "number of samples so far at which a coil input was clipped to its limit", 0.0)
+        self._declare_extra_outputs()
+        self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
+                     MODEL_SHA256, kind="String", variability="constant")
+
+    # -- subclass extension points
+    def _declare_extra_inputs(self) -> None:
+        pass
+
+    def _declare_extra_outputs(self) -> None:
+        pass
+
+    def _make_controller(self, model: ShaftModel, reference: Reference,
+                         settings: ControllerSettings) -> DiscreteFlatnessController:
+        return DiscreteFlatnessController(model, reference, settings)
+
+    def _measurement(self) -> Measurement:
+        return Measurement(float(self.X), float(self.Y_mv), float(self.Y_mh), float(self.Z_mv),
+                           float(self.Z_mh), float(self.omega), float(self.phi))
+
+    # -- ModelSlave hooks
+    def setup_experiment(self, start_time: float, stop_time: Any, tolerance: Any) -> None:
+        self._start_time = float(start_time)
+
+    def _initialize(self) -> None:
+        params = ShaftParameters.from_flat({s.name: getattr(self, s.name) for s in PARAMETER_SPECS})
+        settings = ControllerSettings(Ta=float(self.Ta), n_sub=int(self.n_sub), s0=float(self.s0),
+                                      s_obs=float(self.s_obs), i_max=float(self.i_max),
+                                      beta_feedback=bool(self.beta_feedback),
+                                      discretization=int(self.discretization))
+        reference = Reference(str(self.trajectory))
+        self.ctl = self._make_controller(ShaftModel(params), reference, settings)
+        self._pending: ControllerOutput | None = None
+        self._pending_k = -1
+        self._show(self.ctl.initialize(self._start_time))
+
+    def _step_impl(self, current_time: float, step_size: float) -> None:
+        ctl = self.ctl
+        assert ctl is not None
+        Ta = ctl.settings.Ta
+        rel = (current_time - self._start_time) / Ta
+        k = round(rel)
+        n = Ta / step_size
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            raise ParameterError(f"communication step {step_size!r} s does not divide Ta = {Ta!r} s "
+                                 "(it must be Ta/N for an integer N >= 1)")
+        ctl.discretization = int(self.discretization)
+        if abs(rel - k) < 1e-6:
+            self._pending = ctl.step(self._start_time + k * Ta, self._measurement())
+            self._pending_k = k + 1
+        end = (current_time + step_size - self._start_time) / Ta
+        if self._pending is not None and abs(end - self._pending_k) < 1e-6:
+            self._show(self._pending)
+            self._pending = None
+
+    def _show(self, out: ControllerOutput) -> None:
+        for name, value in zip(self._coil_outputs, out.currents.tolist()):
+            setattr(self, name, value)
+        self.D_phi = out.D_phi
+        r = out.ref.tolist()
+        self.X_ref, self.Y_ref, self.Z_ref, self.psi_ref, self.theta_ref, self.phi_ref = r
+        self.X_hat, self.Y_hat, self.Z_hat, self.psi_hat, self.theta_hat = out.q_hat.tolist()
+        (self.X_dot_hat, self.Y_dot_hat, self.Z_dot_hat, self.psi_dot_hat,
+         self.theta_dot_hat) = out.v_hat.tolist()
+        (self.beta_X_hat, self.beta_Y_hat, self.beta_Z_hat, self.beta_psi_hat,
+         self.beta_theta_hat) = out.beta_hat.tolist()
+        self.nu_X, self.nu_Y, self.nu_Z, self.nu_psi, self.nu_theta = out.nu.tolist()
+        assert self.ctl is not None
+        self.n_saturated = float(self.ctl.n_saturated)
+
+    def _internal_state(self) -> dict[str, Any]:
+        import copy
+        return {"ctl": copy.deepcopy(self.ctl), "pending": copy.deepcopy(self._pending),
+                "pending_k": self._pending_k}
+
+    def _restore_internal_state(self, state: dict[str, Any]) -> None:
+        import copy
+        if state.get("ctl") is not None:
+            self.ctl = copy.deepcopy(state["ctl"])
+            self._pending = copy.deepcopy(state["pending"])
+            self._pending_k = int(state["pending_k"])

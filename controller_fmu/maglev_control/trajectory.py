@@ -1,0 +1,222 @@
+"""Reference trajectories of the flat output ``(X, Y, Z, psi, theta, phi)`` (paper section 3, eq. 9).
+
+A trajectory is given as a JSON object (the controller FMU's string parameter ``trajectory``)::
+
+    {
+      "X":     {"initial": 0.0, "moves": [{"start": 0.004, "duration": 0.003, "to": 1e-4}]},
+      "Y":     {"initial": -1e-4, "moves": [{"start": 0.005, "duration": 0.005, "to": 1e-4}, ...]},
+      "Z": {...}, "psi": {...}, "theta": {...},
+      "ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0, "start": 0.0},
+      "spin":    {"omega0": 500.0, "phi0": 0.0}
+    }
+
+Every key is optional (``{}`` holds the centre without spin).  Units are SI (m, rad, s,
+rad/s).
+
+* **Rest-to-rest moves** of one coordinate: from the previous set point to ``to`` over
+  ``[start, start + duration]`` with the polynomial ``p(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5``
+  of (9), ``tau = (t - start)/duration``; moves of one coordinate must not overlap.
+* **Elliptic orbit** (9): ``Y_ref += r_y(t) cos(Omega t)``, ``Z_ref += r_z(t) sin(Omega t)``
+  with the ramp-in ``r(t) = r* p((t - start)/t_star)`` (``r*`` after ``start + t_star``); the
+  derivatives use the exact product rule.
+* **Spin** ``phi_ref = omega0 t + phi0`` (``omega_ref = omega0``).
+
+Every function takes an array of times and returns arrays with a trailing axis of 6 in the
+order ``(X, Y, Z, psi, theta, phi)``, so the ``n`` sub-samples of the mean-value
+discretization are evaluated in one call.
+"""
+from __future__ import annotations
+
+import bisect
+import difflib
+import json
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["FLAT_OUTPUTS", "Move", "Reference", "TrajectoryError", "polynomial_p"]
+
+Array = NDArray[np.float64]
+
+#: Order of the flat-output components in every array of this module.
+FLAT_OUTPUTS: tuple[str, ...] = ("X", "Y", "Z", "psi", "theta", "phi")
+_MOVABLE = FLAT_OUTPUTS[:5]
+
+
+class TrajectoryError(ValueError):
+    """The trajectory specification is malformed or inconsistent."""
+
+
+def polynomial_p(tau: Array) -> tuple[Array, Array, Array]:
+    """Transition polynomial of (9) and its first two derivatives with respect to ``tau``.
+
+    ``p = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]``, 0 before and 1 after.
+    """
+    tau = np.asarray(tau, dtype=float)
+    inside = (tau > 0.0) & (tau < 1.0)
+    t = np.clip(tau, 0.0, 1.0)
+    p = t ** 3 * (10.0 + t * (-15.0 + 6.0 * t))
+    dp = np.where(inside, 30.0 * t ** 2 * (1.0 - t) ** 2, 0.0)
+    ddp = np.where(inside, 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t), 0.0)
+    return p, dp, ddp
+
+
+@dataclass(frozen=True)
+class Move:
+    """A rest-to-rest transition of one coordinate to ``to`` on ``[start, start + duration]``."""
+
+    start: float
+    duration: float
+    to: float
+
+
+def _check_keys(obj: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+    for key in obj:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=3)
+            hint = f" (did you mean {', '.join(close)}?)" if close else f" (allowed: {', '.join(allowed)})"
+            raise TrajectoryError(f"trajectory: unknown key '{key}' in {where}{hint}")
+
+
+def _number(obj: Mapping[str, Any], key: str, where: str, default: float | None = None,
+            positive: bool = False) -> float:
+    if key not in obj:
+        if default is None:
+            raise TrajectoryError(f"trajectory: {where} needs '{key}'")
+        return default
+    value = obj[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TrajectoryError(f"trajectory: {where}.{key} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise TrajectoryError(f"trajectory: {where}.{key} must be finite, got {value!r}")
+    if positive and value <= 0.0:
+        raise TrajectoryError(f"trajectory: {where}.{key} must be > 0, got {value!r}")
+    return value
+
+
+class Reference:
+    """Reference trajectory of the flat output with exact first and second derivatives.
+
+    Parameters
+    ----------
+    spec : str or mapping
+        JSON text or the decoded object described in the module docstring.
+
+    Raises
+    ------
+    TrajectoryError
+        For malformed JSON, unknown keys, non-numeric or non-finite values, non-positive
+        durations, or overlapping moves.
+    """
+
+    def __init__(self, spec: str | Mapping[str, Any] | None = None) -> None:
+        if spec is None or (isinstance(spec, str) and not spec.strip()):
+            spec = {}
+        if isinstance(spec, str):
+            try:
+                spec = json.loads(spec)
+            except json.JSONDecodeError as exc:
+                raise TrajectoryError(f"trajectory: invalid JSON ({exc})") from None
+        if not isinstance(spec, Mapping):
+            raise TrajectoryError("trajectory: the specification must be a JSON object")
+        _check_keys(spec, _MOVABLE + ("ellipse", "spin"), "the trajectory")
+        self.initial = np.zeros(6)
+        self.moves: dict[int, list[Move]] = {}
+        for axis, name in enumerate(_MOVABLE):
+            if name not in spec:
+                continue
+            entry = spec[name]
+            if not isinstance(entry, Mapping):
+                raise TrajectoryError(f"trajectory: '{name}' must be an object with 'initial' and 'moves'")
+            _check_keys(entry, ("initial", "moves"), name)
+            self.initial[axis] = _number(entry, "initial", name, default=0.0)
+            raw_moves = entry.get("moves", [])
+            if not isinstance(raw_moves, list):
+                raise TrajectoryError(f"trajectory: {name}.moves must be a list")
+            moves: list[Move] = []
+            for j, m in enumerate(raw_moves):
+                where = f"{name}.moves[{j}]"
+                if not isinstance(m, Mapping):
+                    raise TrajectoryError(f"trajectory: {where} must be an object")
+                _check_keys(m, ("start", "duration", "to"), where)
+                moves.append(Move(_number(m, "start", where), _number(m, "duration", where, positive=True),
+                                  _number(m, "to", where)))
+            moves.sort(key=lambda mv: mv.start)
+            for a, b in zip(moves, moves[1:]):
+                if b.start < a.start + a.duration - 1e-15:
+                    raise TrajectoryError(
+                        f"trajectory: moves of {name} overlap ({a.start} + {a.duration} > {b.start})")
+            if moves:
+                self.moves[axis] = moves
+        # set point before move j (levels[j]) and end times, for evaluating only active moves
+        self._levels: dict[int, list[float]] = {}
+        self._ends: dict[int, list[float]] = {}
+        for axis, moves in self.moves.items():
+            levels = [float(self.initial[axis])] + [mv.to for mv in moves]
+            self._levels[axis] = levels
+            self._ends[axis] = [mv.start + mv.duration for mv in moves]
+        self.ellipse: tuple[float, float, float, float, float] | None = None
+        if "ellipse" in spec:
+            e = spec["ellipse"]
+            if not isinstance(e, Mapping):
+                raise TrajectoryError("trajectory: 'ellipse' must be an object")
+            _check_keys(e, ("t_star", "r_y", "r_z", "Omega", "start"), "ellipse")
+            self.ellipse = (_number(e, "t_star", "ellipse", positive=True), _number(e, "r_y", "ellipse"),
+                            _number(e, "r_z", "ellipse"), _number(e, "Omega", "ellipse"),
+                            _number(e, "start", "ellipse", default=0.0))
+        s = spec.get("spin", {})
+        if not isinstance(s, Mapping):
+            raise TrajectoryError("trajectory: 'spin' must be an object")
+        _check_keys(s, ("omega0", "phi0"), "spin")
+        self.omega0 = _number(s, "omega0", "spin", default=0.0)
+        self.phi0 = _number(s, "phi0", "spin", default=0.0)
+        self.initial[5] = self.phi0
+
+    def evaluate(self, t: float | Array) -> tuple[Array, Array, Array]:
+        """Reference, first and second derivative at the time(s) ``t``.
+
+        Returns
+        -------
+        r, rd, rdd : ndarray, shape ``np.shape(t) + (6,)``
+        """
+        t = np.asarray(t, dtype=float)
+        shape = t.shape + (6,)
+        r = np.broadcast_to(self.initial, shape).copy()
+        rd = np.zeros(shape)
+        rdd = np.zeros(shape)
+        if t.size:
+            t_lo, t_hi = float(t.min()), float(t.max())
+            for axis, moves in self.moves.items():
+                # moves finished before t_lo add their full step; only overlapping ones are evaluated
+                j = bisect.bisect_right(self._ends[axis], t_lo)
+                r[..., axis] = self._levels[axis][j]
+                levels = self._levels[axis]
+                for idx in range(j, len(moves)):
+                    mv = moves[idx]
+                    if mv.start >= t_hi:
+                        break
+                    p, dp, ddp = polynomial_p((t - mv.start) / mv.duration)
+                    delta = mv.to - levels[idx]
+                    r[..., axis] += delta * p
+                    rd[..., axis] += delta * dp / mv.duration
+                    rdd[..., axis] += delta * ddp / mv.duration ** 2
+        if self.ellipse is not None:
+            t_star, ry, rz, Om, start = self.ellipse
+            p, dp, ddp = polynomial_p((t - start) / t_star)
+            dp = dp / t_star
+            ddp = ddp / t_star ** 2
+            c, s = np.cos(Om * t), np.sin(Om * t)
+            # Y = r_y p cos(Om t), Z = r_z p sin(Om t): product rule
+            r[..., 1] += ry * p * c
+            rd[..., 1] += ry * (dp * c - p * Om * s)
+            rdd[..., 1] += ry * (ddp * c - 2.0 * dp * Om * s - p * Om ** 2 * c)
+            r[..., 2] += rz * p * s
+            rd[..., 2] += rz * (dp * s + p * Om * c)
+            rdd[..., 2] += rz * (ddp * s + 2.0 * dp * Om * c - p * Om ** 2 * s)
+        r[..., 5] = self.omega0 * t + self.phi0
+        rd[..., 5] = self.omega0
+        return r, rd, rdd
