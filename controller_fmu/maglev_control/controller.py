@@ -168,8 +168,56 @@ class DiscreteFlatnessController:
         self._phi_hat = 0.0
 
     # ------------------------------------------------------------------ law
+    def predict(self, t: float, q_hat: Array, v_hat: Array
+                ) -> tuple[Array, Array, Array, Array]:
+        """Reference and predicted state on the sub-samples ``t + tau_i`` of the coming period.
+
+        The tracking error is propagated with the exact solution (12) of the error dynamics
+        (7); positions ``q = r + e``, rates ``v = r' + e'`` and accelerations
+        ``a = r'' - k1 e' - k0 e`` (6).
+
+        Returns
+        -------
+        r, q, v, a : ndarray, shape (n, 6)
+        """
+        r, rd, rdd = self.reference.evaluate(t + self.taus)
+        e0 = q_hat - r[0]
+        e1 = v_hat - rd[0]
+        E = self._E
+        e = E[:, 0, 0, None] * e0 + E[:, 0, 1, None] * e1
+        ed = E[:, 1, 0, None] * e0 + E[:, 1, 1, None] * e1
+        a = rdd - self.k1 * ed - self.k0 * e
+        return r, r + e, rd + ed, a
+
+    def subsample_currents(self, q: Array, v: Array, a: Array, beta_hat: Array
+                           ) -> tuple[Array, Array, Array]:
+        """Currents (8) and torques (5) of the continuous law at each sub-sample.
+
+        Parameters
+        ----------
+        q, v, a : array, shape (m, 6)
+            Predicted positions, rates and auxiliary accelerations from :meth:`predict`.
+        beta_hat : array, shape (5,)
+            Disturbance estimate, subtracted from ``a`` when ``beta_feedback`` is on.
+
+        Returns
+        -------
+        currents : ndarray, shape (m, 10)
+            One coil of each pair energized.
+        D_phi : ndarray, shape (m,)
+        gaps : ndarray, shape (m, 10)
+        """
+        model = self.model
+        if self.settings.beta_feedback:
+            a = a.copy()
+            a[:, :5] -= beta_hat
+        F, D = model.pair_forces_for_accelerations(a, q[:, 0], v[:, 5], v[:, 3], v[:, 4])  # (5)
+        gaps = model.checked_air_gaps(q)
+        return model.currents_for_pair_forces(F, gaps), D, gaps                        # (8)
+
     def control(self, t: float, q_hat: Array, v_hat: Array, beta_hat: Array,
-                discretization: int | None = None) -> tuple[Array, float, Array, Array, bool, Array]:
+                discretization: int | None = None
+                ) -> tuple[Array, float, Array, Array, bool, Array]:
         """Constant input for the period starting at ``t`` from the state estimate at ``t``.
 
         Parameters
@@ -199,25 +247,14 @@ class DiscreteFlatnessController:
         """
         model = self.model
         mode = self.discretization if discretization is None else discretization
-        # predicted trajectory on the sub-samples of the period, (12); tau_0 = 0, E(0) = I
-        r, rd, rdd = self.reference.evaluate(t + self.taus)
-        e0 = q_hat - r[0]
-        e1 = v_hat - rd[0]
-        E = self._E
-        e = E[:, 0, 0, None] * e0 + E[:, 0, 1, None] * e1
-        ed = E[:, 1, 0, None] * e0 + E[:, 1, 1, None] * e1
-        q = r + e
-        v = rd + ed
-        m = len(self.taus) if mode == MEAN_VALUE else 1     # quasi-continuous: tau = 0 only
-        a = rdd[:m] - self.k1 * ed[:m] - self.k0 * e[:m]   # (6) at the sub-samples
-        if self.settings.beta_feedback:
-            a[:, :5] -= beta_hat
-        F, D = model.pair_forces_for_accelerations(a, q[:m, 0], v[:m, 5], v[:m, 3], v[:m, 4])  # (5)
-        gaps = model.checked_air_gaps(q)
-        requested = model.currents_for_pair_forces(F, gaps[:m]).mean(axis=0)          # (8), (11)
+        r, q, v, a = self.predict(t, q_hat, v_hat)
+        m = len(self.taus) if mode == MEAN_VALUE else 1     # quasi-continuous: tau_0 = 0 only
+        I, D, _ = self.subsample_currents(q[:m], v[:m], a[:m], beta_hat)
+        requested = I.mean(axis=0)                                                     # (11)
         currents = np.minimum(requested, self.settings.i_max)
         saturated = bool(np.any(requested > self.settings.i_max))
         # mean accelerations (30) of the applied constant currents at the predicted positions
+        gaps = model.checked_air_gaps(q)
         forces = model.pair_forces(model.coil_forces(currents, gaps))
         nu = model.bearing_accelerations(q[:, 0], forces).mean(axis=0)
         return currents, float(D.mean()), nu, requested, saturated, r[0]
