@@ -250,14 +250,14 @@ class DiscreteFlatnessController:
         r, q, v, a = self.predict(t, q_hat, v_hat)
         m = len(self.taus) if mode == MEAN_VALUE else 1     # quasi-continuous: tau_0 = 0 only
         I, D, _ = self.subsample_currents(q[:m], v[:m], a[:m], beta_hat)
-        requested = I.mean(axis=0)                                                     # (11)
+        requested = I.sum(axis=0) * (1.0 / m)                                          # (11)
         currents = np.minimum(requested, self.settings.i_max)
         saturated = bool(np.any(requested > self.settings.i_max))
         # mean accelerations (30) of the applied constant currents at the predicted positions
         gaps = model.checked_air_gaps(q)
         forces = model.pair_forces(model.coil_forces(currents, gaps))
-        nu = model.bearing_accelerations(q[:, 0], forces).mean(axis=0)
-        return currents, float(D.mean()), nu, requested, saturated, r[0]
+        nu = model.bearing_accelerations(q[:, 0], forces).sum(axis=0) * (1.0 / len(q))
+        return currents, float(D.sum()) / m, nu, requested, saturated, r[0]
 
     # ------------------------------------------------------------------ estimates
     def _estimate(self) -> tuple[Array, Array, Array]:

@@ -55,12 +55,12 @@ def polynomial_p(tau: Array) -> tuple[Array, Array, Array]:
 
     ``p = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]``, 0 before and 1 after.
     """
-    tau = np.asarray(tau, dtype=float)
-    inside = (tau > 0.0) & (tau < 1.0)
     t = np.clip(tau, 0.0, 1.0)
-    p = t ** 3 * (10.0 + t * (-15.0 + 6.0 * t))
-    dp = np.where(inside, 30.0 * t ** 2 * (1.0 - t) ** 2, 0.0)
-    ddp = np.where(inside, 60.0 * t * (1.0 - t) * (1.0 - 2.0 * t), 0.0)
+    # both derivatives vanish at t = 0 and t = 1, so clipping gives them outside too
+    t1 = 1.0 - t
+    p = t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+    dp = 30.0 * (t * t1) ** 2
+    ddp = 60.0 * t * t1 * (t1 - t)
     return p, dp, ddp
 
 
@@ -185,7 +185,8 @@ class Reference:
         """
         t = np.asarray(t, dtype=float)
         shape = t.shape + (6,)
-        r = np.broadcast_to(self.initial, shape).copy()
+        r = np.empty(shape)
+        r[...] = self.initial
         rd = np.zeros(shape)
         rdd = np.zeros(shape)
         if t.size:

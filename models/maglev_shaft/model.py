@@ -87,6 +87,23 @@ class ShaftModel:
         object.__setattr__(self, "inertia_inv", np.array([1.0 / p.m] * 3 + [1.0 / p.Theta2] * 2))
         object.__setattr__(self, "gravity", np.array([p.g_x, p.g_y, p.g_z, 0.0, 0.0]))
         object.__setattr__(self, "ST", np.ascontiguousarray(S.T))
+        object.__setattr__(self, "inertia", np.array([p.m] * 3 + [p.Theta2] * 2))
+        # Inverse of (5) for the pair forces: with L = l_fv + l_fh and the summed forces
+        # F_y = F_vy + F_hy, F_z = F_vz + F_hz and moments M_theta, M_psi,
+        #   F_vy = ((l_fh + X) F_y + M_theta)/L,  F_hy = F_y - F_vy,
+        #   F_hz = ((l_fv - X) F_z + M_psi)/L,    F_vz = F_z - F_hz.
+        L = p.l_fv + p.l_fh
+        C0 = np.zeros((5, 5))
+        C1 = np.zeros((5, 5))
+        C0[0, 0] = 1.0
+        C0[1, 1], C0[1, 4] = p.l_fh / L, 1.0 / L
+        C0[2, 1], C0[2, 4] = 1.0 - p.l_fh / L, -1.0 / L
+        C0[4, 2], C0[4, 3] = p.l_fv / L, 1.0 / L
+        C0[3, 2], C0[3, 3] = 1.0 - p.l_fv / L, -1.0 / L
+        C1[1, 1], C1[2, 1] = 1.0 / L, -1.0 / L
+        C1[4, 2], C1[3, 2] = -1.0 / L, 1.0 / L
+        object.__setattr__(self, "C0T", np.ascontiguousarray(C0.T))
+        object.__setattr__(self, "C1T", np.ascontiguousarray(C1.T))
 
     # Attributes created in __post_init__ (declared for type checkers).
     S: Array = None  # type: ignore[assignment]
@@ -99,6 +116,9 @@ class ShaftModel:
     inertia_inv: Array = None  # type: ignore[assignment]
     gravity: Array = None  # type: ignore[assignment]
     ST: Array = None  # type: ignore[assignment]
+    inertia: Array = None  # type: ignore[assignment]
+    C0T: Array = None  # type: ignore[assignment]
+    C1T: Array = None  # type: ignore[assignment]
 
     # ------------------------------------------------------------------ geometry (3)
     def displacements(self, q: Array) -> Array:
@@ -249,17 +269,16 @@ class ShaftModel:
         """
         p = self.params
         a = np.asarray(a)
-        X = np.asarray(X)
-        L = p.l_fv + p.l_fh
-        Fx = p.m * (a[..., 0] - p.g_x)
-        Fy = p.m * (a[..., 1] - p.g_y)             # F_vy + F_hy
-        Fz = p.m * (a[..., 2] - p.g_z)             # F_vz + F_hz
         gyro_psi, gyro_theta = self.gyroscopic_accelerations(omega, psi_dot, theta_dot)
-        M_theta = p.Theta2 * (a[..., 4] - gyro_theta)   # (l_fv-X) F_vy - (l_fh+X) F_hy
-        M_psi = p.Theta2 * (a[..., 3] - gyro_psi)       # -(l_fv-X) F_vz + (l_fh+X) F_hz
-        Fvy = ((p.l_fh + X) * Fy + M_theta) / L
-        Fhz = ((p.l_fv - X) * Fz + M_psi) / L
-        F = np.stack([Fx, Fvy, Fy - Fvy, Fz - Fhz, Fhz], axis=-1)
+        # generalized forces demanded by (5): w = (m (a - g), Theta2 (alpha - gyroscopic terms))
+        w = (a[..., :5] - self.gravity) * self.inertia
+        w[..., 3] -= p.Theta2 * gyro_psi
+        w[..., 4] -= p.Theta2 * gyro_theta
+        # w = (B0 + X B1) F  =>  F = (C0 + X C1) w, the inverse being linear in X as well
+        if w.ndim == 1:
+            F = w @ self.C0T + X * (w @ self.C1T)
+        else:
+            F = w @ self.C0T + np.asarray(X)[..., None] * (w @ self.C1T)
         return F, p.Theta1 * a[..., 5]
 
     def currents_for_pair_forces(self, pair_forces: Array, gaps: Array) -> Array:
