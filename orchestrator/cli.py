@@ -21,6 +21,87 @@ def _cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_list(args: argparse.Namespace) -> int:
+    import tomllib
+
+    from .scenario import builtin_scenarios
+
+    scenarios = builtin_scenarios()
+    width = max((len(n) for n in scenarios), default=0)
+    for name, path in scenarios.items():
+        try:
+            with path.open("rb") as f:
+                table = tomllib.load(f).get("scenario", {})
+            description = str(table.get("description", "")) if isinstance(table, dict) else ""
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            description = f"(unreadable: {exc})"
+        print(f"{name:<{width}}  {description}".rstrip())
+    return 0
+
+
+def _parse_sets(items: Sequence[str]) -> dict[str, str]:
+    from .errors import ScenarioError
+
+    out: dict[str, str] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        if not eq or not name.strip():
+            raise ScenarioError(f"--set {item!r}: expected NAME=VALUE, e.g. plant.Y_0=-1e-4")
+        out[name.strip()] = value.strip()
+    return out
+
+
+class _Progress:
+    """tqdm progress bar on stderr for runs that take more than a moment (not on pipes)."""
+
+    def __init__(self) -> None:
+        self._bar = None
+
+    def __call__(self, k: int, total: int) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="step", file=sys.stderr, delay=0.5,
+                             disable=None, dynamic_ncols=True)
+        self._bar.update(k - self._bar.n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .build import FMU_SPECS, build_fmus, default_build_dir
+    from .errors import MasterError
+    from .master import run_scenario
+    from .scenario import load_scenario, missing_fmus
+
+    overrides = _parse_sets(args.set)
+    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else default_build_dir()
+    if args.fmu_dir is None:
+        known = {spec.model_name for spec in FMU_SPECS}
+        missing = [name for name in missing_fmus(args.scenario, fmu_dir) if name in known]
+        if missing:
+            log.info("FMU(s) %s not found in %s: building them first", ", ".join(missing), fmu_dir)
+            build_fmus(fmu_dir, missing)
+    scenario = load_scenario(args.scenario, fmu_dir, overrides)
+    progress = _Progress()
+    try:
+        result = run_scenario(scenario, Path(args.out), progress=progress)
+    except MasterError as exc:
+        progress.close()
+        if exc.result is not None and exc.result.csv_path is not None:
+            log.info("results up to t = %g s kept in %s", exc.result.reached_time,
+                     exc.result.csv_path.parent)
+        raise
+    finally:
+        progress.close()
+    print(result.csv_path)
+    print(result.mat_path)
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orchestrate",
@@ -31,6 +112,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder for the .fmu files")
     p.add_argument("--fmu", action="append", help="build only this FMU (repeatable)")
     p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser("list", help="list the built-in scenarios")
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser(
+        "run", help="run a scenario (built-in name or path to a .toml file)",
+        description="Co-simulate a scenario; writes <out>/<name>/<name>.csv and .mat.")
+    p.add_argument("scenario", help="built-in scenario name (see `orchestrate list`) or a .toml file")
+    p.add_argument("--out", default="results", help="output folder (default: ./results)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files (default: ./build/fmu, built there if missing)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a start value, instance.name=VALUE, or scenario.stop_time=VALUE "
+                        "(repeatable)")
+    p.set_defaults(func=_cmd_run)
     return parser
 
 

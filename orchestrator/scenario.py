@@ -1,0 +1,942 @@
+"""Scenario files: TOML in, typed frozen dataclasses out, validated against the FMUs.
+
+A scenario names FMU instances, their start parameters, the connections between them,
+timed events, what to record and (free-form) metrics::
+
+    [scenario]
+    name = "fig2"                 # required; also the name of the result files
+    description = "..."           # optional
+    stop_time = 0.1               # [s] required, > 0, a multiple of step_size
+    step_size = 0.001             # [s] communication step, required, > 0
+
+    [fmus.plant]                  # instance name -> FMU
+    fmu = "ShaftPlantCurrent"     # model name (<fmu_dir>/<name>.fmu) or path to a .fmu
+    [fmus.plant.parameters]       # start values of parameters and inputs
+    Y_0 = -1e-4
+
+    [connections]
+    auto = true                   # connect every input to the unique same-named output
+    explicit = [["plant.X", "controller.X"]]   # [from output, to input]; override auto
+
+    [[events]]                    # set a tunable parameter or an input at a grid time
+    time = 0.04
+    variable = "controller.discretization"
+    value = 1
+
+    [record]
+    variables = ["plant.Y", "controller.*"]    # default: every output of every instance
+
+    [metrics]                     # free-form, kept as a dict, not interpreted here
+
+:func:`load_scenario` parses, applies ``--set`` overrides and validates everything against
+the FMUs' ``modelDescription.xml`` (read with :func:`fmpy.read_model_description`) before
+anything is instantiated.  Every problem raises one :class:`~orchestrator.errors.ScenarioError`
+with a one-line message naming the offending item (and close matches for misspellings).
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, TypeAlias
+
+from .errors import ScenarioError
+
+__all__ = [
+    "Value", "VariableInfo", "FmuInterface", "VariableRef", "InstanceSpec", "Connection",
+    "Event", "Scenario", "BUILTIN_DIR", "builtin_scenarios", "scenario_path", "load_scenario",
+    "scenario_from_dict", "missing_fmus", "read_interface", "check_compatibility",
+    "on_grid", "GRID_RTOL",
+]
+
+#: A start or event value as it comes from TOML (after type coercion for the variable).
+Value: TypeAlias = float | int | bool | str
+
+#: Folder of the built-in scenario files.
+BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+
+#: Relative tolerance of "is an integer multiple" checks (times on the grid, Ta / h, ...).
+GRID_RTOL = 1e-9
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
+_RESERVED_INSTANCES = frozenset({"scenario", "time"})
+
+_FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
+_INT_TYPES = frozenset({"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32",
+                        "UInt32", "Int64", "UInt64"})
+_BOOL_TYPES = frozenset({"Boolean"})
+_STRING_TYPES = frozenset({"String"})
+
+
+# ----------------------------------------------------------------------------- FMU interface
+@dataclass(frozen=True)
+class VariableInfo:
+    """One scalar variable of an FMU, as declared in its ``modelDescription.xml``.
+
+    Attributes
+    ----------
+    name : str
+    value_reference : int
+    type : str
+        FMI type name: ``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``
+        (FMI 2.0) or ``Float64``, ``Int32``, ... (FMI 3.0).
+    causality : str
+        ``parameter``, ``calculatedParameter``, ``input``, ``output``, ``local``,
+        ``independent`` (FMI 3.0 also ``structuralParameter``).
+    variability : str
+        ``constant``, ``fixed``, ``tunable``, ``discrete`` or ``continuous``.
+    start : str or None
+        The ``start`` attribute as written in the XML.
+    description : str
+    """
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    start: str | None
+    description: str = ""
+
+    @property
+    def kind(self) -> str:
+        """``"float"``, ``"int"``, ``"bool"``, ``"string"`` or ``"other"``."""
+        if self.type in _FLOAT_TYPES:
+            return "float"
+        if self.type in _INT_TYPES:
+            return "int"
+        if self.type in _BOOL_TYPES:
+            return "bool"
+        if self.type in _STRING_TYPES:
+            return "string"
+        return "other"
+
+    @property
+    def numeric(self) -> bool:
+        """True for the kinds the master can connect and record (float, int, bool)."""
+        return self.kind in ("float", "int", "bool")
+
+    def start_value(self) -> Value | None:
+        """The start value parsed to the variable's Python type (``None`` if absent)."""
+        if self.start is None:
+            return None
+        try:
+            return coerce_value(self, self.start, "start")
+        except ScenarioError:
+            return None
+
+
+@dataclass(frozen=True)
+class FmuInterface:
+    """What the master and the validation need of an FMU's ``modelDescription.xml``.
+
+    Attributes
+    ----------
+    path : Path
+        The ``.fmu`` file.
+    fmi_version : str
+        ``"2.0"`` or ``"3.0"``.
+    model_name, model_identifier, guid, generation_tool : str
+    variables : Mapping[str, VariableInfo]
+        By name, in the order of the XML.
+    """
+
+    path: Path
+    fmi_version: str
+    model_name: str
+    model_identifier: str
+    guid: str
+    generation_tool: str
+    variables: Mapping[str, VariableInfo]
+
+    def by_causality(self, causality: str) -> list[VariableInfo]:
+        """Variables of one causality, in XML order."""
+        return [v for v in self.variables.values() if v.causality == causality]
+
+    @property
+    def outputs(self) -> list[VariableInfo]:
+        """Output variables in XML order."""
+        return self.by_causality("output")
+
+    @property
+    def inputs(self) -> list[VariableInfo]:
+        """Input variables in XML order."""
+        return self.by_causality("input")
+
+
+_INTERFACE_CACHE: dict[tuple[Path, int, int], FmuInterface] = {}
+
+
+def read_interface(path: Path) -> FmuInterface:
+    """Read an FMU's model description (cached by path, size and modification time).
+
+    Raises
+    ------
+    ScenarioError
+        If the file is not a readable FMU, has no co-simulation interface or is neither
+        FMI 2.0 nor 3.0.
+    """
+    from fmpy import read_model_description
+
+    path = Path(path).resolve()
+    try:
+        st = path.stat()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read FMU {path}: {exc}") from None
+    key = (path, st.st_size, st.st_mtime_ns)
+    cached = _INTERFACE_CACHE.get(key)
+    if cached is not None:
+        return cached
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:  # noqa: BLE001 - fmpy raises many kinds
+        raise ScenarioError(f"cannot read the modelDescription.xml of {path}: "
+                            f"{_one_line(str(exc))}") from None
+    if md.fmiVersion not in ("2.0", "3.0"):
+        raise ScenarioError(f"FMU {path} is FMI {md.fmiVersion}; only FMI 2.0 and 3.0 "
+                            "co-simulation FMUs are supported")
+    if md.coSimulation is None:
+        raise ScenarioError(f"FMU {path} has no co-simulation interface")
+    variables: dict[str, VariableInfo] = {}
+    for v in md.modelVariables:
+        if getattr(v, "dimensions", None):
+            continue  # FMI 3.0 arrays: not supported by this master, skipped
+        variables[v.name] = VariableInfo(
+            name=v.name, value_reference=int(v.valueReference), type=str(v.type),
+            causality=str(v.causality or "local"), variability=str(v.variability or "continuous"),
+            start=None if v.start is None else str(v.start), description=str(v.description or ""))
+    iface = FmuInterface(path=path, fmi_version=md.fmiVersion, model_name=str(md.modelName),
+                         model_identifier=str(md.coSimulation.modelIdentifier), guid=str(md.guid),
+                         generation_tool=str(md.generationTool or ""),
+                         variables=MappingProxyType(variables))
+    _INTERFACE_CACHE[key] = iface
+    return iface
+
+
+# ----------------------------------------------------------------------------- scenario types
+@dataclass(frozen=True, order=True)
+class VariableRef:
+    """``instance.name`` (the name is everything after the first dot)."""
+
+    instance: str
+    name: str
+
+    def __str__(self) -> str:
+        return f"{self.instance}.{self.name}"
+
+    @classmethod
+    def parse(cls, text: str) -> "VariableRef":
+        """Split ``"instance.name"`` at the first dot.
+
+        Raises
+        ------
+        ScenarioError
+            If there is no dot or a part is empty.
+        """
+        inst, dot, name = text.partition(".")
+        if not dot or not inst or not name:
+            raise ScenarioError(f"'{text}' is not of the form instance.variable")
+        return cls(inst, name)
+
+
+@dataclass(frozen=True)
+class InstanceSpec:
+    """One FMU instance of a scenario.
+
+    Attributes
+    ----------
+    name : str
+        Instance name (``[fmus.<name>]``), a Python identifier.
+    fmu : Path
+        Resolved path of the ``.fmu`` file.
+    parameters : Mapping[str, Value]
+        Start values (parameters and inputs), coerced to the variables' types.
+    """
+
+    name: str
+    fmu: Path
+    parameters: Mapping[str, Value] = field(default_factory=lambda: MappingProxyType({}))
+
+
+@dataclass(frozen=True)
+class Connection:
+    """Data flow from an output to an input, updated at every communication point."""
+
+    source: VariableRef
+    target: VariableRef
+
+    def __str__(self) -> str:
+        return f"{self.source} -> {self.target}"
+
+
+@dataclass(frozen=True)
+class Event:
+    """Set ``variable`` to ``value`` at communication point ``step`` (time ``step * h``).
+
+    Applied after the connections are updated and before the FMUs step from that point.
+    """
+
+    time: float
+    step: int
+    variable: VariableRef
+    value: Value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (build it with :func:`load_scenario` or :func:`scenario_from_dict`).
+
+    Attributes
+    ----------
+    name, description : str
+    stop_time : float
+        Requested stop time [s]; the run ends at ``n_steps * step_size``.
+    step_size : float
+        Communication step ``h`` [s].
+    n_steps : int
+        ``K = stop_time / step_size`` (an integer by validation).
+    instances : tuple[InstanceSpec, ...]
+        In file order (also the order in which the master steps them).
+    auto_connect : bool
+        ``[connections] auto``.
+    explicit_connections : tuple[Connection, ...]
+        As written in the file.
+    connections : tuple[Connection, ...]
+        All connections the master makes: by name (if ``auto_connect``) plus explicit ones,
+        explicit ones replacing automatic ones to the same input.
+    events : tuple[Event, ...]
+        Sorted by step (stable: file order within a step).
+    record : tuple[VariableRef, ...]
+        Recorded columns, in order (besides ``time``).
+    metrics : Mapping[str, Any]
+        The ``[metrics]`` table, uninterpreted.
+    source : Path or None
+        The scenario file.
+    """
+
+    name: str
+    description: str
+    stop_time: float
+    step_size: float
+    n_steps: int
+    instances: tuple[InstanceSpec, ...]
+    auto_connect: bool
+    explicit_connections: tuple[Connection, ...]
+    connections: tuple[Connection, ...]
+    events: tuple[Event, ...]
+    record: tuple[VariableRef, ...]
+    metrics: Mapping[str, Any]
+    source: Path | None = None
+
+    def instance(self, name: str) -> InstanceSpec:
+        """The instance called ``name`` (``KeyError`` if there is none)."""
+        for inst in self.instances:
+            if inst.name == name:
+                return inst
+        raise KeyError(name)
+
+    @property
+    def final_time(self) -> float:
+        """``n_steps * step_size``, the time the run ends at."""
+        return self.n_steps * self.step_size
+
+    @property
+    def columns(self) -> list[str]:
+        """Result column names: ``time`` then ``instance.variable`` per recorded variable."""
+        return ["time"] + [str(r) for r in self.record]
+
+
+# ----------------------------------------------------------------------------- helpers
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _close(word: str, candidates: Iterable[str], n: int = 3) -> str:
+    """``"; close matches: a, b"`` (or an empty string)."""
+    matches = difflib.get_close_matches(word, list(candidates), n=n, cutoff=0.6)
+    return f"; close matches: {', '.join(matches)}" if matches else ""
+
+
+def on_grid(value: float, step: float, rtol: float = GRID_RTOL) -> int | None:
+    """``n`` if ``value == n * step`` within relative tolerance ``rtol`` on ``value/step``, else None."""
+    ratio = value / step
+    n = round(ratio)
+    if abs(ratio - n) <= rtol * max(1.0, abs(ratio)):
+        return int(n)
+    return None
+
+
+def _type_name(value: object) -> str:
+    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
+            dict: "table"}.get(type(value), type(value).__name__)
+
+
+class _Ctx:
+    """Where we are in the file, for messages."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+
+    def error(self, message: str) -> ScenarioError:
+        return ScenarioError(f"{self.label}: {message}")
+
+    def check_keys(self, table: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
+        for key in table:
+            if key not in allowed:
+                hint = _close(key, allowed) or f"; allowed keys: {', '.join(allowed)}"
+                raise self.error(f"unknown key '{key}' in {where}{hint}")
+
+    def table(self, parent: Mapping[str, Any], key: str, where: str, *,
+              required: bool = False) -> dict[str, Any]:
+        if key not in parent:
+            if required:
+                raise self.error(f"missing table {where}")
+            return {}
+        value = parent[key]
+        if not isinstance(value, dict):
+            raise self.error(f"{where} must be a table, not {_type_name(value)}")
+        return value
+
+    def number(self, table: Mapping[str, Any], key: str, where: str, *,
+               required: bool = True, default: float | None = None) -> float:
+        if key not in table:
+            if required:
+                raise self.error(f"missing required key '{key}' in {where}")
+            assert default is not None
+            return default
+        value = table[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(f"{where} {key} must be a number, not {_type_name(value)} {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(f"{where} {key} = {value!r} must be finite")
+        return value
+
+    def string(self, table: Mapping[str, Any], key: str, where: str, *,
+               required: bool = True, default: str = "") -> str:
+        if key not in table:
+            if required:
+                raise self.error(f"missing required key '{key}' in {where}")
+            return default
+        value = table[key]
+        if not isinstance(value, str):
+            raise self.error(f"{where} {key} must be a string, not {_type_name(value)} {value!r}")
+        return value
+
+
+def coerce_value(var: VariableInfo, value: object, what: str) -> Value:
+    """Convert a TOML/CLI value to the Python type of ``var`` (raises ScenarioError)."""
+    kind = var.kind
+    bad = ScenarioError(f"{what}: {var.type} variable {var.name} cannot take "
+                        f"{_type_name(value)} {value!r}")
+    if kind == "float":
+        if isinstance(value, bool):
+            raise bad
+        if isinstance(value, (int, float)):
+            return float(value)
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                raise bad from None
+        raise bad
+    if kind == "int":
+        if isinstance(value, bool):
+            raise bad
+        if isinstance(value, int):
+            return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        if isinstance(value, str):
+            try:
+                f = float(value)
+            except ValueError:
+                raise bad from None
+            if f.is_integer():
+                return int(f)
+        raise bad
+    if kind == "bool":
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, (int, float)) and value in (0, 1):
+            return bool(value)
+        if isinstance(value, str) and value.strip().lower() in ("true", "false", "0", "1"):
+            return value.strip().lower() in ("true", "1")
+        raise bad
+    if kind == "string":
+        if isinstance(value, str):
+            return value
+        raise bad
+    raise ScenarioError(f"{what}: variable {var.name} has type {var.type}, which this master "
+                        "cannot set")
+
+
+# ----------------------------------------------------------------------------- file lookup
+def builtin_scenarios() -> dict[str, Path]:
+    """Built-in scenario files ``{name (file stem): path}``, sorted by name."""
+    if not BUILTIN_DIR.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(BUILTIN_DIR.glob("*.toml"))}
+
+
+def scenario_path(path_or_name: str | Path) -> Path:
+    """Resolve a built-in name (no ``.toml`` suffix) or a path to a scenario file.
+
+    Raises
+    ------
+    ScenarioError
+        For an unknown built-in or a missing file.
+    """
+    text = str(path_or_name)
+    if isinstance(path_or_name, Path) or text.endswith(".toml") or "/" in text or "\\" in text:
+        path = Path(path_or_name)
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} not found")
+        return path
+    builtins = builtin_scenarios()
+    if text not in builtins:
+        raise ScenarioError(f"unknown built-in scenario '{text}'{_close(text, builtins)}; "
+                            f"built-in scenarios: {', '.join(builtins) or '(none)'}; "
+                            "give a path ending in .toml for a scenario file")
+    return builtins[text]
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path.name}: invalid TOML: {_one_line(str(exc))}") from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
+
+
+def _fmu_file(ref: str, base_dir: Path, fmu_dir: Path) -> tuple[Path, bool]:
+    """``(path, is_model_name)`` of an ``fmu = ...`` entry."""
+    if ref.endswith(".fmu") or "/" in ref or "\\" in ref:
+        p = Path(ref).expanduser()
+        return (p if p.is_absolute() else base_dir / p), False
+    return fmu_dir / f"{ref}.fmu", True
+
+
+def _default_fmu_dir() -> Path:
+    from .build import default_build_dir
+
+    return default_build_dir()
+
+
+# ----------------------------------------------------------------------------- overrides
+def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] | None,
+                     ctx: _Ctx) -> dict[tuple[str, str], str]:
+    """Apply ``--set`` overrides in place; returns the raw texts of string-valued overrides."""
+    texts: dict[tuple[str, str], str] = {}
+    if not overrides:
+        return texts
+    fmus = raw.get("fmus") if isinstance(raw.get("fmus"), dict) else {}
+    for key, value in overrides.items():
+        target, dot, name = str(key).partition(".")
+        if not dot or not target or not name:
+            raise ctx.error(f"--set {key}: expected instance.name=VALUE or scenario.key=VALUE")
+        parsed: Value
+        if isinstance(value, str):
+            try:
+                parsed = float(value)
+            except ValueError:
+                parsed = value
+        else:
+            parsed = value
+        if target == "scenario":
+            table = raw.setdefault("scenario", {})
+            if not isinstance(table, dict):
+                raise ctx.error("[scenario] must be a table")
+            # name and description stay text
+            table[name] = value if name in ("name", "description") and isinstance(value, str) else parsed
+            continue
+        if target not in fmus:
+            raise ctx.error(f"--set {key}: unknown instance '{target}'{_close(target, fmus)}; "
+                            f"instances: {', '.join(fmus) or '(none)'}")
+        inst = fmus[target]
+        if not isinstance(inst, dict):
+            continue  # reported by the validation
+        params = inst.setdefault("parameters", {})
+        if isinstance(params, dict):
+            params[name] = parsed
+            if isinstance(value, str):
+                texts[(target, name)] = value
+    return texts
+
+
+# ----------------------------------------------------------------------------- loading
+def missing_fmus(path_or_name: str | Path, fmu_dir: Path | str | None = None) -> list[str]:
+    """Model names of the FMUs a scenario refers to by name that are missing in ``fmu_dir``.
+
+    Only a light parse of the file (no validation); FMUs given as paths are not reported.
+    Meant for the CLI, which builds missing FMUs before loading the scenario.
+    """
+    path = scenario_path(path_or_name)
+    raw = _read_toml(path)
+    fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
+    fmus = raw.get("fmus")
+    out: list[str] = []
+    if isinstance(fmus, dict):
+        for inst in fmus.values():
+            ref = inst.get("fmu") if isinstance(inst, dict) else None
+            if isinstance(ref, str):
+                p, is_name = _fmu_file(ref, path.parent, fdir)
+                if is_name and not p.is_file() and ref not in out:
+                    out.append(ref)
+    return out
+
+
+def load_scenario(path_or_name: str | Path, fmu_dir: Path | str | None = None,
+                  overrides: Mapping[str, str | float] | None = None) -> Scenario:
+    """Read, override and validate a scenario.
+
+    Parameters
+    ----------
+    path_or_name : str or Path
+        A built-in scenario name (a file stem in :data:`BUILTIN_DIR`, no ``.toml``), or the
+        path of a ``.toml`` file.
+    fmu_dir : Path or str, optional
+        Where ``fmu = "<model name>"`` entries are looked up as ``<fmu_dir>/<name>.fmu``
+        (default: :func:`orchestrator.build.default_build_dir`).
+    overrides : mapping, optional
+        ``{"instance.name": value}`` start-value overrides and ``{"scenario.key": value}``
+        (e.g. ``scenario.stop_time``), as given by ``--set``; string values are parsed as
+        floats when possible.  Applied before validation.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        For any problem, with a one-line message naming the offending item.
+    """
+    path = scenario_path(path_or_name)
+    raw = _read_toml(path)
+    return scenario_from_dict(raw, base_dir=path.parent, fmu_dir=fmu_dir, overrides=overrides,
+                              label=path.name, source=path)
+
+
+def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
+                       fmu_dir: Path | str | None = None,
+                       overrides: Mapping[str, str | float] | None = None,
+                       label: str = "scenario", source: Path | None = None) -> Scenario:
+    """Validate a scenario given as the dict a TOML file parses to.
+
+    Parameters
+    ----------
+    raw : mapping
+        Same structure as the TOML file (see the module docstring).  Not modified.
+    base_dir : Path or str
+        Relative ``.fmu`` paths are relative to this folder.
+    fmu_dir, overrides
+        As for :func:`load_scenario`.
+    label : str
+        Prefix of error messages (the file name when loading a file).
+    source : Path, optional
+        Stored in :attr:`Scenario.source`.
+
+    Raises
+    ------
+    ScenarioError
+    """
+    import copy
+
+    ctx = _Ctx(label)
+    if not isinstance(raw, Mapping):
+        raise ctx.error("a scenario must be a table")
+    data: dict[str, Any] = copy.deepcopy(dict(raw))
+    override_texts = _apply_overrides(data, overrides, ctx)
+    fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
+    base = Path(base_dir)
+
+    ctx.check_keys(data, ("scenario", "fmus", "connections", "events", "record", "metrics"),
+                   "the file (top level)")
+
+    # [scenario]
+    sc = ctx.table(data, "scenario", "[scenario]", required=True)
+    ctx.check_keys(sc, ("name", "description", "stop_time", "step_size"), "[scenario]")
+    name = ctx.string(sc, "name", "[scenario]")
+    if not _NAME.match(name):
+        raise ctx.error(f"[scenario] name '{name}' must consist of letters, digits and _ . + - "
+                        "(it names the result files)")
+    description = ctx.string(sc, "description", "[scenario]", required=False)
+    stop_time = ctx.number(sc, "stop_time", "[scenario]")
+    step_size = ctx.number(sc, "step_size", "[scenario]")
+    if step_size <= 0.0:
+        raise ctx.error(f"[scenario] step_size = {step_size!r} must be > 0")
+    if stop_time <= 0.0:
+        raise ctx.error(f"[scenario] stop_time = {stop_time!r} must be > 0")
+    n_steps = on_grid(stop_time, step_size)
+    if n_steps is None or n_steps < 1:
+        raise ctx.error(f"[scenario] stop_time = {stop_time!r} s is not a multiple of "
+                        f"step_size = {step_size!r} s (ratio {stop_time / step_size!r})")
+
+    # [fmus.*]
+    fmus = ctx.table(data, "fmus", "[fmus]", required=True)
+    if not fmus:
+        raise ctx.error("[fmus] declares no FMU instance")
+    interfaces: dict[str, FmuInterface] = {}
+    instances: list[InstanceSpec] = []
+    for inst_name, inst in fmus.items():
+        where = f"[fmus.{inst_name}]"
+        if not _IDENT.match(inst_name) or inst_name in _RESERVED_INSTANCES:
+            raise ctx.error(f"instance name '{inst_name}' must be a Python identifier other "
+                            f"than {', '.join(sorted(_RESERVED_INSTANCES))}")
+        if not isinstance(inst, dict):
+            raise ctx.error(f"{where} must be a table, not {_type_name(inst)}")
+        ctx.check_keys(inst, ("fmu", "parameters"), where)
+        ref = ctx.string(inst, "fmu", where)
+        fmu_path, is_name = _fmu_file(ref, base, fdir)
+        if not fmu_path.is_file():
+            if is_name:
+                raise ctx.error(f"FMU '{ref}' of instance {inst_name} not found: no file "
+                                f"{fmu_path}; run `orchestrate build` (or pass --fmu-dir)")
+            raise ctx.error(f"FMU file {fmu_path} of instance {inst_name} not found")
+        try:
+            iface = read_interface(fmu_path)
+        except ScenarioError as exc:
+            raise ctx.error(str(exc)) from None
+        interfaces[inst_name] = iface
+        params_raw = ctx.table(inst, "parameters", f"[fmus.{inst_name}.parameters]")
+        params: dict[str, Value] = {}
+        for pname, pvalue in params_raw.items():
+            pwhere = f"[fmus.{inst_name}.parameters] {pname}"
+            var = iface.variables.get(pname)
+            if var is None:
+                settable = [v.name for v in iface.variables.values()
+                            if v.causality in ("parameter", "input", "structuralParameter")]
+                raise ctx.error(f"{pwhere}: {iface.model_name} has no variable '{pname}'"
+                                f"{_close(pname, settable)}")
+            if var.causality not in ("parameter", "input", "structuralParameter") \
+                    or var.variability == "constant":
+                raise ctx.error(f"{pwhere}: {inst_name}.{pname} is {_describe(var)}; only "
+                                "parameters and inputs can be given start values")
+            if isinstance(pvalue, float) and var.kind == "string" and (inst_name, pname) in override_texts:
+                pvalue = override_texts[(inst_name, pname)]
+            try:
+                params[pname] = coerce_value(var, pvalue, pwhere)
+            except ScenarioError as exc:
+                raise ctx.error(str(exc)) from None
+        instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params)))
+
+    def lookup(text: object, where: str) -> tuple[VariableRef, VariableInfo]:
+        if not isinstance(text, str):
+            raise ctx.error(f"{where}: expected 'instance.variable', not {_type_name(text)} {text!r}")
+        try:
+            ref = VariableRef.parse(text)
+        except ScenarioError as exc:
+            raise ctx.error(f"{where}: {exc}") from None
+        iface = interfaces.get(ref.instance)
+        if iface is None:
+            raise ctx.error(f"{where}: unknown instance '{ref.instance}' in '{text}'"
+                            f"{_close(ref.instance, interfaces)}; instances: {', '.join(interfaces)}")
+        var = iface.variables.get(ref.name)
+        if var is None:
+            raise ctx.error(f"{where}: instance {ref.instance} ({iface.model_name}) has no "
+                            f"variable '{ref.name}'{_close(ref.name, iface.variables)}")
+        return ref, var
+
+    # [connections]
+    conn = ctx.table(data, "connections", "[connections]")
+    ctx.check_keys(conn, ("auto", "explicit"), "[connections]")
+    auto = conn.get("auto", True)
+    if not isinstance(auto, bool):
+        raise ctx.error(f"[connections] auto must be true or false, not {_type_name(auto)} {auto!r}")
+    explicit_raw = conn.get("explicit", [])
+    if not isinstance(explicit_raw, list):
+        raise ctx.error("[connections] explicit must be an array of [\"from\", \"to\"] pairs")
+    explicit: list[Connection] = []
+    fed: dict[VariableRef, Connection] = {}
+    for i, pair in enumerate(explicit_raw):
+        where = f"[connections] explicit[{i}]"
+        if not (isinstance(pair, list) and len(pair) == 2):
+            raise ctx.error(f"{where}: expected [\"instance.output\", \"instance.input\"], "
+                            f"not {pair!r}")
+        src, svar = lookup(pair[0], where)
+        dst, dvar = lookup(pair[1], where)
+        if svar.causality != "output":
+            raise ctx.error(f"{where}: cannot connect from {src}: it is {_describe(svar)}, "
+                            "not an output")
+        if dvar.causality != "input":
+            raise ctx.error(f"{where}: cannot connect to {dst}: it is {_describe(dvar)}, "
+                            "not an input")
+        _check_kinds(ctx, where, src, svar, dst, dvar)
+        if dst in fed:
+            raise ctx.error(f"{where}: input {dst} is already fed by {fed[dst].source}")
+        c = Connection(src, dst)
+        fed[dst] = c
+        explicit.append(c)
+    connections: list[Connection] = []
+    if auto:
+        for inst in instances:
+            for var in interfaces[inst.name].inputs:
+                dst = VariableRef(inst.name, var.name)
+                if dst in fed:
+                    continue
+                sources = [VariableRef(other.name, var.name) for other in instances
+                           if other.name != inst.name
+                           and (o := interfaces[other.name].variables.get(var.name)) is not None
+                           and o.causality == "output"]
+                if len(sources) > 1:
+                    raise ctx.error(f"[connections] input {dst} has several same-named sources "
+                                    f"({', '.join(map(str, sources))}); add an explicit "
+                                    "connection for it or set auto = false")
+                if sources:
+                    src = sources[0]
+                    _check_kinds(ctx, "[connections] auto", src,
+                                 interfaces[src.instance].variables[src.name], dst, var)
+                    connections.append(Connection(src, dst))
+    connections.extend(explicit)
+    connected = {c.target for c in connections}
+
+    # [[events]]
+    events_raw = data.get("events", [])
+    if not isinstance(events_raw, list):
+        raise ctx.error("events must be an array of tables ([[events]])")
+    events: list[Event] = []
+    for i, ev in enumerate(events_raw):
+        where = f"[[events]] #{i + 1}"
+        if not isinstance(ev, dict):
+            raise ctx.error(f"{where} must be a table")
+        ctx.check_keys(ev, ("time", "variable", "value"), where)
+        t = ctx.number(ev, "time", where)
+        if "variable" not in ev:
+            raise ctx.error(f"missing required key 'variable' in {where}")
+        if "value" not in ev:
+            raise ctx.error(f"missing required key 'value' in {where}")
+        ref, var = lookup(ev["variable"], where)
+        where = f"[[events]] #{i + 1} ({ref} at t = {t!r} s)"
+        if t < 0.0 or t > stop_time * (1.0 + GRID_RTOL):
+            raise ctx.error(f"{where}: time must lie in [0, stop_time = {stop_time!r}] s")
+        step = on_grid(t, step_size)
+        if step is None:
+            raise ctx.error(f"{where}: time is not on the communication grid "
+                            f"k * {step_size!r} s (t/h = {t / step_size!r})")
+        settable = (var.causality == "input"
+                    or (var.causality == "parameter" and var.variability == "tunable"))
+        if not settable:
+            raise ctx.error(f"{where}: {ref} is {_describe(var)}; events can set only inputs "
+                            "and parameters with variability tunable")
+        if ref in connected:
+            raise ctx.error(f"{where}: input {ref} is fed by a connection, which would overwrite "
+                            "the event at the next step")
+        try:
+            value = coerce_value(var, ev["value"], where)
+        except ScenarioError as exc:
+            raise ctx.error(str(exc)) from None
+        events.append(Event(time=step * step_size, step=step, variable=ref, value=value))
+    events.sort(key=lambda e: e.step)
+
+    # [record]
+    rec = ctx.table(data, "record", "[record]")
+    ctx.check_keys(rec, ("variables",), "[record]")
+    record: list[VariableRef] = []
+    if "variables" in rec:
+        names = rec["variables"]
+        if not isinstance(names, list):
+            raise ctx.error("[record] variables must be an array of 'instance.variable' strings")
+        for i, text in enumerate(names):
+            where = f"[record] variables[{i}]"
+            if isinstance(text, str) and text.endswith(".*"):
+                inst_name = text[:-2]
+                if inst_name not in interfaces:
+                    raise ctx.error(f"{where}: unknown instance '{inst_name}'"
+                                    f"{_close(inst_name, interfaces)}")
+                record.extend(VariableRef(inst_name, v.name)
+                              for v in interfaces[inst_name].outputs if v.numeric)
+                continue
+            ref, var = lookup(text, where)
+            if not var.numeric:
+                raise ctx.error(f"{where}: {ref} has type {var.type}; only numeric variables "
+                                "can be recorded")
+            record.append(ref)
+    else:
+        for inst in instances:
+            record.extend(VariableRef(inst.name, v.name)
+                          for v in interfaces[inst.name].outputs if v.numeric)
+    record = list(dict.fromkeys(record))
+
+    # [metrics]
+    metrics = ctx.table(data, "metrics", "[metrics]")
+
+    scenario = Scenario(
+        name=name, description=description, stop_time=stop_time, step_size=step_size,
+        n_steps=n_steps, instances=tuple(instances), auto_connect=auto,
+        explicit_connections=tuple(explicit), connections=tuple(connections),
+        events=tuple(events), record=tuple(record), metrics=MappingProxyType(metrics),
+        source=source)
+    try:
+        check_compatibility(scenario, interfaces)
+    except ScenarioError as exc:
+        raise ctx.error(str(exc)) from None
+    return scenario
+
+
+def _describe(var: VariableInfo) -> str:
+    return f"a {var.type} with causality {var.causality} and variability {var.variability}"
+
+
+def _check_kinds(ctx: _Ctx, where: str, src: VariableRef, svar: VariableInfo,
+                 dst: VariableRef, dvar: VariableInfo) -> None:
+    if svar.kind != dvar.kind or not svar.numeric:
+        raise ctx.error(f"{where}: cannot connect {src} ({svar.type}) to {dst} ({dvar.type}): "
+                        "types differ or are not numeric")
+
+
+def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterface]) -> None:
+    """Checks that need the FMUs of every instance (also run by the master before it starts).
+
+    * the step grid: ``stop_time`` and every event time are multiples of ``step_size``;
+    * sampling periods: an instance with a parameter ``Ta`` (start value or the scenario's
+      value) needs ``Ta / step_size`` to be an integer (relative tolerance :data:`GRID_RTOL`);
+    * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
+      declare the same value (FMUs in one process share one Python interpreter, so their
+      bundled model modules must be identical; DESIGN.md section 8).
+
+    Raises
+    ------
+    ScenarioError
+    """
+    h = scenario.step_size
+    if on_grid(scenario.stop_time, h) != scenario.n_steps:
+        raise ScenarioError(f"stop_time = {scenario.stop_time!r} s is not {scenario.n_steps} "
+                            f"steps of {h!r} s")
+    for ev in scenario.events:
+        if not 0 <= ev.step <= scenario.n_steps:
+            raise ScenarioError(f"event {ev.variable} at step {ev.step} lies outside the run "
+                                f"(0..{scenario.n_steps})")
+    for inst in scenario.instances:
+        iface = interfaces[inst.name]
+        var = iface.variables.get("Ta")
+        if var is None or var.causality != "parameter" or var.kind not in ("float", "int"):
+            continue
+        ta = inst.parameters.get("Ta", var.start_value())
+        if ta is None:
+            continue
+        ta = float(ta)
+        n = on_grid(ta, h) if ta > 0 else None
+        if n is None or n < 1:
+            raise ScenarioError(f"communication step h = {h!r} s does not divide Ta = {ta!r} s "
+                                f"of instance {inst.name} (Ta/h = {ta / h!r}); choose "
+                                f"step_size = Ta/N for an integer N >= 1")
+    hashes: dict[str, str] = {}
+    for inst in scenario.instances:
+        var = interfaces[inst.name].variables.get("model_sha256")
+        if (var is not None and var.kind == "string" and var.causality == "local"
+                and var.variability == "constant" and var.start is not None):
+            hashes[inst.name] = var.start
+    if len(set(hashes.values())) > 1:
+        listing = ", ".join(f"{n} ({interfaces[n].path.name}): {v[:16]}" for n, v in hashes.items())
+        raise ScenarioError(f"the FMUs bundle different models (model_sha256 differs: {listing}); "
+                            "FMUs in one process share one Python interpreter, so they must be "
+                            "built from one checkout (run `orchestrate build`)")
