@@ -56,6 +56,8 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
             ("maglev_shaft", "maglev_fmi", "maglev_plant")),
     FmuSpec("ShaftControllerCurrent", "maglev_control", "shaft_controller_current.py",
             ("maglev_shaft", "maglev_fmi", "maglev_control")),
+    FmuSpec("ShaftControllerVoltage", "maglev_control", "shaft_controller_voltage.py",
+            ("maglev_shaft", "maglev_fmi", "maglev_control")),
 )
 
 

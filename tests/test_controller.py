@@ -41,7 +41,7 @@ def closed_loop(traj, q0=None, omega0=0.0, T=0.1, settings=None, plant_params=No
     v0[5] = omega0
     sim = ShaftSimulator(plant_params or P, initial=InitialState(q=q0, v=v0))
     out = ctl.initialize(0.0)
-    U, D = out.currents, out.D_phi
+    U, D = out.coil, out.D_phi
     rows, outs = [], []
     Ta = settings.Ta
     for k in range(int(round(T / Ta))):
@@ -54,7 +54,7 @@ def closed_loop(traj, q0=None, omega0=0.0, T=0.1, settings=None, plant_params=No
         rows.append([t, *q, *sim.v, *r, *U, *s])
         outs.append(nxt)
         sim.step(Ta, PlantInputs(coil=U, D_phi=D))
-        U, D = nxt.currents, nxt.D_phi
+        U, D = nxt.coil, nxt.D_phi
     return np.array(rows), outs, ctl
 
 

@@ -94,7 +94,8 @@ class ControllerSettings:
 
 @dataclass
 class Measurement:
-    """Sampled plant outputs: axial position, the four radial sensors (4), spin angle and rate."""
+    """Sampled plant outputs: axial position, the four radial sensors (4), spin angle and rate,
+    and for the voltage-controlled system the ten measured coil currents."""
 
     X: float
     Y_mv: float
@@ -103,6 +104,7 @@ class Measurement:
     Z_mh: float
     omega: float = 0.0
     phi: float = 0.0
+    currents: Array | None = None   #: measured coil currents [A] (voltage control only)
 
 
 @dataclass
@@ -113,7 +115,7 @@ class ControllerOutput:
     """
 
     t: float
-    currents: Array
+    coil: Array            #: coil currents [A] (current control) or voltages [V] (voltage control)
     D_phi: float
     ref: Array
     q_hat: Array
@@ -269,7 +271,7 @@ class DiscreteFlatnessController:
 
     def _output(self, t: float, q: Array, v: Array, beta: Array, r: Array, requested: Array,
                 saturated: bool) -> ControllerOutput:
-        return ControllerOutput(t=t, currents=self._U.copy(), D_phi=self._D, ref=r,
+        return ControllerOutput(t=t, coil=self._U.copy(), D_phi=self._D, ref=r,
                                 q_hat=q[:5], v_hat=v[:5], beta_hat=beta, nu=self._nu.copy(),
                                 saturated=saturated, requested=requested)
 
@@ -292,14 +294,9 @@ class DiscreteFlatnessController:
         self.n_saturated = 0
         return self._apply(t0)
 
-    def step(self, t_k: float, y: Measurement) -> ControllerOutput:
-        """Sample at ``t_k``, predict the state at ``t_{k+1}``, compute ``U_{k+1}``.
-
-        Returns
-        -------
-        ControllerOutput
-            ``U_{k+1}`` and the estimates for ``t_{k+1}``, to be shown from ``t_{k+1}`` on.
-        """
+    def _observe(self, t_k: float, y: Measurement, nu: Array) -> None:
+        """Observer step (section 5.3) from the samples at ``t_k`` and the mean accelerations
+        ``nu`` of the input applied on ``[t_k, t_{k+1})``; spin predicted with the torque."""
         Ta = self.settings.Ta
         Y, Z, psi, theta = self.model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
         p_meas = complex(Y, Z)
@@ -310,7 +307,6 @@ class DiscreteFlatnessController:
             self.obs_p.x[0] = p_meas
             self.obs_chi.x[0] = chi_meas
             self._first_sample = False
-        nu = self._nu
         self.obs_x.update(complex(y.X), complex(nu[0]))
         self.obs_p.update(p_meas, complex(nu[1], nu[2]))
         self.obs_chi.update(chi_meas, complex(nu[3], nu[4]), omega=y.omega)
@@ -318,4 +314,14 @@ class DiscreteFlatnessController:
         alpha = self._D / self.model.params.Theta1
         self._phi_hat = y.phi + y.omega * Ta + 0.5 * alpha * Ta * Ta
         self._omega_hat = y.omega + alpha * Ta
-        return self._apply(t_k + Ta)
+
+    def step(self, t_k: float, y: Measurement) -> ControllerOutput:
+        """Sample at ``t_k``, predict the state at ``t_{k+1}``, compute ``U_{k+1}``.
+
+        Returns
+        -------
+        ControllerOutput
+            ``U_{k+1}`` and the estimates for ``t_{k+1}``, to be shown from ``t_{k+1}`` on.
+        """
+        self._observe(t_k, y, self._nu)
+        return self._apply(t_k + self.settings.Ta)

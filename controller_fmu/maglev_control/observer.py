@@ -197,6 +197,13 @@ class SubsystemObserver:
                   x2 + l2 * innov]
         return self.x
 
+    def predict(self, nu: complex) -> list[complex]:
+        """Model prediction one period ahead, ``Phi x + b_d nu``, without changing the estimate."""
+        x0, x1, x2 = self.x
+        p01, p02, p11, p12 = self._p
+        b0, b1 = self._b
+        return [x0 + p01 * x1 + p02 * x2 + b0 * nu, p11 * x1 + p12 * x2 + b1 * nu, x2]
+
     def error_matrix(self) -> CArray:
         """``Phi - l_d C``: the observer error dynamics at the current ``omega``."""
         C = np.array([1.0, 0.0, 0.0])

@@ -131,7 +131,7 @@ class ControllerSlaveBase(ModelSlave):
             self._pending = None
 
     def _show(self, out: ControllerOutput) -> None:
-        for name, value in zip(self._coil_outputs, out.currents.tolist()):
+        for name, value in zip(self._coil_outputs, out.coil.tolist()):
             setattr(self, name, value)
         self.D_phi = out.D_phi
         r = out.ref.tolist()

@@ -180,6 +180,40 @@ class ShaftModel:
         """Rate ``R_c (sigma_c - s_c) / (2 k_c)`` [1/s] of the linear flux ODE (33)."""
         return self.R * gaps / (2.0 * self.k)
 
+    def flux_transition(self, gaps: Array, h: float) -> tuple[Array, Array]:
+        """Solution of the linear flux ODE (33) on a time grid for a constant voltage.
+
+        ``Psi_c(t_i) = A_i Psi_c(t_0) + B_i V_c`` on the grid ``t_i = t_0 + i h``.  On each
+        sub-interval the decay rate ``rho_c = R_c (sigma_c - s_c)/(2 k_c)`` is taken as the mean
+        of its end values and the ODE is solved exactly there, so the result is exact for a
+        constant gap and second-order accurate in ``h`` for a moving shaft.  (The paper's (34)
+        approximates ``B`` by ``V Ta``.)
+
+        Parameters
+        ----------
+        gaps : array, shape (n, 10)
+            Air gaps at the grid points (``n >= 1``).
+        h : float
+            Grid spacing [s].
+
+        Returns
+        -------
+        A, B : ndarray, shape (n, 10)
+            ``A_0 = 1``, ``B_0 = 0``.
+        """
+        rho = self.flux_decay_rate(np.asarray(gaps))
+        n = rho.shape[0]
+        A = np.ones_like(rho)
+        B = np.zeros_like(rho)
+        if n > 1:
+            rho_mid = 0.5 * (rho[1:] + rho[:-1])
+            d = rho_mid * h
+            lam = np.cumsum(d, axis=0)
+            A[1:] = np.exp(-lam)
+            c = np.exp(lam) * (-np.expm1(-d)) / rho_mid
+            B[1:] = np.cumsum(c, axis=0) * A[1:]
+        return A, B
+
     def pair_forces(self, coil_forces: Array) -> Array:
         """Pair forces ``F_. = F_.,p - F_.,n`` [N] in :data:`PAIRS` order, eq. (1); shape (..., 5)."""
         f = np.asarray(coil_forces)
@@ -300,6 +334,51 @@ class ShaftModel:
         i[..., 0::2] = np.sqrt(pos / self.k[0::2]) * gaps[..., 0::2]
         i[..., 1::2] = np.sqrt(neg / self.k[1::2]) * gaps[..., 1::2]
         return i
+
+    def smooth_coil_forces(self, pair_forces: Array, bias_current: float) -> Array:
+        """Coil forces of a differentiable split of the pair forces with bias (replaces (8)).
+
+        For the voltage-controlled system the right-hand side of (8) must be differentiable at
+        ``F = 0`` (paper section 6).  With ``f0 = 2 k_p i_b^2 / sigma_p^2`` (``i_b`` the bias
+        current) and ``x = F / f0`` each pair is split as::
+
+            F_n = f0 (2 - x)^2 / 8   for |x| <= 2,   0 for x >= 2,   -F for x <= -2,
+            F_p = F + F_n.
+
+        Properties: ``F_p - F_n = F`` exactly; ``F_p, F_n >= 0``; both are continuously
+        differentiable in ``F`` (C^1; the second derivative jumps at ``|F| = 2 f0``); at ``F = 0``
+        both coils carry ``f0/2``, i.e. the bias current ``i_b`` at the centred gap; for
+        ``|F| >= 2 f0 = 4 k i_b^2/sigma^2`` only the coil pulling in the force direction is on,
+        as with (8); ``i_b -> 0`` recovers (8).  The currents ``i = sqrt(F_c/k_c) (sigma_c - s_c)``
+        are continuous with a kink where the opposite coil switches off.
+
+        Parameters
+        ----------
+        pair_forces : array, shape (..., 5)
+        bias_current : float
+            ``i_b`` [A], >= 0.
+
+        Returns
+        -------
+        ndarray, shape (..., 10)
+            Coil forces ``F_c >= 0``.
+        """
+        F = np.asarray(pair_forces)
+        out = np.empty(F.shape[:-1] + (N_COILS,))
+        if bias_current <= 0.0:
+            out[..., 0::2] = np.maximum(F, 0.0)
+            out[..., 1::2] = np.maximum(-F, 0.0)
+            return out
+        f0 = 2.0 * self.k[0::2] * (bias_current / self.sigma[0::2]) ** 2
+        x = np.clip(F / f0, -2.0, 2.0)
+        Fn = f0 * (2.0 - x) ** 2 / 8.0 + np.maximum(-F - 2.0 * f0, 0.0)
+        out[..., 1::2] = Fn
+        out[..., 0::2] = np.maximum(F + Fn, 0.0)
+        return out
+
+    def currents_for_coil_forces(self, coil_forces: Array, gaps: Array) -> Array:
+        """Invert the force law (2): ``i_c = sqrt(F_c / k_c) (sigma_c - s_c)`` for ``F_c >= 0``."""
+        return np.sqrt(np.asarray(coil_forces) / self.k) * gaps
 
     # ------------------------------------------------------------------ sensors (4)
     def sensor_outputs(self, q: Array) -> Array:

@@ -1,0 +1,221 @@
+"""Voltage control via flux prediction (paper section 6), no FMI.
+
+Per sampling period, with the timing of DESIGN.md section 5 (``V_k`` applied on
+``[t_k, t_{k+1})`` is known at ``t_k``; ``V_{k+1}`` is computed from the samples at ``t_k``):
+
+1. From the currents measured at ``t_k`` and the measured positions, the flux linkages
+   ``Psi(t_k)`` follow from (32).
+2. The flux ODE (33) is integrated over ``[t_k, t_{k+1}]`` with ``V_k`` and the air gaps
+   predicted for that period (:meth:`ShaftModel.flux_transition`: exact for a constant gap,
+   second order for a moving shaft) giving ``Psi(t_{k+1})`` and, with the forces ``Psi^2/(4k)``
+   on the sub-samples, the mean accelerations ``nu_k`` (30) that drive the observer.
+3. The observer predicts the mechanical state at ``t_{k+1}``; the error dynamics (12) give
+   the state and accelerations at the **end** of the next period, ``t_{k+2}``; (5) gives the
+   pair forces there and the smooth allocation (:meth:`ShaftModel.smooth_coil_forces`,
+   replacing (8)) the coil forces, hence the wanted currents and by (32) the wanted flux
+   linkages ``Psi*(t_{k+2})``.  This is the paper's literal reading (``end_state = 1``).
+   It assumes the continuous-law forces act during the period, while a constant voltage
+   only ramps the flux to its target, so transitions lag and overshoot (measured: 5.1 um
+   overshoot on the 100 um axial step of Fig. 4, nearly independent of ``s0``).  The default
+   (``end_state = 0``) therefore evaluates the law (6) at ``t_{k+2}`` once more, from the state
+   that the observer model predicts under the voltage of the first pass, and solves for the
+   voltage again: overshoot 2.0 um, same cost order.
+4. The constant voltage of ``[t_{k+1}, t_{k+2})`` solves the linear flux map
+   ``Psi*(t_{k+2}) = A Psi(t_{k+1}) + B V`` over the predicted gaps.  With ``flux_prediction =
+   "paper"`` the paper's (34)/(35) is used instead: ``B = Ta`` (the decay of the voltage term
+   neglected).  The default is the exact map: it costs the same and removes the bias of (35),
+   which at ``R Ta (sigma - s)/(2 k) = 0.03..0.07`` per period amounts to 2-4 % of the voltage.
+5. Voltages are clipped to ``+-u_max`` and clipping is counted.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maglev_shaft import N_COILS, ParameterError, ShaftModel
+
+from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, Measurement)
+from .trajectory import Reference
+
+__all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
+
+Array = NDArray[np.float64]
+
+FLUX_EXACT = 0
+FLUX_PAPER = 1
+END_BY_MODEL = 0
+END_BY_ERROR_DYNAMICS = 1
+
+
+@dataclass(frozen=True)
+class VoltageSettings:
+    """Voltage-specific settings.
+
+    Attributes
+    ----------
+    u_max : float
+        Voltage limit [V] (symmetric).
+    bias_current : float
+        Bias current ``i_b`` [A] of the smooth allocation at zero force.
+    flux_prediction : int
+        :data:`FLUX_EXACT` (0, default) or :data:`FLUX_PAPER` (1, eqs. 34/35).
+    end_state : int
+        How the state at the end of the coming period, where the law is evaluated, is
+        predicted: :data:`END_BY_MODEL` (0, default) or :data:`END_BY_ERROR_DYNAMICS`
+        (1, the paper's literal reading).  See the module docstring.
+    """
+
+    u_max: float = 300.0
+    bias_current: float = 1.0
+    flux_prediction: int = FLUX_EXACT
+    end_state: int = END_BY_MODEL
+
+    def validate(self) -> None:
+        """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
+        if not (math.isfinite(self.u_max) and self.u_max > 0.0):
+            raise ParameterError(f"u_max = {self.u_max!r} must be finite and > 0")
+        if not (math.isfinite(self.bias_current) and self.bias_current >= 0.0):
+            raise ParameterError(f"bias_current = {self.bias_current!r} must be finite and >= 0")
+        if self.end_state not in (END_BY_MODEL, END_BY_ERROR_DYNAMICS):
+            raise ParameterError(
+                f"end_state = {self.end_state!r} must be 0 (model prediction) or 1 (error dynamics)")
+        if self.flux_prediction not in (FLUX_EXACT, FLUX_PAPER):
+            raise ParameterError(
+                f"flux_prediction = {self.flux_prediction!r} must be 0 (exact) or 1 (paper, eq. 35)")
+
+
+class VoltageFlatnessController(DiscreteFlatnessController):
+    """Discrete flatness-based controller with coil voltages as inputs (section 6).
+
+    Shares the reference, error dynamics, observers and timing of
+    :class:`DiscreteFlatnessController`; ``settings.n_sub`` (>= 2) sets the sub-grid on which
+    the flux ODE is solved and the mean accelerations (30) are taken.  ``settings.i_max`` is
+    not used (the plant's currents follow from the voltages); ``discretization`` is ignored.
+    """
+
+    def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings,
+                 voltage: VoltageSettings | None = None) -> None:
+        if int(settings.n_sub) < 2:
+            raise ParameterError("the voltage controller needs n_sub >= 2 (flux sub-grid)")
+        super().__init__(model, reference, settings)
+        self.voltage = voltage or VoltageSettings()
+        self.voltage.validate()
+        self._h = settings.Ta / (len(self.taus) - 1)
+        self._psi_next = np.zeros(N_COILS)      # predicted flux at the start of the coming period
+        self._q_grid: Array | None = None        # predicted positions on the period of _U
+        self.wanted_currents = np.zeros(N_COILS)
+
+    # ------------------------------------------------------------------ flux prediction
+    def _flux_map(self, q_grid: Array) -> tuple[Array, Array]:
+        """``(A, B)`` with ``Psi(t_0 + tau_i) = A_i Psi(t_0) + B_i V`` over the predicted gaps."""
+        A, B = self.model.flux_transition(self.model.checked_air_gaps(q_grid), self._h)   # (33)
+        if self.voltage.flux_prediction == FLUX_PAPER:
+            B = np.broadcast_to(self.taus[:, None], A.shape)    # eq. (34): voltage term V tau
+        return A, B
+
+    def _mean_accelerations(self, psi_grid: Array, q_grid: Array) -> Array:
+        forces = self.model.pair_forces(self.model.coil_forces_from_flux(psi_grid))
+        return self.model.bearing_accelerations(q_grid[:, 0], forces).mean(axis=0)
+
+    # ------------------------------------------------------------------ law
+    def _wanted_flux(self, q_end: Array, pair_forces: Array) -> tuple[Array, Array]:
+        """Wanted currents and flux linkages (32) for the pair forces at the end position."""
+        model = self.model
+        gaps_end = model.checked_air_gaps(q_end)
+        coil_forces = model.smooth_coil_forces(pair_forces, self.voltage.bias_current)
+        wanted = model.currents_for_coil_forces(coil_forces, gaps_end)
+        return wanted, model.flux_from_current(wanted, gaps_end)
+
+    def _solve_voltage(self, psi_wanted: Array, A: Array, B: Array, q: Array
+                       ) -> tuple[Array, Array, Array]:
+        """Constant voltage reaching ``psi_wanted`` at the period's end; clipped voltage,
+        unclipped voltage and the mean accelerations (30) it produces."""
+        requested = (psi_wanted - A[-1] * self._psi_next) / B[-1]                        # (35)
+        u_max = self.voltage.u_max
+        V = np.clip(requested, -u_max, u_max)
+        nu = self._mean_accelerations(A * self._psi_next + B * V, q)
+        return V, requested, nu
+
+    def _end_state_by_model(self, nu: Array) -> tuple[Array, Array]:
+        """State at the end of the coming period predicted by the observer model under the
+        voltage being applied: ``Phi x_hat + b_d nu`` per subsystem, spin with the torque."""
+        Ta = self.settings.Ta
+        xx = self.obs_x.predict(complex(nu[0]))
+        xp = self.obs_p.predict(complex(nu[1], nu[2]))
+        xc = self.obs_chi.predict(complex(nu[3], nu[4]))
+        alpha = self._D / self.model.params.Theta1
+        q = np.array([xx[0].real, xp[0].real, xp[0].imag, xc[0].real, xc[0].imag,
+                      self._phi_hat + self._omega_hat * Ta + 0.5 * alpha * Ta * Ta])
+        v = np.array([xx[1].real, xp[1].real, xp[1].imag, xc[1].real, xc[1].imag,
+                      self._omega_hat + alpha * Ta])
+        return q, v
+
+    def _voltage_law(self, t: float) -> tuple[Array, float, Array, Array, bool, Array]:
+        """Voltages for the period starting at ``t`` (= ``t_{k+1}``) from the estimate at ``t``."""
+        model = self.model
+        Ta = self.settings.Ta
+        q_hat, v_hat, beta = self._estimate()
+        r, q, v, a = self.predict(t, q_hat, v_hat)          # sub-samples t + tau_i, tau_{n-1} = Ta
+        if self.settings.beta_feedback:
+            a[:, :5] -= beta
+        F, D = model.pair_forces_for_accelerations(a, q[:, 0], v[:, 5], v[:, 3], v[:, 4])   # (5)
+        A, B = self._flux_map(q)
+        wanted, psi_wanted = self._wanted_flux(q[-1], F[-1])
+        V, requested, nu = self._solve_voltage(psi_wanted, A, B, q)
+        if self.voltage.end_state == END_BY_MODEL:
+            # the flux ramps to its target during the period, so the state at its end differs
+            # from the error-dynamics prediction: evaluate the law (6) at t + Ta from the state
+            # the model predicts under this voltage, and solve for the voltage once more
+            q2, v2 = self._end_state_by_model(nu)
+            r2, rd2, rdd2 = self.reference.evaluate(t + Ta)
+            a2 = rdd2 - self.k1 * (v2 - rd2) - self.k0 * (q2 - r2)                        # (6)
+            if self.settings.beta_feedback:
+                a2[:5] -= beta
+            F2, _ = model.pair_forces_for_accelerations(a2, q2[0], v2[5], v2[3], v2[4])
+            wanted, psi_wanted = self._wanted_flux(q2, F2)
+            V, requested, nu = self._solve_voltage(psi_wanted, A, B, q)
+        self.wanted_currents = wanted
+        self._q_grid = q
+        saturated = bool(np.any(np.abs(requested) > self.voltage.u_max))
+        return V, float(D.mean()), nu, requested, saturated, r[0]
+
+    def _apply(self, t: float) -> ControllerOutput:
+        U, D, nu, requested, saturated, r = self._voltage_law(t)
+        if saturated:
+            self.n_saturated += 1
+        self._U, self._D, self._nu = U, D, nu
+        q, v, beta = self._estimate()
+        return self._output(t, q, v, beta, r, requested, saturated)
+
+    def initialize(self, t0: float = 0.0) -> ControllerOutput:
+        """Initial estimate = reference at ``t0``; initial flux linkages assumed zero."""
+        self._psi_next = np.zeros(N_COILS)
+        return super().initialize(t0)
+
+    def step(self, t_k: float, y: Measurement) -> ControllerOutput:
+        """Sample (positions and coil currents) at ``t_k``; returns ``V_{k+1}`` for ``t_{k+1}``.
+
+        Raises
+        ------
+        ValueError
+            If the measurement carries no coil currents.
+        """
+        if y.currents is None:
+            raise ValueError("the voltage controller needs the measured coil currents")
+        model = self.model
+        Y, Z, psi, theta = model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
+        q_meas = np.array([y.X, Y, Z, psi, theta, y.phi])
+        psi_k = model.flux_from_current(np.asarray(y.currents, dtype=float),
+                                        model.checked_air_gaps(q_meas))             # (32)
+        q_grid = self._q_grid
+        if q_grid is None:
+            q_grid = np.broadcast_to(q_meas, (len(self.taus), 6))
+        A, B = self._flux_map(q_grid)
+        psi_grid = A * psi_k + B * self._U                                           # (33)
+        nu = self._mean_accelerations(psi_grid, q_grid)                             # (30)
+        self._psi_next = psi_grid[-1]
+        self._observe(t_k, y, nu)
+        return self._apply(t_k + self.settings.Ta)
