@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,7 +41,7 @@ from maglev_shaft import N_COILS, ParameterError, ShaftModel
 from .observer import SubsystemObserver
 from .trajectory import Reference
 
-__all__ = ["ControllerOutput", "ControllerSettings", "DiscreteFlatnessController",
+__all__ = ["ControllerOutput", "ControllerSettings", "DiscreteFlatnessController", "LawResult",
            "MEAN_VALUE", "QUASI_CONTINUOUS", "Measurement"]
 
 Array = NDArray[np.float64]
@@ -126,8 +127,16 @@ class ControllerOutput:
     requested: Array = field(default_factory=lambda: np.zeros(N_COILS))
 
 
-def _split(z: complex) -> tuple[float, float]:
-    return z.real, z.imag
+class LawResult(NamedTuple):
+    """Constant input of one period, as computed by the discrete law."""
+
+    coil: Array          #: applied (clipped) coil currents [A] or voltages [V]
+    D_phi: float         #: motor torque [N m]
+    nu: Array            #: mean accelerations (30) on (X, Y, Z, psi, theta)
+    requested: Array     #: coil inputs before clipping
+    saturated: bool      #: any coil input clipped
+    ref: Array           #: reference at the start of the period
+    both_on: int         #: sub-samples at which both coils of a pair carry current
 
 
 class DiscreteFlatnessController:
@@ -162,6 +171,7 @@ class DiscreteFlatnessController:
         self.obs_p = SubsystemObserver(Ta, poles, 0.0)
         self.obs_chi = SubsystemObserver(Ta, poles, p.Theta1 / p.Theta2)
         self.n_saturated = 0
+        self.n_both_on = 0
         self._first_sample = True
         self._U = np.zeros(N_COILS)
         self._D = 0.0
@@ -218,8 +228,7 @@ class DiscreteFlatnessController:
         return model.currents_for_pair_forces(F, gaps), D, gaps                        # (8)
 
     def control(self, t: float, q_hat: Array, v_hat: Array, beta_hat: Array,
-                discretization: int | None = None
-                ) -> tuple[Array, float, Array, Array, bool, Array]:
+                discretization: int | None = None) -> LawResult:
         """Constant input for the period starting at ``t`` from the state estimate at ``t``.
 
         Parameters
@@ -235,17 +244,11 @@ class DiscreteFlatnessController:
 
         Returns
         -------
-        currents : ndarray, shape (10,)
-            Mean (11) or quasi-continuous coil currents, clipped to ``[0, i_max]``.
-        D_phi : float
-            Motor torque.
-        nu : ndarray, shape (5,)
-            Mean accelerations (30) the clipped currents produce at the predicted positions.
-        requested : ndarray, shape (10,)
-            Currents before clipping.
-        saturated : bool
-        ref : ndarray, shape (6,)
-            Reference at ``t``.
+        LawResult
+            Mean (11) or quasi-continuous coil currents clipped to ``[0, i_max]``, the torque,
+            the mean accelerations (30) the clipped currents produce at the predicted
+            positions, the unclipped currents, the reference at ``t`` and the number of
+            sub-samples with both coils of a pair on (0 by construction of (8)).
         """
         model = self.model
         mode = self.discretization if discretization is None else discretization
@@ -259,7 +262,8 @@ class DiscreteFlatnessController:
         gaps = model.checked_air_gaps(q)
         forces = model.pair_forces(model.coil_forces(currents, gaps))
         nu = model.bearing_accelerations(q[:, 0], forces).sum(axis=0) * (1.0 / len(q))
-        return currents, float(D.sum()) / m, nu, requested, saturated, r[0]
+        both_on = int(np.count_nonzero(np.minimum(I[:, 0::2], I[:, 1::2]) > 0.0))
+        return LawResult(currents, float(D.sum()) / m, nu, requested, saturated, r[0], both_on)
 
     # ------------------------------------------------------------------ estimates
     def _estimate(self) -> tuple[Array, Array, Array]:
@@ -277,11 +281,17 @@ class DiscreteFlatnessController:
 
     def _apply(self, t: float) -> ControllerOutput:
         q, v, beta = self._estimate()
-        U, D, nu, requested, saturated, r = self.control(t, q, v, beta)
-        if saturated:
+        law = self.control(t, q, v, beta)
+        return self._commit(t, law)
+
+    def _commit(self, t: float, law: LawResult) -> ControllerOutput:
+        """Make ``law`` the pending input and count saturation and both-coils-on events."""
+        if law.saturated:
             self.n_saturated += 1
-        self._U, self._D, self._nu = U, D, nu
-        return self._output(t, q, v, beta, r, requested, saturated)
+        self.n_both_on += law.both_on
+        self._U, self._D, self._nu = law.coil, law.D_phi, law.nu
+        q, v, beta = self._estimate()
+        return self._output(t, q, v, beta, law.ref, law.requested, law.saturated)
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:
         """Initial estimate = reference at ``t0`` (at rest, no disturbance); returns ``U_0``."""
@@ -292,6 +302,7 @@ class DiscreteFlatnessController:
         self._phi_hat, self._omega_hat = float(r[5]), float(rd[5])
         self._first_sample = True
         self.n_saturated = 0
+        self.n_both_on = 0
         return self._apply(t0)
 
     def _observe(self, t_k: float, y: Measurement, nu: Array) -> None:

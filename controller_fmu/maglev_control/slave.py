@@ -76,6 +76,8 @@ class ControllerSlaveBase(ModelSlave):
         for ax in _AXES:
             self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"mean acceleration (30) on {ax} that the current inputs produce at the predicted positions", 0.0)
         self.declare("n_saturated", "output", "1", "number of samples so far at which a coil input was clipped to its limit", 0.0)
+        self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
+                     "(0 for the allocation (8) without bias currents)", 0.0)
         self._declare_extra_outputs()
         self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
                      MODEL_SHA256, kind="String", variability="constant")
@@ -144,6 +146,7 @@ class ControllerSlaveBase(ModelSlave):
         self.nu_X, self.nu_Y, self.nu_Z, self.nu_psi, self.nu_theta = out.nu.tolist()
         assert self.ctl is not None
         self.n_saturated = float(self.ctl.n_saturated)
+        self.n_both_on = float(self.ctl.n_both_on)
 
     def _internal_state(self) -> dict[str, Any]:
         import copy

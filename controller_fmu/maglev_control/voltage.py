@@ -37,7 +37,8 @@ from numpy.typing import NDArray
 
 from maglev_shaft import N_COILS, ParameterError, ShaftModel
 
-from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, Measurement)
+from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, LawResult,
+                         Measurement)
 from .trajectory import Reference
 
 __all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
@@ -153,7 +154,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
                       self._omega_hat + alpha * Ta])
         return q, v
 
-    def _voltage_law(self, t: float) -> tuple[Array, float, Array, Array, bool, Array]:
+    def _voltage_law(self, t: float) -> LawResult:
         """Voltages for the period starting at ``t`` (= ``t_{k+1}``) from the estimate at ``t``."""
         model = self.model
         Ta = self.settings.Ta
@@ -180,15 +181,11 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         self.wanted_currents = wanted
         self._q_grid = q
         saturated = bool(np.any(np.abs(requested) > self.voltage.u_max))
-        return V, float(D.mean()), nu, requested, saturated, r[0]
+        both_on = int(np.count_nonzero(np.minimum(wanted[0::2], wanted[1::2]) > 0.0))
+        return LawResult(V, float(D.mean()), nu, requested, saturated, r[0], both_on)
 
     def _apply(self, t: float) -> ControllerOutput:
-        U, D, nu, requested, saturated, r = self._voltage_law(t)
-        if saturated:
-            self.n_saturated += 1
-        self._U, self._D, self._nu = U, D, nu
-        q, v, beta = self._estimate()
-        return self._output(t, q, v, beta, r, requested, saturated)
+        return self._commit(t, self._voltage_law(t))
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:
         """Initial estimate = reference at ``t0``; initial flux linkages assumed zero."""

@@ -1,0 +1,210 @@
+"""Metrics of a run, computed from the recorded columns and the scenario's ``[metrics]`` table.
+
+Schema (every key optional, unknown keys are an error)::
+
+    [metrics]
+    sample_period = 0.001          # Ta [s]: rows on this grid are the controller's samples
+    phases = [["mean-value", 0.0, 0.04], ["quasi-continuous", 0.04, 0.1]]   # [name, start, stop)
+
+    [[metrics.tracking]]           # scalar tracking error signal - reference
+    name = "Y"
+    signal = "plant.Y"
+    reference = "controller.Y_ref"
+
+    [[metrics.orbit]]              # planar error |(s1, s2) - (r1, r2)|
+    name = "v-plane"
+    signals = ["plant.Y_mv", "plant.Z_mv"]
+    references = ["controller.Y_ref", "controller.Z_ref"]
+    settle = 0.05                  # steady part starts here [s]
+
+    [metrics.coils]
+    currents = ["controller.i_vy_p", "controller.i_vy_n"]   # peak values per phase
+    power = "plant.P_loss"                                    # Joule energy = integral
+    both_on = "controller.n_both_on"                          # must end at 0
+    voltages = ["controller.u_x_p"]                           # peak |u| per phase
+
+Values are SI; the JSON written by :func:`write_metrics` carries the units in the key names
+(``_m``, ``_s``, ``_A``, ``_J``, ``_V``).
+"""
+from __future__ import annotations
+
+import difflib
+import json
+import math
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import CubicSpline
+
+from .errors import ScenarioError
+
+__all__ = ["compute_metrics", "lag_by_cross_correlation", "validate_metrics_spec", "write_metrics"]
+
+Array = NDArray[np.float64]
+
+_TOP = ("sample_period", "phases", "tracking", "orbit", "coils")
+_TRACK = ("name", "signal", "reference")
+_ORBIT = ("name", "signals", "references", "settle")
+_COILS = ("currents", "power", "both_on", "voltages")
+
+
+def _keys(table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else f"; allowed: {', '.join(allowed)}"
+            raise ScenarioError(f"unknown key '{key}' in {where}{hint}")
+
+
+def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
+    """Check the ``[metrics]`` table against the schema and the recorded columns.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the offending key or column.
+    """
+    _keys(spec, _TOP, "[metrics]")
+
+    def col(name: Any, where: str) -> None:
+        if not isinstance(name, str) or name not in columns:
+            close = difflib.get_close_matches(str(name), columns, n=3)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            raise ScenarioError(f"{where}: '{name}' is not a recorded column{hint}")
+
+    for ph in spec.get("phases", []):
+        if (not isinstance(ph, list) or len(ph) != 3 or not isinstance(ph[0], str)
+                or not all(isinstance(v, (int, float)) for v in ph[1:]) or ph[2] <= ph[1]):
+            raise ScenarioError(f"[metrics] phases: {ph!r} must be [name, start, stop] with stop > start")
+    for i, tr in enumerate(spec.get("tracking", [])):
+        _keys(tr, _TRACK, f"[metrics.tracking] #{i + 1}")
+        col(tr.get("signal"), "[metrics.tracking] signal")
+        col(tr.get("reference"), "[metrics.tracking] reference")
+    for i, orb in enumerate(spec.get("orbit", [])):
+        _keys(orb, _ORBIT, f"[metrics.orbit] #{i + 1}")
+        for c in list(orb.get("signals", [])) + list(orb.get("references", [])):
+            col(c, "[metrics.orbit]")
+        if len(orb.get("signals", [])) != 2 or len(orb.get("references", [])) != 2:
+            raise ScenarioError("[metrics.orbit] needs two signals and two references")
+    coils = spec.get("coils", {})
+    _keys(coils, _COILS, "[metrics.coils]")
+    for c in list(coils.get("currents", [])) + list(coils.get("voltages", [])):
+        col(c, "[metrics.coils]")
+    for key in ("power", "both_on"):
+        if key in coils:
+            col(coils[key], f"[metrics.coils] {key}")
+
+
+def lag_by_cross_correlation(t: Array, y: Array, r: Array, max_lag: float,
+                             resolution: float = 1e-6) -> float:
+    """Delay [s] of ``y`` behind ``r`` maximizing the cross-correlation of their rates.
+
+    Both signals are interpolated with cubic splines onto a grid of ``resolution``; the rates
+    (derivatives) are correlated so that the transitions dominate, and the peak is refined
+    by a parabola through its neighbours.  Positive: ``y`` lags ``r``.
+    """
+    if len(t) < 4 or np.ptp(r) == 0.0:
+        return float("nan")
+    grid = np.arange(t[0], t[-1], resolution)
+    dy = CubicSpline(t, y)(grid, 1)
+    dr = CubicSpline(t, r)(grid, 1)
+    n = int(round(max_lag / resolution))
+    lags = np.arange(-n, n + 1)
+    corr = np.array([np.dot(dy[max(0, k):len(dy) + min(0, k)], dr[max(0, -k):len(dr) - max(0, k)])
+                     for k in lags])
+    j = int(np.argmax(corr))
+    shift = float(lags[j])
+    if 0 < j < len(corr) - 1:
+        c0, c1, c2 = corr[j - 1], corr[j], corr[j + 1]
+        den = c0 - 2.0 * c1 + c2
+        if den != 0.0:
+            shift += 0.5 * (c0 - c2) / den
+    return shift * resolution
+
+
+def _phases(spec: Mapping[str, Any], t: Array) -> list[tuple[str, Array]]:
+    phases = [("all", np.ones_like(t, dtype=bool))]
+    for name, start, stop in spec.get("phases", []):
+        phases.append((str(name), (t >= start - 1e-12) & (t < stop - 1e-12)))
+    return phases
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[str, Any]:
+    """Metrics of one run (see the module docstring); returns a JSON-ready dict."""
+    t = np.asarray(data["time"])
+    out: dict[str, Any] = {}
+    Ta = float(spec.get("sample_period", 0.0))
+    sample_rows = np.ones_like(t, dtype=bool)
+    if Ta > 0.0:
+        k = t / Ta
+        sample_rows = np.abs(k - np.round(k)) < 1e-6
+    phases = _phases(spec, t)
+    for tr in spec.get("tracking", []):
+        y = np.asarray(data[tr["signal"]])
+        r = np.asarray(data[tr["reference"]])
+        res: dict[str, Any] = {}
+        for name, mask in phases:
+            m = mask & sample_rows            # the reference is a sample value: compare on t_k
+            if m.sum() < 2:
+                continue
+            e = y[m] - r[m]
+            span = float(np.ptp(r[m]))
+            entry = {"max_abs_error_m": float(np.abs(e).max()),
+                     "rms_error_m": float(np.sqrt(np.mean(e ** 2)))}
+            if span > 0.0:
+                over = max(float(y[m].max() - r[m].max()), float(r[m].min() - y[m].min()), 0.0)
+                entry["overshoot_m"] = over
+                entry["overshoot_percent_of_range"] = 100.0 * over / span
+                lag = lag_by_cross_correlation(t[m], y[m], r[m], max_lag=3.0 * (Ta or 1e-3))
+                entry["lag_s"] = _finite(lag)
+            res[name] = entry
+        out[f"tracking_{tr.get('name', tr['signal'])}"] = res
+    for orb in spec.get("orbit", []):
+        s1, s2 = (np.asarray(data[c]) for c in orb["signals"])
+        r1, r2 = (np.asarray(data[c]) for c in orb["references"])
+        err = np.hypot(s1 - r1, s2 - r2)
+        settle = float(orb.get("settle", 0.0))
+        m = (t >= settle - 1e-12) & sample_rows
+        out[f"orbit_{orb.get('name', 'orbit')}"] = {
+            "settle_s": settle,
+            "steady_max_error_m": float(err[m].max()) if m.any() else None,
+            "steady_rms_error_m": float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None,
+            "max_error_m": float(err[sample_rows].max()),
+        }
+    coils = spec.get("coils", {})
+    if coils:
+        res = {}
+        for name, mask in phases:
+            entry: dict[str, Any] = {}
+            if coils.get("currents"):
+                entry["peak_current_A"] = {c: float(np.abs(np.asarray(data[c])[mask]).max())
+                                           for c in coils["currents"]}
+                entry["peak_current_max_A"] = max(entry["peak_current_A"].values())
+            if coils.get("voltages"):
+                entry["peak_voltage_V"] = {c: float(np.abs(np.asarray(data[c])[mask]).max())
+                                           for c in coils["voltages"]}
+                entry["peak_voltage_max_V"] = max(entry["peak_voltage_V"].values())
+            if "power" in coils:
+                p = np.asarray(data[coils["power"]])
+                # P_loss at t_j belongs to the step ending at t_j (inputs held over it)
+                dt = np.diff(t)
+                idx = np.nonzero(mask[1:])[0] + 1
+                entry["joule_energy_J"] = float(np.sum(p[idx] * dt[idx - 1]))
+            res[name] = entry
+        if "both_on" in coils:
+            res["subsamples_with_both_coils_on"] = int(np.asarray(data[coils["both_on"]])[-1])
+        out["coils"] = res
+    return out
+
+
+def write_metrics(metrics: Mapping[str, Any], path: Path) -> Path:
+    """Write metrics as indented JSON; returns the path."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return path
