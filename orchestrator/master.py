@@ -198,6 +198,10 @@ def _pythonfmu_refcount_fix(unzipdir: Path, iface: FmuInterface) -> None:
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 
+#: Instances that must never be freed (see :meth:`_Instance.free`); kept alive here.
+_LEAKED: list[Any] = []
+
+
 # ----------------------------------------------------------------------------- FMI access
 _FMI2_ACCESS = {  # type -> (function suffix, ctypes type)
     "Real": ("Real", ctypes.c_double),
@@ -276,6 +280,7 @@ class _Instance:
         self.fmu: Any = None
         self.instantiated = False
         self.initialized = False
+        self.fatal = False  # an FMI call returned fmi2Fatal (or instantiation failed)
         self.out_blocks: list[_Block] = []   # read before connections/events
         self.in_blocks: list[_Block] = []    # written with the connected inputs
         self.post_blocks: list[_Block] = []  # recorded non-outputs, read after the sets
@@ -345,11 +350,22 @@ class _Instance:
             self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
 
     def free(self) -> None:
-        """Terminate and free; problems are logged, not raised."""
+        """Terminate and free; problems are logged, not raised.
+
+        After ``fatal`` no ``terminate`` (FMI forbids it).  A PythonFMU 0.7 instance that
+        returned ``fmi2Fatal`` (a Python exception) is not freed either: its
+        ``fmi2FreeInstance`` then releases the slave class, instance and log list a second
+        time and corrupts the host interpreter (a later segmentation fault).  It is leaked
+        (kept in :data:`_LEAKED`), which is harmless for a failed run.
+        """
         if self.fmu is None or not self.instantiated:
             return
         self.instantiated = False
-        if self.initialized:
+        if self.fatal and self.iface.generation_tool.lower().startswith("pythonfmu"):
+            log.debug("%s: not freed after fmi2Fatal (PythonFMU 0.7 double release)", self.label())
+            _LEAKED.append((self.fmu, self.sink, self._fmi3_cb))
+            return
+        if self.initialized and not self.fatal:
             try:
                 self.fmu.terminate()
             except Exception as exc:  # noqa: BLE001
@@ -471,9 +487,12 @@ class Master:
 
         if isinstance(exc, FMICallException):
             function, status = exc.function, int(exc.status)
+            if status >= 4:
+                inst.fatal = True
             what = f"{function} returned {_STATUS[status] if 0 <= status < 6 else status}"
         else:
             function, status = ("fmi3Instantiate" if inst.fmi3 else "fmi2Instantiate"), None
+            inst.fatal = True
             what = f"{function} failed ({exc})"
         full = inst.sink.error_text()
         first = full.strip().splitlines()[0] if full and full.strip() else "no message logged by the FMU"

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -308,6 +309,45 @@ def test_failed_initialization_is_reported(fmu_dir: Path) -> None:
     with pytest.raises(FmuCallError, match=r"instance plant \(ShaftPlantCurrent\) failed during "
                                            r"initialization: fmi2ExitInitializationMode"):
         run_scenario(scenario_from_dict(raw, fmu_dir=fmu_dir))
+
+
+def test_repeated_runs_and_failures_keep_the_interpreter_intact(fmu_dir: Path) -> None:
+    """PythonFMU 0.7 corrupts a Python host on a second instantiation of an FMU and on
+    freeing an instance after fmi2Fatal; the master works around both.  Checked in a fresh
+    interpreter, since the failure mode is a segmentation fault (often at a later GC)."""
+    script = textwrap.dedent("""
+        import gc, sys
+        from orchestrator.errors import FmuCallError
+        from orchestrator.master import run_scenario
+        from orchestrator.scenario import scenario_from_dict
+        fmu_dir = sys.argv[1]
+        def scenario(params, n=2):
+            fmus = {f"p{i}": {"fmu": "ShaftPlantCurrent", "parameters": params} for i in range(n)}
+            return scenario_from_dict({"scenario": {"name": "s", "stop_time": 0.003,
+                                                    "step_size": 0.001}, "fmus": fmus},
+                                      fmu_dir=fmu_dir)
+        for n in range(3):
+            try:
+                run_scenario(scenario({"m": -1.0}))
+                raise SystemExit("initialization did not fail")
+            except FmuCallError:
+                pass
+            gc.collect()
+            junk = [dict(a=i) for i in range(50000)]
+            del junk
+            gc.collect()
+            r = run_scenario(scenario({}))
+            print(repr(float(r.data["p1.Y"][-1])), flush=True)
+        gc.collect()
+        print("OK", flush=True)
+    """)
+    proc = subprocess.run([sys.executable, "-c", script, str(fmu_dir)], capture_output=True,
+                          text=True, timeout=120, cwd=str(fmu_dir))
+    assert proc.returncode == 0, f"rc={proc.returncode}\n{proc.stdout}\n{proc.stderr[-3000:]}"
+    lines = proc.stdout.strip().splitlines()
+    assert lines[-1] == "OK" and len(lines) == 4
+    for line in lines[:-1]:
+        assert float(line) == pytest.approx(-G * 0.003 ** 2 / 2, rel=1e-9)
 
 
 def test_fingerprint_mismatch_is_refused(fmu_dir: Path, test_fmus: dict[str, Path]) -> None:
