@@ -1,0 +1,372 @@
+"""Tests of the plant integrator ShaftSimulator (no FMI).
+
+Expected values are analytic solutions written in this file (free fall, precession, R-L rise,
+static deflection) or an independent adaptive DOP853 reference (scipy ``solve_ivp``).
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from maglev_plant import InitialState, PlantInputs, ShaftSimulator, SimulationError
+from maglev_shaft import COILS, N_COILS, BackupBearings, ParameterError, ShaftParameters
+
+G = 9.81
+M = 6.0
+THETA1, THETA2 = 3.0e-3, 5.5e-2
+L_FV, L_FH = 0.11, 0.13
+L_MV, L_MH = 0.135, 0.155
+TA = 1.0e-3
+IDX = {c: n for n, c in enumerate(COILS)}
+
+
+def zero_inputs() -> PlantInputs:
+    return PlantInputs(coil=np.zeros(N_COILS), D_phi=0.0, F_dist=np.zeros(3))
+
+
+# ---------------------------------------------------------------------- free fall and touchdown
+def test_free_fall_then_touchdown_and_rest() -> None:
+    sim = ShaftSimulator(ShaftParameters())
+    inputs = zero_inputs()
+    clearance = BackupBearings().clearance_radial
+    k_td = BackupBearings().k_td
+    t_touch = math.sqrt(2.0 * clearance / G)          # Y(t) = -g t^2/2 reaches -clearance
+    n_free = int(t_touch / TA)                        # last sample before touchdown
+    assert 5 <= n_free < 10
+    for k in range(1, 101):
+        sim.step(TA, inputs)
+        t = k * TA
+        assert np.all(np.isfinite(sim.x))
+        if k <= n_free:
+            assert abs(sim.q[1] - (-G * t * t / 2.0)) < 1e-12
+            assert abs(sim.v[1] - (-G * t)) < 1e-12
+            assert not sim.touchdown
+        # the fall is a pure translation in y: nothing else moves, exactly
+        assert sim.q[0] == 0.0 and sim.q[2] == 0.0 and sim.q[3] == 0.0 and sim.q[5] == 0.0
+        assert sim.v[0] == 0.0 and sim.v[2] == 0.0
+    # at rest on the backup bearings after 100 ms
+    assert sim.touchdown
+    Y, theta = sim.q[1], sim.q[4]
+    assert np.max(np.abs(sim.v)) < 1e-5
+    # static deflection: plane v carries m g l_fh / (l_fv + l_fh), plane h m g l_fv / (l_fv + l_fh)
+    d_v = M * G * L_FH / (L_FV + L_FH) / k_td
+    d_h = M * G * L_FV / (L_FV + L_FH) / k_td
+    pen_v = -(Y + L_FV * theta) - clearance
+    pen_h = -(Y - L_FH * theta) - clearance
+    assert pen_v == pytest.approx(d_v, rel=0.05)
+    assert pen_h == pytest.approx(d_h, rel=0.05)
+
+
+def test_axial_stays_still_without_axial_force() -> None:
+    sim = ShaftSimulator(ShaftParameters(), initial=InitialState(v=np.array([0, 0, 0.01, 0.1, -0.1, 300.0])))
+    inputs = zero_inputs()
+    inputs.coil[IDX["vy_p"]] = 1.0
+    inputs.coil[IDX["hz_n"]] = 0.5
+    for _ in range(60):                                # includes touchdown
+        sim.step(TA, inputs)
+        assert sim.q[0] == 0.0 and sim.v[0] == 0.0
+
+
+def test_axial_free_fall_with_axial_gravity() -> None:
+    p = ShaftParameters().with_values(g_x=-9.81, g_y=0.0)
+    sim = ShaftSimulator(p)
+    t_touch = math.sqrt(2.0 * BackupBearings().clearance_axial / G)
+    for k in range(1, int(t_touch / TA) + 1):
+        sim.step(TA, zero_inputs())
+        t = k * TA
+        assert abs(sim.q[0] + G * t * t / 2.0) < 1e-12
+        assert np.all(sim.q[1:] == 0.0)
+    for _ in range(50):
+        sim.step(TA, zero_inputs())
+    assert sim.touchdown
+    assert -sim.q[0] - BackupBearings().clearance_axial == pytest.approx(M * G / BackupBearings().k_td, rel=0.05)
+
+
+def test_constant_disturbance_force_and_motor_torque() -> None:
+    p = ShaftParameters().with_values(g_y=0.0)
+    sim = ShaftSimulator(p)
+    F = np.array([1.2, -0.6, 3.0])
+    D = 0.03
+    inputs = PlantInputs(coil=np.zeros(N_COILS), D_phi=D, F_dist=F)
+    for k in range(1, 11):
+        sim.step(TA, inputs)
+        t = k * TA
+        np.testing.assert_allclose(sim.q[:3], F / M * t * t / 2.0, rtol=1e-12, atol=1e-18)
+        assert sim.v[5] == pytest.approx(D / THETA1 * t, rel=1e-12)
+        assert sim.q[5] == pytest.approx(D / THETA1 * t * t / 2.0, rel=1e-12)
+
+
+# ---------------------------------------------------------------------- gyroscopics
+def test_gyroscopic_precession() -> None:
+    p = ShaftParameters().with_values(g_y=0.0)
+    omega0 = 500.0
+    psi_d0, theta_d0 = 4e-3, -3e-3
+    psi0, theta0 = 1e-4, -2e-4
+    init = InitialState(q=np.array([0, 0, 0, psi0, theta0, 0.0]),
+                        v=np.array([0, 0, 0, psi_d0, theta_d0, omega0]))
+    sim = ShaftSimulator(p, initial=init)
+    lam = THETA1 * omega0 / THETA2                       # precession rate of (18)
+    chi_d0 = psi_d0 + 1j * theta_d0
+    chi0 = psi0 + 1j * theta0
+    for k in range(1, 101):
+        sim.step(TA, zero_inputs())
+        t = k * TA
+        chi_d = sim.v[3] + 1j * sim.v[4]
+        chi = sim.q[3] + 1j * sim.q[4]
+        expected_d = chi_d0 * np.exp(1j * lam * t)
+        expected = chi0 + chi_d0 * (np.exp(1j * lam * t) - 1.0) / (1j * lam)
+        assert abs(chi_d - expected_d) < 1e-9 * abs(chi_d0)
+        assert abs(THETA2 * abs(chi_d) - THETA2 * abs(chi_d0)) < 1e-9 * THETA2 * abs(chi_d0)
+        assert abs(chi - expected) < 1e-9 * abs(chi_d0) / lam
+        assert sim.v[5] == omega0
+        assert sim.q[5] == pytest.approx(omega0 * t, rel=1e-14)
+        assert np.all(sim.q[:3] == 0.0)
+    assert lam * 0.1 > 2.0                              # the test saw a substantial rotation
+
+
+# ---------------------------------------------------------------------- accuracy vs. reference
+S0 = 500.0
+Y_LOW, Y_HIGH = -100e-6, 100e-6
+T_TRANS, T_PERIOD = 5e-3, 10e-3
+
+
+def reference_Y(t: float) -> tuple[float, float, float]:
+    """5 ms transitions p(s) = 10 s^3 - 15 s^4 + 6 s^5 between -100 um and +100 um every 10 ms."""
+    n = int(math.floor(t / T_PERIOD + 1e-12))
+    start, end = (Y_LOW, Y_HIGH) if n % 2 == 0 else (Y_HIGH, Y_LOW)
+    tau = t - n * T_PERIOD
+    if tau >= T_TRANS:
+        return end, 0.0, 0.0
+    s = tau / T_TRANS
+    d = end - start
+    p = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    dp = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T_TRANS
+    ddp = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T_TRANS ** 2
+    return start + d * p, d * dp, d * ddp
+
+
+def flatness_currents(sim: ShaftSimulator, x: np.ndarray, t: float) -> np.ndarray:
+    """Test-only controller: a = y''_ref - 2 s0 (v - v_ref) - s0^2 (q - q_ref), eqs. (5), (8)."""
+    model = sim.model
+    q, v = x[:6], x[6:12]
+    q_ref = np.zeros(6)
+    v_ref = np.zeros(6)
+    a_ref = np.zeros(6)
+    q_ref[1], v_ref[1], a_ref[1] = reference_Y(t)
+    a = a_ref - 2.0 * S0 * (v - v_ref) - S0 ** 2 * (q - q_ref)
+    a[5] = 0.0                                          # no spin control
+    F, _ = model.pair_forces_for_accelerations(a, q[0], v[5], v[3], v[4])
+    return model.currents_for_pair_forces(F, model.air_gaps(q))
+
+
+def test_fixed_step_accuracy_against_adaptive_reference() -> None:
+    p = ShaftParameters()
+    init = InitialState(q=np.array([0, Y_LOW, 0, 0, 0, 0.0]), v=np.array([0, 0, 0, 0, 0, 200.0]))
+    sim = ShaftSimulator(p, initial=init)
+    ref = ShaftSimulator(p, initial=init)               # only its rhs is used
+    x_ref = ref.x.copy()
+    max_err = 0.0
+    max_track = 0.0
+    for k in range(100):
+        t = k * TA
+        u_sim = flatness_currents(sim, sim.x, t)
+        u_ref = flatness_currents(ref, x_ref, t)
+        assert np.all(u_sim < 8.0)
+        sim.step(TA, PlantInputs(coil=u_sim))
+        inputs = PlantInputs(coil=u_ref)
+        sol = solve_ivp(lambda _t, x: ref.rhs(x, inputs)[0], (0.0, TA), x_ref, method="DOP853",
+                        rtol=1e-12, atol=1e-15)
+        assert sol.success
+        x_ref = sol.y[:, -1]
+        err = np.abs(sim.model.sensor_outputs(sim.q) - sim.model.sensor_outputs(x_ref[:6]))
+        max_err = max(max_err, float(err.max()), abs(sim.q[0] - x_ref[0]))
+        max_track = max(max_track, abs(sim.q[1] - reference_Y((k + 1) * TA)[0]))
+        assert not sim.touchdown
+    assert max_err < 1e-9
+    # sanity: the loop really followed the +-100 um transitions (it is not a trivial motion)
+    assert max_track < 60e-6
+    assert sim.q[1] == pytest.approx(Y_HIGH, abs=10e-6) or sim.q[1] == pytest.approx(Y_LOW, abs=10e-6)
+
+
+# ---------------------------------------------------------------------- voltage mode
+def test_voltage_mode_rl_rise_at_fixed_gap() -> None:
+    p = ShaftParameters().with_values(g_x=0.0, g_y=0.0, g_z=0.0)
+    sim = ShaftSimulator(p, mode="voltage")
+    V = 1.5
+    R, k, sigma = 1.2, 9.5e-6, 1.0e-3
+    L = 2.0 * k / sigma                                 # Psi = L i at the nominal gap, eq. (32)
+    u = np.zeros(N_COILS)
+    u[IDX["x_p"]] = u[IDX["x_n"]] = V                   # equal pull from both sides: no net force
+    inputs = PlantInputs(coil=u)
+    for n in range(1, 61):
+        sim.step(TA, inputs)
+        t = n * TA
+        i_expected = V / R * (1.0 - math.exp(-R * t / L))
+        i = sim.measured_currents()
+        assert i[IDX["x_p"]] == pytest.approx(i_expected, rel=1e-6)
+        assert i[IDX["x_n"]] == pytest.approx(i_expected, rel=1e-6)
+        assert np.all(i[2:] == 0.0)
+        np.testing.assert_array_equal(sim.q, np.zeros(6))
+        # F = Psi^2/(4k) equals k i^2/(sigma - s)^2 for the measured current
+        Psi = sim.x[12 + IDX["x_p"]]
+        assert Psi ** 2 / (4 * k) == pytest.approx(k * i[IDX["x_p"]] ** 2 / sigma ** 2, rel=1e-12)
+        np.testing.assert_allclose(sim.coil_currents(inputs), i, rtol=0)
+    assert t > 3 * L / R                                # rose through several time constants
+
+
+def test_voltage_mode_hover_equilibrium() -> None:
+    p = ShaftParameters()
+    k, sigma, R = 3.8e-6, 0.5e-3, 1.0
+    i_v = math.sqrt(M * G * L_FH / (L_FV + L_FH) / k) * sigma
+    i_h = math.sqrt(M * G * L_FV / (L_FV + L_FH) / k) * sigma
+    psi = np.zeros(N_COILS)
+    psi[IDX["vy_p"]] = 2 * k * i_v / sigma
+    psi[IDX["hy_p"]] = 2 * k * i_h / sigma
+    u = np.zeros(N_COILS)
+    u[IDX["vy_p"]] = R * i_v
+    u[IDX["hy_p"]] = R * i_h
+    sim = ShaftSimulator(p, mode="voltage", initial=InitialState(psi=psi))
+    for _ in range(10):
+        sim.step(TA, PlantInputs(coil=u))
+    assert np.max(np.abs(sim.q)) < 1e-12
+    np.testing.assert_allclose(sim.x[12:], psi, rtol=1e-12)
+    assert sim.measured_currents()[IDX["vy_p"]] == pytest.approx(i_v, rel=1e-12)
+
+
+# ---------------------------------------------------------------------- state and guards
+def _busy_inputs() -> PlantInputs:
+    u = np.zeros(N_COILS)
+    u[IDX["vy_p"]], u[IDX["hy_p"]], u[IDX["vz_n"]], u[IDX["x_p"]] = 1.5, 1.3, 0.4, 0.2
+    return PlantInputs(coil=u, D_phi=0.01, F_dist=np.array([0.0, 0.5, -0.2]))
+
+
+@pytest.mark.parametrize("mode", ["current", "voltage"])
+def test_state_save_restore_is_exact(mode: str) -> None:
+    init = InitialState(q=np.array([0, 1e-5, -2e-5, 1e-5, 0, 0.0]), v=np.array([0, 0, 0, 0.01, 0, 400.0]))
+    sim = ShaftSimulator(ShaftParameters(), mode=mode, initial=init)
+    inputs = _busy_inputs()
+    for _ in range(5):
+        sim.step(TA, inputs)
+    snap = json.loads(json.dumps(sim.get_state()))      # the snapshot survives JSON
+    run1 = []
+    for _ in range(30):                                 # includes a touchdown
+        sim.step(TA, inputs)
+        run1.append((sim.x.copy(), sim.touchdown))
+    assert any(td for _, td in run1)
+    for target in (sim, ShaftSimulator(ShaftParameters(), mode=mode)):
+        target.set_state(snap)
+        for x1, td1 in run1:
+            target.step(TA, inputs)
+            np.testing.assert_array_equal(target.x, x1)
+            assert target.touchdown == td1
+    with pytest.raises(ValueError):
+        sim.set_state({"x": [0.0] * 3, "touchdown": False, "steps": 0})
+
+
+@pytest.mark.parametrize("bad", [
+    dict(coil_nan=True), dict(D_phi=float("nan")), dict(D_phi=float("inf")),
+    dict(F_dist=np.array([0.0, float("nan"), 0.0])),
+])
+def test_non_finite_input_raises_and_keeps_state(bad: dict) -> None:
+    sim = ShaftSimulator(ShaftParameters())
+    sim.step(TA, _busy_inputs())
+    x0 = sim.x.copy()
+    inputs = _busy_inputs()
+    if bad.get("coil_nan"):
+        inputs.coil[IDX["vy_p"]] = float("nan")
+    if "D_phi" in bad:
+        inputs.D_phi = bad["D_phi"]
+    if "F_dist" in bad:
+        inputs.F_dist = bad["F_dist"]
+    with pytest.raises(ValueError):
+        sim.step(TA, inputs)
+    np.testing.assert_array_equal(sim.x, x0)
+    sim.step(TA, _busy_inputs())                         # still usable
+    assert np.all(np.isfinite(sim.x))
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan"), float("inf")])
+def test_bad_step_size(dt: float) -> None:
+    sim = ShaftSimulator(ShaftParameters())
+    with pytest.raises(ValueError):
+        sim.step(dt, zero_inputs())
+    np.testing.assert_array_equal(sim.x, np.zeros(12))
+
+
+def test_closing_air_gap_raises_simulation_error_and_keeps_state() -> None:
+    sim = ShaftSimulator(ShaftParameters())
+    x0 = sim.x.copy()
+    u = np.zeros(N_COILS)
+    u[IDX["vy_p"]] = u[IDX["hy_p"]] = 60.0              # pulls far harder than the stop resists
+    with pytest.raises(SimulationError):
+        for _ in range(20):
+            x0 = sim.x.copy()
+            sim.step(TA, PlantInputs(coil=u))
+    np.testing.assert_array_equal(sim.x, x0)
+
+
+@pytest.mark.parametrize("current", [2.0, 8.0])
+def test_backup_bearing_holds_the_shaft_for_admissible_currents(current: float) -> None:
+    """backup.py: "the shaft cannot pass the touchdown clearance"; a simulation that loses
+    levitation must keep running instead of reaching a closed air gap.  A constant current
+    up to the current limit (8 A, DESIGN.md section 4) on one upper coil pulls the shaft onto
+    the backup bearing; it must rest there with the magnet air gap still open.
+
+    Hand estimate: with a stop of stiffness k_td the force balance k_td d = k i^2/(g0 - d)^2
+    (g0 = sigma - clearance = 0.25 mm) has a solution only if k i^2 <= 4 k_td g0^3 / 27, i.e.
+    i <= 1.75 A for k_td = 5e6 N/m.
+    """
+    sim = ShaftSimulator(ShaftParameters())
+    bb = BackupBearings()
+    u = np.zeros(N_COILS)
+    u[IDX["vy_p"]] = current
+    g0 = 0.5e-3 - bb.clearance_radial
+    for _ in range(50):
+        sim.step(TA, PlantInputs(coil=u))               # must not raise SimulationError
+        y_v = sim.q[1] + L_FV * sim.q[4]
+        assert y_v - bb.clearance_radial < 0.5 * g0
+    assert sim.touchdown
+
+
+@pytest.mark.parametrize("q, v", [
+    ([0, 0.26e-3, 0, 0, 0, 0], [0] * 6),                # radial beyond 0.25 mm
+    ([0, 0.2e-3, 0.2e-3, 0, 0, 0], [0] * 6),            # |(y, z)| = 0.28 mm at both planes
+    ([0, 0, 0, 0, 0.25e-3 / L_FH * 1.1, 0], [0] * 6),   # tilt: plane h beyond the clearance
+    ([-0.31e-3, 0, 0, 0, 0, 0], [0] * 6),               # axial beyond 0.30 mm
+    ([0, float("nan"), 0, 0, 0, 0], [0] * 6),
+    ([0] * 6, [0, 0, float("inf"), 0, 0, 0]),
+])
+def test_initial_state_outside_clearance_is_refused(q: list, v: list) -> None:
+    with pytest.raises(ParameterError):
+        ShaftSimulator(ShaftParameters(), initial=InitialState(q=np.array(q, float), v=np.array(v, float)))
+
+
+def test_bad_constructor_arguments() -> None:
+    with pytest.raises(ParameterError):
+        ShaftSimulator(ShaftParameters(), mode="flux")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError):
+        ShaftSimulator(ShaftParameters(), h_max=0.0)
+    with pytest.raises(ParameterError):
+        ShaftSimulator(ShaftParameters(), contact_refinement=0)
+    with pytest.raises(ParameterError):
+        ShaftSimulator(ShaftParameters(), BackupBearings(clearance_radial=0.5e-3))
+
+
+def test_result_independent_of_step_partition() -> None:
+    """Smooth motion: 4 x 0.25 ms equals 1 x 1 ms to integration accuracy."""
+    init = InitialState(q=np.array([0, 2e-5, 0, 0, 0, 0.0]), v=np.array([0, 0, 0, 0.01, -0.02, 300.0]))
+    a = ShaftSimulator(ShaftParameters(), initial=init)
+    b = ShaftSimulator(ShaftParameters(), initial=init)
+    inputs = _busy_inputs()
+    inputs.coil[:] = 0.0
+    inputs.coil[IDX["vy_p"]], inputs.coil[IDX["hy_p"]] = 1.44, 1.33
+    for _ in range(8):
+        a.step(TA, inputs)
+        for _ in range(4):
+            b.step(TA / 4, inputs)
+        assert not a.touchdown
+        np.testing.assert_allclose(a.q[:5], b.q[:5], rtol=0, atol=1e-12)
