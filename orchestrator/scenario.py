@@ -27,6 +27,7 @@ timed events, what to record and (free-form) metrics::
     variables = ["plant.Y", "controller.*"]    # default: every output of every instance
 
     [metrics]                     # free-form, kept as a dict, not interpreted here
+    [plot]                        # free-form, kept as a dict, not interpreted here
 
 :func:`load_scenario` parses, applies ``--set`` overrides and validates everything against
 the FMUs' ``modelDescription.xml`` (read with :func:`fmpy.read_model_description`) before
@@ -315,7 +316,9 @@ class Scenario:
     record : tuple[VariableRef, ...]
         Recorded columns, in order (besides ``time``).
     metrics : Mapping[str, Any]
-        The ``[metrics]`` table, uninterpreted.
+        The ``[metrics]`` table, uninterpreted (for :mod:`orchestrator.metrics`).
+    plot : Mapping[str, Any]
+        The ``[plot]`` table, uninterpreted (for the plotting module).
     source : Path or None
         The scenario file.
     """
@@ -332,6 +335,7 @@ class Scenario:
     events: tuple[Event, ...]
     record: tuple[VariableRef, ...]
     metrics: Mapping[str, Any]
+    plot: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     source: Path | None = None
 
     def instance(self, name: str) -> InstanceSpec:
@@ -659,8 +663,8 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
     base = Path(base_dir)
 
-    ctx.check_keys(data, ("scenario", "fmus", "connections", "events", "record", "metrics"),
-                   "the file (top level)")
+    ctx.check_keys(data, ("scenario", "fmus", "connections", "events", "record", "metrics",
+                          "plot"), "the file (top level)")
 
     # [scenario]
     sc = ctx.table(data, "scenario", "[scenario]", required=True)
@@ -868,13 +872,14 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
 
     # [metrics]
     metrics = ctx.table(data, "metrics", "[metrics]")
+    plot = ctx.table(data, "plot", "[plot]")
 
     scenario = Scenario(
         name=name, description=description, stop_time=stop_time, step_size=step_size,
         n_steps=n_steps, instances=tuple(instances), auto_connect=auto,
         explicit_connections=tuple(explicit), connections=tuple(connections),
         events=tuple(events), record=tuple(record), metrics=MappingProxyType(metrics),
-        source=source)
+        plot=MappingProxyType(plot), source=source)
     try:
         check_compatibility(scenario, interfaces)
     except ScenarioError as exc:

@@ -442,6 +442,15 @@ def test_scenario_errors_name_the_offending_item(fmu_dir: Path, test_fmus: dict[
         assert needle in msg
 
 
+def test_metrics_and_plot_tables_are_kept_uninterpreted(fmu_dir: Path) -> None:
+    raw = {"scenario": {"name": "m", "stop_time": 0.002, "step_size": H},
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent"}},
+           "metrics": {"anything": [1, 2], "nested": {"x": "y"}}, "plot": {"kind": "fig2"}}
+    sc = scenario_from_dict(raw, fmu_dir=fmu_dir)
+    assert dict(sc.metrics) == {"anything": [1, 2], "nested": {"x": "y"}}
+    assert dict(sc.plot) == {"kind": "fig2"}
+
+
 def test_overrides_are_applied_before_validation(fmu_dir: Path, test_fmus: dict[str, Path],
                                                  tmp_path: Path) -> None:
     path = tmp_path / "pair.toml"
