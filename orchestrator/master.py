@@ -71,7 +71,8 @@ class RunResult:
     scenario : str
         Scenario name.
     reached_time : float
-        Time of the last recorded communication point (``n_steps * h`` when complete).
+        Time of the last recorded communication point (``n_steps * h`` when complete;
+        NaN if the run failed before recording ``t = 0``).
     n_steps : int
         Communication steps completed (``doStep`` done on every instance).
     csv_path, mat_path : Path or None
