@@ -511,7 +511,18 @@ class Master:
                 inst.enter_initialization(sc.final_time)
                 for pname, value in spec.parameters.items():
                     inst.set_value(inst.iface.variables[pname], value)
+                inst.sink.last_error = None
                 inst.exit_initialization()
+                if inst.sink.last_error is not None:
+                    # PythonFMU 0.7 slaves cannot return an error status from
+                    # fmi2ExitInitializationMode without corrupting the host (maglev_fmi):
+                    # they log the error and refuse every step; fail here, before stepping.
+                    full = inst.sink.last_error
+                    raise FmuCallError(
+                        f"{inst.label()} failed during initialization: fmi2ExitInitializationMode "
+                        f"logged an error: {full.strip().splitlines()[0]}",
+                        instance=inst.name, function="fmi2ExitInitializationMode", status=None,
+                        time=None, fmu_message=full)
             except MasterError:
                 raise
             except Exception as exc:  # noqa: BLE001

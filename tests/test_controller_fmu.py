@@ -119,12 +119,14 @@ def test_saturation_is_counted(fmu_paths):
 
 
 def test_bad_trajectory_refused_at_initialization(fmu_paths):
+    """The error is logged at initialization (status error) and every step is refused."""
     inst = make(fmu_paths, "ShaftControllerCurrent", "bad", strings={"trajectory": '{"Y": {"movs": []}}'},
                 initialize=False)
     try:
+        inst.fmu.exitInitializationMode()
+        assert any(status >= 3 and "movs" in text for status, text in inst.messages)
         with pytest.raises(FMICallException):
-            inst.fmu.exitInitializationMode()
-        assert "movs" in inst.log_text()
+            inst.fmu.doStep(0.0, 1e-3)
     finally:
         inst.free()
 

@@ -318,15 +318,19 @@ def test_non_finite_input_is_discarded(fmu_paths: dict[str, Path], model: str, n
     ({"Y_0": 0.3e-3}, "Y_0"),
 ])
 def test_bad_parameter_fails_initialization(fmu_paths: dict[str, Path], params: dict, needle: str) -> None:
+    """The failure is logged with error status at initialization (PythonFMU 0.7 cannot return
+    an error status there without corrupting the host, see maglev_fmi) and every step is
+    refused with fmi2Discard."""
     path = fmu_paths["ShaftPlantCurrent"]
     fmu = FmuInstance(path, "bad", parameters=params, initialize=False)
     try:
+        fmu.exit_initialization()
+        errors = [text for status, text in fmu.messages if status >= 3]
+        assert errors and "initialization failed" in errors[0]
+        assert re.search(rf"\b{needle}\b", errors[0]), errors[0]
         with pytest.raises(FMICallException) as exc:
-            fmu.exit_initialization()
-        assert exc.value.status >= 3                 # fmi2Error or fmi2Fatal
-        text = fmu.log_text()
-        assert "initialization failed" in text
-        assert re.search(rf"\b{needle}\b", text), text
+            fmu.step(TA)
+        assert exc.value.status == 2                 # fmi2Discard
     finally:
         fmu.free()
     # the host keeps running and a new instance works
@@ -360,8 +364,8 @@ def test_repeated_instantiation_in_one_process(fmu_paths: dict[str, Path]) -> No
 
 
 def test_failed_initialization_then_free_instance_keeps_host_alive(fmu_paths: dict[str, Path]) -> None:
-    """After a refused parameter set the host frees the instance (FMI 2.0 requires
-    fmi2FreeInstance after fmi2Fatal) and goes on; its interpreter must stay intact.
+    """After a refused parameter set (and a refused step) the host frees the instance and goes
+    on; its interpreter must stay intact.
 
     Runs in a fresh interpreter (the failure mode is a segmentation fault).  The helper's
     work-around for the repeated-instantiation problem is active, so only this path is tested.
@@ -374,11 +378,13 @@ def test_failed_initialization_then_free_instance_keeps_host_alive(fmu_paths: di
         path = sys.argv[2]
         for n in range(4):
             bad = FmuInstance(path, f"bad{n}", parameters={"m": -1.0}, initialize=False)
+            bad.fmu.exitInitializationMode()
             try:
-                bad.fmu.exitInitializationMode()
-                raise SystemExit("initialization did not fail")
+                bad.fmu.doStep(0.0, 1e-3)
+                raise SystemExit("a step after a failed initialization was not refused")
             except FMICallException:
                 pass
+            bad.fmu.terminate()
             bad.fmu.freeInstance()
             gc.collect()
             junk = [dict(a=i) for i in range(50000)]

@@ -1,5 +1,6 @@
 """FMU slave ``ShaftControllerCurrent``: discrete flatness-based controller + observer, currents out."""
 from maglev_control.slave import ControllerSlaveBase
+from maglev_fmi import pin_slave_module
 
 
 class ShaftControllerCurrent(ControllerSlaveBase):
@@ -9,3 +10,6 @@ class ShaftControllerCurrent(ControllerSlaveBase):
                    "discretization) with disturbance-extended complex observers for the levitated "
                    "shaft; coil currents out (von Loewis, Rudolph, Woittennek, sections 3-5)")
     coil_output = ("i", "A", "current")
+
+
+pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

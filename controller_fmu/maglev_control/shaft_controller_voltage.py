@@ -8,6 +8,7 @@ from maglev_control.slave import ControllerSlaveBase
 from maglev_control.trajectory import Reference
 from maglev_control.voltage import VoltageFlatnessController, VoltageSettings
 from maglev_shaft import COILS, ShaftModel
+from maglev_fmi import pin_slave_module
 
 
 class ShaftControllerVoltage(ControllerSlaveBase):
@@ -49,3 +50,6 @@ class ShaftControllerVoltage(ControllerSlaveBase):
         assert self.ctl is not None
         for c, i in zip(COILS, self.ctl.wanted_currents.tolist()):  # type: ignore[attr-defined]
             setattr(self, f"i_wanted_{c}", i)
+
+
+pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

@@ -3,7 +3,9 @@
 Timing (DESIGN.md section 5): the master's communication step is ``h = Ta/N``.  In the step
 that starts on a sample instant ``t_k = k Ta`` the controller samples its inputs and computes
 ``U_{k+1}``; the outputs switch to ``U_{k+1}`` at the end of the step that reaches
-``t_{k+1}``, and hold until ``t_{k+2}``.  Steps in between only advance time.
+``t_{k+1}``, and hold until ``t_{k+2}``.  Steps in between only advance time and update the
+reference outputs ``*_ref`` (the reference trajectory at each communication point, for
+logging; estimates and inputs stay at their sample values).
 """
 from __future__ import annotations
 
@@ -66,7 +68,7 @@ class ControllerSlaveBase(ModelSlave):
             self.declare(name, "output", unit, f"coil {what} of coil {c} for the current sampling period", 0.0)
         self.declare("D_phi", "output", "N.m", "motor torque D_phi, eq. (5)", 0.0)
         for ax in _AXES + ("phi",):
-            self.declare(f"{ax}_ref", "output", _AXIS_UNITS[ax], f"reference {ax}_ref of the flat output at the current sample", 0.0)
+            self.declare(f"{ax}_ref", "output", _AXIS_UNITS[ax], f"reference {ax}_ref of the flat output at the current communication point", 0.0)
         for ax in _AXES:
             self.declare(f"{ax}_hat", "output", _AXIS_UNITS[ax], f"observer estimate of {ax} at the current sample (section 5.3)", 0.0)
         for ax in _AXES:
@@ -131,13 +133,14 @@ class ControllerSlaveBase(ModelSlave):
         if self._pending is not None and abs(end - self._pending_k) < 1e-6:
             self._show(self._pending)
             self._pending = None
+        else:
+            self._show_reference(current_time + step_size)
 
     def _show(self, out: ControllerOutput) -> None:
         for name, value in zip(self._coil_outputs, out.coil.tolist()):
             setattr(self, name, value)
         self.D_phi = out.D_phi
-        r = out.ref.tolist()
-        self.X_ref, self.Y_ref, self.Z_ref, self.psi_ref, self.theta_ref, self.phi_ref = r
+        self._set_reference(out.ref.tolist())
         self.X_hat, self.Y_hat, self.Z_hat, self.psi_hat, self.theta_hat = out.q_hat.tolist()
         (self.X_dot_hat, self.Y_dot_hat, self.Z_dot_hat, self.psi_dot_hat,
          self.theta_dot_hat) = out.v_hat.tolist()
@@ -147,6 +150,15 @@ class ControllerSlaveBase(ModelSlave):
         assert self.ctl is not None
         self.n_saturated = float(self.ctl.n_saturated)
         self.n_both_on = float(self.ctl.n_both_on)
+
+    def _show_reference(self, t: float) -> None:
+        """References at every communication point (the law itself uses them at ``t_k``)."""
+        assert self.ctl is not None
+        r, _, _ = self.ctl.reference.evaluate(t)
+        self._set_reference(r.tolist())
+
+    def _set_reference(self, r: list[float]) -> None:
+        self.X_ref, self.Y_ref, self.Z_ref, self.psi_ref, self.theta_ref, self.phi_ref = r
 
     def _internal_state(self) -> dict[str, Any]:
         import copy

@@ -13,14 +13,28 @@ The public ``do_step`` owns validation and error handling (the shape of scipy's
 
 Status mapping of PythonFMU 0.7 (measured here): a Python exception becomes ``fmi2Fatal``;
 ``do_step`` returning ``False`` becomes ``fmi2Discard``; the return value of
-``exit_initialization_mode`` is ignored.  Hence: a failing step logs the message with its
-traceback under ``logStatusError`` and returns ``False`` (``fmi2Discard``, the state is left
-at the last good communication point); a failing initialization logs the message and raises
-(``fmi2Fatal`` from ``fmi2ExitInitializationMode``: the instance must not be used).
+``exit_initialization_mode`` is ignored.  After an ``fmi2Fatal`` PythonFMU has already
+released its Python objects, and the ``fmi2FreeInstance`` that FMI requires then releases
+them again and corrupts the host's interpreter (seen as a segmentation fault later).
+Hence no exception ever leaves a slave:
+
+* a failing step logs the message with its traceback under ``logStatusError`` and returns
+  ``False`` (``fmi2Discard``; the state is left at the last good communication point);
+* a failing initialization logs the message under ``logStatusError``; the instance is
+  then unusable and every ``fmi2DoStep`` returns ``fmi2Discard`` with the same message.
+  (``fmi2ExitInitializationMode`` itself returns ``fmi2OK``: PythonFMU 0.7 cannot report
+  an error there without the crash.  Our master fails on the logged error at once.)
+
+PythonFMU 0.7 also releases one reference it does not own to the slave module's
+``__dict__`` in every ``fmi2Instantiate``; :func:`pin_slave_module` (called by every slave
+script at import) and :class:`ModelSlave` (at each instantiation) add it back, so an FMU can
+be instantiated any number of times in one process, in any host.
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import sys
 import traceback
 from dataclasses import dataclass
 from typing import Any, Callable, ClassVar, Optional
@@ -29,7 +43,19 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS"]
+__all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS", "pin_slave_module"]
+
+
+def pin_slave_module(module_name: str) -> None:
+    """Add one reference to the module's ``__dict__`` (see the module docstring).
+
+    Each slave script calls this once at import; :class:`ModelSlave` calls it on every
+    instantiation.  Where the reference is not released by the host (a build, a test), this
+    leaks one reference to a module dictionary that lives as long as the process anyway.
+    """
+    module = sys.modules.get(module_name)
+    if module is not None:
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 #: SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) and factor of every unit we use,
 #: written to ``<UnitDefinitions>`` of ``modelDescription.xml`` by the build.
@@ -94,6 +120,7 @@ class ModelSlave(Fmi2Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        pin_slave_module(type(self).__module__)
         self.variable_info: dict[str, VariableInfo] = {}
         self._input_names: list[str] = []
         self._initialized = False
@@ -161,7 +188,8 @@ class ModelSlave(Fmi2Slave):
             msg = f"{self.modelName} '{self.instance_name}': initialization failed: {exc}"
             self.log(msg + "\n" + traceback.format_exc(), Fmi2Status.error)
             self._failed_message = msg
-            raise
+            self._initialized = False
+            return  # no raise: see the module docstring
         self._initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:

@@ -17,9 +17,12 @@ The contact forces enter the equations of motion (1) exactly like the magnetic p
 of the backup bearing are not modelled (a simplification: a touchdown here stops the radial
 motion but does not brake the spin).
 
-Defaults: ``k_td = 5e6 N/m``, ``d_td = 3e3 N s/m``.  With half the shaft mass on one plane the
-contact frequency is about 1300 rad/s, the damping ratio about 0.4 and the resting
-penetration under gravity about 6 um.
+Defaults: ``k_td = 2e8 N/m`` (a steel touchdown ring), ``d_td = 1.5e4 N s/m``.  The stop must
+be stiffer than the magnetic pull rises when it closes the gap: with the gap ``g0 = sigma - c_r``
+left at the stop, a coil current ``i`` is held only if ``i <= sqrt(4 k_td g0^3 / (27 k))``,
+i.e. up to about 11 A for the radial coils here (above the 8 A current limit).  With half the
+shaft mass on one plane the contact frequency is about 8200 rad/s, the damping ratio about
+0.3 and the resting penetration under gravity about 0.16 um.
 """
 from __future__ import annotations
 
@@ -38,8 +41,8 @@ __all__ = ["BackupBearings", "BACKUP_SPECS"]
 BACKUP_SPECS: tuple[tuple[str, float, str, str], ...] = (
     ("clearance_radial", 0.25e-3, "m", "radial touchdown clearance of the backup bearings at the bearing planes"),
     ("clearance_axial", 0.30e-3, "m", "axial touchdown clearance of the backup bearing"),
-    ("k_td", 5.0e6, "N/m", "contact stiffness of the backup bearings (stiff damped stop)"),
-    ("d_td", 3.0e3, "N.s/m", "contact damping of the backup bearings"),
+    ("k_td", 2.0e8, "N/m", "contact stiffness of the backup bearings (stiff damped stop)"),
+    ("d_td", 1.5e4, "N.s/m", "contact damping of the backup bearings"),
 )
 
 
@@ -53,8 +56,8 @@ class BackupBearings:
 
     clearance_radial: float = 0.25e-3
     clearance_axial: float = 0.30e-3
-    k_td: float = 5.0e6
-    d_td: float = 3.0e3
+    k_td: float = 2.0e8
+    d_td: float = 1.5e4
 
     def validate(self, model: ShaftModel) -> None:
         """Check values and that the clearance keeps every magnetic air gap open.

@@ -1,5 +1,6 @@
 """FMU slave ``ShaftPlantCurrent``: the shaft driven by ideal current amplifiers."""
 from maglev_plant.slave import ShaftPlantBase
+from maglev_fmi import pin_slave_module
 
 
 class ShaftPlantCurrent(ShaftPlantBase):
@@ -9,3 +10,6 @@ class ShaftPlantCurrent(ShaftPlantBase):
                    "currents in (von Loewis, Rudolph, Woittennek, eqs. 1-4)")
     mode = "current"
     coil_input = ("i", "A", "current")
+
+
+pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

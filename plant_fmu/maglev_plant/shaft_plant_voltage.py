@@ -3,6 +3,7 @@ import numpy as np
 
 from maglev_shaft import COILS
 from maglev_plant.slave import ShaftPlantBase
+from maglev_fmi import pin_slave_module
 
 
 class ShaftPlantVoltage(ShaftPlantBase):
@@ -28,3 +29,6 @@ class ShaftPlantVoltage(ShaftPlantBase):
         assert self.sim is not None
         for c, i in zip(COILS, self.sim.measured_currents().tolist()):
             setattr(self, f"i_{c}", i)
+
+
+pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

@@ -10,7 +10,8 @@ DOP853, 12 stages) with a fixed number of equal sub-steps per communication step
 ``n = ceil(dt / h_max)``.  Inputs are held constant over the communication step, so the
 right-hand side is smooth between communication points except at a backup-bearing contact.
 When any stage of a step meets a backup-bearing contact, the step is integrated again with
-the sub-step refined to ``h_max / contact_refinement`` (the contact frequency, about 1300 rad/s, is far above the
+the contact sub-step ``min(h_max / contact_refinement, 0.3 / omega_c)``, ``omega_c`` the
+highest contact frequency (about 9700 rad/s with the default stiffness, far above the
 free dynamics).  The accuracy (well below 1 nm in position over 100 ms of Fig. 2-like motion
 with ``h_max = 1 ms``; measured about 5e-12 m) is verified against an adaptive DOP853
 reference at ``rtol = 1e-12`` by the tests.  A fixed step keeps the cost per communication
@@ -114,11 +115,17 @@ class ShaftSimulator:
         ax, pv, ph = self.bearings.margins(self.model, x[:N_Q])
         if min(ax, pv, ph) < 0.0:
             raise ParameterError(
-                f"initial state outside the backup-bearing clearance (margins axial {ax:.3e} m, "
-                f"plane v {pv:.3e} m, plane h {ph:.3e} m)")
+                "initial state (X, Y, Z, psi, theta) = "
+                f"({', '.join(f'{v:.4g}' for v in x[:5])}) lies outside the backup-bearing clearance "
+                f"(margins: axial {ax:.3e} m, plane v {pv:.3e} m, plane h {ph:.3e} m)")
         self.x = x
         self.touchdown = False
-        self.steps = 0  # Runge-Kutta sub-steps taken (cost accounting)
+        self.steps = 0  # Runge-Kutta stages evaluated (cost accounting)
+        p = params
+        # highest contact frequency (translation plus tilt at the farther bearing plane)
+        omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
+        #: sub-step used while in contact: at most h_max/contact_refinement and 0.3/omega_c
+        self.h_contact = min(self.h_max / self.contact_refinement, 0.3 / omega_c)
 
     # ------------------------------------------------------------------ derived outputs
     @property
@@ -206,11 +213,14 @@ class ShaftSimulator:
             raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
         try:
             x, touched = self._integrate(self.x, dt, self.h_max, inputs)
-            if touched and self.contact_refinement > 1:
-                # contact met somewhere in the step: redo it with refined sub-steps
-                x, touched = self._integrate(self.x, dt, self.h_max / self.contact_refinement, inputs)
-        except AirGapClosedError as exc:
-            raise SimulationError(str(exc)) from exc
+        except AirGapClosedError:
+            touched = True          # a coarse step through a contact can overshoot the stop
+        if touched:
+            # contact met somewhere in the step: redo it with the contact sub-step
+            try:
+                x, touched = self._integrate(self.x, dt, self.h_contact, inputs)
+            except AirGapClosedError as exc:
+                raise SimulationError(str(exc)) from exc
         if not np.all(np.isfinite(x)):
             raise SimulationError("integration produced a non-finite state")
         self.x = x

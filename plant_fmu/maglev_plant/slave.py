@@ -107,18 +107,27 @@ class ShaftPlantBase(ModelSlave):
         bearings = BackupBearings(**{name: float(getattr(self, name)) for name, *_ in BACKUP_SPECS})
         init = [float(getattr(self, name)) for name, *_ in INITIAL_STATE_SPECS]
         initial = InitialState(q=np.array(init[:6]), v=np.array(init[6:]), psi=self._initial_flux())
-        self.sim = ShaftSimulator(params, bearings, mode=self.mode, initial=initial,  # type: ignore[arg-type]
-                                  h_max=float(self.h_max), contact_refinement=int(self.contact_refinement))
+        try:
+            self.sim = ShaftSimulator(params, bearings, mode=self.mode, initial=initial,  # type: ignore[arg-type]
+                                      h_max=float(self.h_max), contact_refinement=int(self.contact_refinement))
+        except ValueError as exc:
+            if "initial state" in str(exc):
+                raise type(exc)(f"{exc}; check the parameters X_0, Y_0, Z_0, psi_0, theta_0") from exc
+            raise
         self._inputs = PlantInputs()
+        self._read_inputs()
         self._update_outputs()
 
-    def _step_impl(self, current_time: float, step_size: float) -> None:
+    def _read_inputs(self) -> None:
         inputs = self._inputs
-        inputs.coil = np.array([getattr(self, n) for n in self._coil_inputs])
+        inputs.coil = np.array([getattr(self, n) for n in self._coil_inputs], dtype=float)
         inputs.D_phi = float(self.D_phi)
-        inputs.F_dist = np.array([self.F_dist_x, self.F_dist_y, self.F_dist_z])
+        inputs.F_dist = np.array([self.F_dist_x, self.F_dist_y, self.F_dist_z], dtype=float)
+
+    def _step_impl(self, current_time: float, step_size: float) -> None:
+        self._read_inputs()
         assert self.sim is not None
-        self.sim.step(step_size, inputs)
+        self.sim.step(step_size, self._inputs)
         self._update_outputs()
 
     def _update_outputs(self) -> None:

@@ -1,0 +1,160 @@
+"""Figures laid out like the paper's Figs. 2-4 (PNG, matplotlib, units on every axis)."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["PLOT_KINDS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_timeseries"]
+
+Array = NDArray[np.float64]
+Data = Mapping[str, Array]
+UM = 1e6
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _switch_lines(ax, events: Sequence[float]) -> None:
+    for t in events:
+        ax.axvline(t, color="0.5", lw=0.8, ls=":")
+
+
+def plot_fig2(data: Data, path: Path, title: str = "", events: Sequence[float] = ()) -> Path:
+    """Fig. 2: ``Y_ref``, ``Y`` [um] and ``i_vy_p``, ``i_vy_n`` [A] over time [s]."""
+    plt = _plt()
+    t = data["time"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    a1.plot(t, data["controller.Y_ref"] * UM, "k--", lw=1.0, label=r"$Y_{ref}$", drawstyle="steps-post")
+    a1.plot(t, data["plant.Y"] * UM, "b", lw=1.2, label=r"$Y$")
+    a1.set_ylabel(r"$Y_{ref}$, $Y$ in µm")
+    a1.set_ylim(-150, 150)
+    a1.legend(loc="upper right")
+    a1.grid(alpha=0.3)
+    a2.plot(t, data["controller.i_vy_p"], "r", lw=1.0, label=r"$i_{v,y,p}$", drawstyle="steps-post")
+    a2.plot(t, data["controller.i_vy_n"], "g", lw=1.0, label=r"$i_{v,y,n}$", drawstyle="steps-post")
+    a2.set_ylabel(r"$i_{v,y,p}$, $i_{v,y,n}$ in A")
+    a2.set_xlabel("t in s")
+    a2.legend(loc="upper right")
+    a2.grid(alpha=0.3)
+    for ax in (a1, a2):
+        _switch_lines(ax, events)
+    if title:
+        a1.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_fig3(runs: Mapping[str, Data], path: Path, current_run: str | None = None) -> Path:
+    """Fig. 3: orbits ``(Z_mv, Y_mv)`` vs ``(Z_ref, Y_ref)`` [um] per run, and the currents [A]."""
+    plt = _plt()
+    names = list(runs)
+    current_run = current_run or names[0]
+    fig = plt.figure(figsize=(4.2 * len(names), 8))
+    gs = fig.add_gridspec(2, len(names), height_ratios=[1.3, 1])
+    for j, name in enumerate(names):
+        d = runs[name]
+        ax = fig.add_subplot(gs[0, j])
+        ax.plot(d["controller.Z_ref"] * UM, d["controller.Y_ref"] * UM, "k--", lw=0.9,
+                label=r"$(Z_{ref}, Y_{ref})$")
+        ax.plot(d["plant.Z_mv"] * UM, d["plant.Y_mv"] * UM, "b", lw=0.8, label=r"$(Z_{m,v}, Y_{m,v})$")
+        ax.set_xlabel(r"$Z_{ref}$, $Z_{m,v}$ in µm")
+        ax.set_ylabel(r"$Y_{ref}$, $Y_{m,v}$ in µm")
+        ax.set_xlim(-120, 120)
+        ax.set_ylim(-120, 120)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+        ax.set_title(name)
+        ax.legend(loc="upper right", fontsize=8)
+    ax = fig.add_subplot(gs[1, :])
+    d = runs[current_run]
+    ax.plot(d["time"], d["controller.i_vy_p"], "r", lw=0.9, label=r"$i_{v,y,p}$", drawstyle="steps-post")
+    ax.plot(d["time"], d["controller.i_vy_n"], "g", lw=0.9, label=r"$i_{v,y,n}$", drawstyle="steps-post")
+    ax.set_xlabel("t in s")
+    ax.set_ylabel(r"$i_{v,y,p}$, $i_{v,y,n}$ in A")
+    ax.set_title(f"currents, {current_run}")
+    ax.legend(loc="upper right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_fig4(data: Data, path: Path, title: str = "") -> Path:
+    """Fig. 4: ``X_ref``, ``X`` [um]; ``i_x_p``, ``i_x_n`` [A]; ``u_x_p``, ``u_x_n`` [V]."""
+    plt = _plt()
+    t = data["time"]
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    a1.plot(t, data["controller.X_ref"] * UM, "k--", lw=1.0, label=r"$X_{ref}$", drawstyle="steps-post")
+    a1.plot(t, data["plant.X"] * UM, "b", lw=1.2, label=r"$X$")
+    a1.set_ylabel(r"$X_{ref}$, $X$ in µm")
+    a2.plot(t, data["plant.i_x_p"], "r", lw=1.0, label=r"$i_{x,p}$")
+    a2.plot(t, data["plant.i_x_n"], "g", lw=1.0, label=r"$i_{x,n}$")
+    a2.set_ylabel(r"$i_{x,p}$, $i_{x,n}$ in A")
+    a3.plot(t, data["controller.u_x_p"], "r", lw=1.0, label=r"$V_{x,p}$", drawstyle="steps-post")
+    a3.plot(t, data["controller.u_x_n"], "g", lw=1.0, label=r"$V_{x,n}$", drawstyle="steps-post")
+    a3.set_ylabel(r"$V_{x,p}$, $V_{x,n}$ in V")
+    a3.set_ylim(-320, 320)
+    a3.set_xlabel("t in s")
+    for ax in (a1, a2, a3):
+        ax.legend(loc="upper right")
+        ax.grid(alpha=0.3)
+    if title:
+        a1.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+_UNIT_SCALE = {"m": (UM, "µm"), "rad": (1e3, "mrad")}
+
+
+def plot_timeseries(data: Data, path: Path, title: str = "",
+                    units: Mapping[str, str] | None = None, max_panels: int = 8) -> Path:
+    """Generic plot: one panel per recorded column (first ``max_panels``), units on the axes."""
+    plt = _plt()
+    cols = [c for c in data if c != "time"][:max_panels]
+    units = units or {}
+    fig, axes = plt.subplots(len(cols), 1, figsize=(8, 1.8 * len(cols) + 1), sharex=True, squeeze=False)
+    for ax, c in zip(axes[:, 0], cols):
+        unit = units.get(c, "")
+        scale, shown = _UNIT_SCALE.get(unit, (1.0, unit))
+        ax.plot(data["time"], np.asarray(data[c]) * scale, lw=1.0)
+        ax.set_ylabel(f"{c}\nin {shown}" if shown else c, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t in s")
+    if title:
+        axes[0, 0].set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+PLOT_KINDS = ("fig2", "fig3", "fig4", "timeseries")
+
+
+def plot_run(kind: str, data: Data, path: Path, title: str = "", events: Sequence[float] = (),
+             units: Mapping[str, str] | None = None) -> Path:
+    """Plot one run with the layout ``kind`` (one of :data:`PLOT_KINDS`)."""
+    if kind == "fig2":
+        return plot_fig2(data, path, title, events)
+    if kind == "fig3":
+        return plot_fig3({title or "run": data}, path)
+    if kind == "fig4":
+        return plot_fig4(data, path, title)
+    if kind == "timeseries":
+        return plot_timeseries(data, path, title, units)
+    raise ValueError(f"unknown plot kind {kind!r}; known: {', '.join(PLOT_KINDS)}")
