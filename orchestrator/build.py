@@ -26,7 +26,8 @@ from typing import Iterable, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-__all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir"]
+__all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir",
+           "stale_fmus"]
 
 log = logging.getLogger(__name__)
 
@@ -192,3 +193,28 @@ def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None) 
             raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(known)}")
         specs = [known[n] for n in names]
     return [build_fmu(s, out_dir) for s in specs]
+
+
+def _is_current(spec: FmuSpec, path: Path) -> bool:
+    """True if the FMU at ``path`` bundles exactly the sources of this checkout."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            expected: dict[str, Path] = {f"resources/{spec.script}": _package_dir(spec.package) / spec.script}
+            for pkg in spec.bundled:
+                for f in _package_dir(pkg).glob("*.py"):
+                    expected[f"resources/{pkg}/{f.name}"] = f
+            bundled = {n for n in names if n.startswith("resources/maglev_") and n.endswith(".py")}
+            if bundled != {n for n in expected if n.startswith("resources/maglev_")}:
+                return False
+            return all(arc in names and z.read(arc) == src.read_bytes() for arc, src in expected.items())
+    except (OSError, zipfile.BadZipFile, KeyError):
+        return False
+
+
+def stale_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None) -> list[str]:
+    """Model names of the project's FMUs that are missing in ``out_dir`` or were built from
+    other sources than this checkout's."""
+    out_dir = Path(out_dir) if out_dir is not None else default_build_dir()
+    wanted = [s for s in FMU_SPECS if not names or s.model_name in names]
+    return [s.model_name for s in wanted if not _is_current(s, out_dir / f"{s.model_name}.fmu")]

@@ -71,24 +71,30 @@ class _Progress:
             self._bar = None
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from .build import FMU_SPECS, build_fmus, default_build_dir
+def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
+    """The FMU folder; the default one is (re)built where FMUs are missing or stale."""
+    from .build import build_fmus, default_build_dir, stale_fmus
+
+    fmu_dir = Path(fmu_dir_arg) if fmu_dir_arg else default_build_dir()
+    if fmu_dir_arg is None:
+        stale = stale_fmus(fmu_dir)
+        if stale:
+            log.info("FMU(s) %s missing or older than the sources in %s: building them",
+                     ", ".join(stale), fmu_dir)
+            build_fmus(fmu_dir, stale)
+    return fmu_dir
+
+
+def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):  # noqa: ANN202
     from .errors import MasterError
     from .master import run_scenario
-    from .scenario import load_scenario, missing_fmus
+    from .report import analyse_run
+    from .scenario import load_scenario
 
-    overrides = _parse_sets(args.set)
-    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else default_build_dir()
-    if args.fmu_dir is None:
-        known = {spec.model_name for spec in FMU_SPECS}
-        missing = [name for name in missing_fmus(args.scenario, fmu_dir) if name in known]
-        if missing:
-            log.info("FMU(s) %s not found in %s: building them first", ", ".join(missing), fmu_dir)
-            build_fmus(fmu_dir, missing)
-    scenario = load_scenario(args.scenario, fmu_dir, overrides)
+    scenario = load_scenario(name, fmu_dir, overrides)
     progress = _Progress()
     try:
-        result = run_scenario(scenario, Path(args.out), progress=progress)
+        result = run_scenario(scenario, out, progress=progress)
     except MasterError as exc:
         progress.close()
         if exc.result is not None and exc.result.csv_path is not None:
@@ -97,8 +103,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise
     finally:
         progress.close()
-    print(result.csv_path)
-    print(result.mat_path)
+    return analyse_run(scenario, result, out)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    overrides = _parse_sets(args.set)
+    fmu_dir = _ensure_fmus(args.fmu_dir)
+    run = _run_one(args.scenario, Path(args.out), fmu_dir, overrides)
+    for path in (run.result.csv_path, run.result.mat_path, run.metrics_path, run.plot_path):
+        if path is not None:
+            print(path)
+    return 0
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    from .report import PAPER_SCENARIOS, write_paper_report
+
+    fmu_dir = _ensure_fmus(args.fmu_dir)
+    out = Path(args.out)
+    runs = {}
+    for name in PAPER_SCENARIOS:
+        log.info("running %s", name)
+        runs[name] = _run_one(name, out, fmu_dir, {})
+    report = write_paper_report(runs, out)
+    print(report)
     return 0
 
 
@@ -122,11 +150,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="built-in scenario name (see `orchestrate list`) or a .toml file")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, built there if missing)")
+                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if missing "
+                        "or older than the sources)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a start value, instance.name=VALUE, or scenario.stop_time=VALUE "
                         "(repeatable)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "paper", help="run the paper's scenarios (Figs. 2-4) and write a Markdown report",
+        description="Runs fig2, fig2-mean, fig2-quasi, fig3-mean, fig3-quasi and fig4; writes "
+                    "<out>/report.md with the figures, metrics and checks.")
+    p.add_argument("--out", default="results", help="output folder (default: ./results)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+    p.set_defaults(func=_cmd_paper)
     return parser
 
 

@@ -40,7 +40,8 @@ from scipy.interpolate import CubicSpline
 
 from .errors import ScenarioError
 
-__all__ = ["compute_metrics", "lag_by_cross_correlation", "validate_metrics_spec", "write_metrics"]
+__all__ = ["compute_metrics", "lag_by_cross_correlation", "transition_delays", "validate_metrics_spec",
+           "write_metrics"]
 
 Array = NDArray[np.float64]
 
@@ -124,6 +125,51 @@ def lag_by_cross_correlation(t: Array, y: Array, r: Array, max_lag: float,
     return shift * resolution
 
 
+def _crossing(t: Array, x: Array, level: float, rising: bool, start: int) -> float:
+    """First time after row ``start`` at which ``x`` crosses ``level`` (linear interpolation)."""
+    d = (x[start:] - level) if rising else (level - x[start:])
+    idx = np.nonzero(d >= 0.0)[0]
+    if idx.size == 0:
+        return float("nan")
+    j = start + int(idx[0])
+    if j == 0:
+        return float(t[0])
+    x0, x1 = x[j - 1], x[j]
+    frac = 0.0 if x1 == x0 else (level - x0) / (x1 - x0)
+    return float(t[j - 1] + frac * (t[j] - t[j - 1]))
+
+
+def transition_delays(t: Array, y: Array, r: Array, fractions: tuple[float, ...] = (0.1, 0.5)
+                      ) -> list[dict[str, float]]:
+    """Per set-point transition of ``r``: delays [s] of ``y`` reaching 10 % and 50 % of the step.
+
+    A transition is a maximal run of rows in which ``r`` changes; its step is from the level
+    before to the level after.  Positive delays: ``y`` reaches the level later than ``r``.
+    """
+    moving = np.abs(np.diff(r)) > 1e-15 * max(1.0, float(np.abs(r).max()))
+    out: list[dict[str, float]] = []
+    j = 0
+    n = len(moving)
+    while j < n:
+        if not moving[j]:
+            j += 1
+            continue
+        s = j
+        while j < n and moving[j]:
+            j += 1
+        r0, r1 = float(r[s]), float(r[j])
+        if r1 == r0:
+            continue
+        rising = r1 > r0
+        entry = {"start_s": float(t[s]), "step": r1 - r0}
+        for f in fractions:
+            level = r0 + f * (r1 - r0)
+            entry[f"delay_{int(round(100 * f))}pct_s"] = (
+                _crossing(t, y, level, rising, s) - _crossing(t, r, level, rising, s))
+        out.append(entry)
+    return out
+
+
 def _phases(spec: Mapping[str, Any], t: Array) -> list[tuple[str, Array]]:
     phases = [("all", np.ones_like(t, dtype=bool))]
     for name, start, stop in spec.get("phases", []):
@@ -140,17 +186,14 @@ def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[
     t = np.asarray(data["time"])
     out: dict[str, Any] = {}
     Ta = float(spec.get("sample_period", 0.0))
-    sample_rows = np.ones_like(t, dtype=bool)
-    if Ta > 0.0:
-        k = t / Ta
-        sample_rows = np.abs(k - np.round(k)) < 1e-6
     phases = _phases(spec, t)
     for tr in spec.get("tracking", []):
         y = np.asarray(data[tr["signal"]])
         r = np.asarray(data[tr["reference"]])
         res: dict[str, Any] = {}
+        delays = transition_delays(t, y, r)
         for name, mask in phases:
-            m = mask & sample_rows            # the reference is a sample value: compare on t_k
+            m = mask                          # the reference output is r(t) at every row
             if m.sum() < 2:
                 continue
             e = y[m] - r[m]
@@ -163,6 +206,12 @@ def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[
                 entry["overshoot_percent_of_range"] = 100.0 * over / span
                 lag = lag_by_cross_correlation(t[m], y[m], r[m], max_lag=3.0 * (Ta or 1e-3))
                 entry["lag_s"] = _finite(lag)
+            inside = [d for d in delays if m[np.searchsorted(t, d["start_s"])]]
+            if inside:
+                for key in ("delay_10pct_s", "delay_50pct_s"):
+                    vals = [d[key] for d in inside if math.isfinite(d[key])]
+                    entry[f"mean_{key}"] = float(np.mean(vals)) if vals else None
+                entry["transitions"] = len(inside)
             res[name] = entry
         out[f"tracking_{tr.get('name', tr['signal'])}"] = res
     for orb in spec.get("orbit", []):
@@ -170,12 +219,12 @@ def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[
         r1, r2 = (np.asarray(data[c]) for c in orb["references"])
         err = np.hypot(s1 - r1, s2 - r2)
         settle = float(orb.get("settle", 0.0))
-        m = (t >= settle - 1e-12) & sample_rows
+        m = t >= settle - 1e-12
         out[f"orbit_{orb.get('name', 'orbit')}"] = {
             "settle_s": settle,
             "steady_max_error_m": float(err[m].max()) if m.any() else None,
             "steady_rms_error_m": float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None,
-            "max_error_m": float(err[sample_rows].max()),
+            "max_error_m": float(err.max()),
         }
     coils = spec.get("coils", {})
     if coils:

@@ -95,6 +95,8 @@ class VariableInfo:
     start : str or None
         The ``start`` attribute as written in the XML.
     description : str
+    unit : str or None
+        The variable's unit (its own or its declared type's), if any.
     """
 
     name: str
@@ -104,6 +106,7 @@ class VariableInfo:
     variability: str
     start: str | None
     description: str = ""
+    unit: str | None = None
 
     @property
     def kind(self) -> str:
@@ -174,6 +177,13 @@ class FmuInterface:
 _INTERFACE_CACHE: dict[tuple[Path, int, int], FmuInterface] = {}
 
 
+def _unit_of(v: Any) -> str | None:
+    unit = getattr(v, "unit", None)
+    if not unit and getattr(v, "declaredType", None) is not None:
+        unit = getattr(v.declaredType, "unit", None)
+    return str(unit) if unit else None
+
+
 def read_interface(path: Path) -> FmuInterface:
     """Read an FMU's model description (cached by path, size and modification time).
 
@@ -211,7 +221,8 @@ def read_interface(path: Path) -> FmuInterface:
         variables[v.name] = VariableInfo(
             name=v.name, value_reference=int(v.valueReference), type=str(v.type),
             causality=str(v.causality or "local"), variability=str(v.variability or "continuous"),
-            start=None if v.start is None else str(v.start), description=str(v.description or ""))
+            start=None if v.start is None else str(v.start), description=str(v.description or ""),
+            unit=_unit_of(v))
     iface = FmuInterface(path=path, fmi_version=md.fmiVersion, model_name=str(md.modelName),
                          model_identifier=str(md.coSimulation.modelIdentifier), guid=str(md.guid),
                          generation_tool=str(md.generationTool or ""),

@@ -370,10 +370,11 @@ class ShaftModel:
             out[..., 1::2] = np.maximum(-F, 0.0)
             return out
         f0 = 2.0 * self.k[0::2] * (bias_current / self.sigma[0::2]) ** 2
-        x = np.clip(F / f0, -2.0, 2.0)
-        Fn = f0 * (2.0 - x) ** 2 / 8.0 + np.maximum(-F - 2.0 * f0, 0.0)
+        x = F / f0
+        xc = np.clip(x, -2.0, 2.0)
+        Fn = np.where(x <= -2.0, -F, f0 * (2.0 - xc) ** 2 / 8.0)    # exactly 0 for x >= 2
         out[..., 1::2] = Fn
-        out[..., 0::2] = np.maximum(F + Fn, 0.0)
+        out[..., 0::2] = np.where(x <= -2.0, 0.0, np.where(x >= 2.0, F, F + Fn))
         return out
 
     def currents_for_coil_forces(self, coil_forces: Array, gaps: Array) -> Array:

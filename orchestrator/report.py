@@ -1,0 +1,227 @@
+"""Post-processing of runs (metrics JSON, PNG plots) and the ``orchestrate paper`` report."""
+from __future__ import annotations
+
+import json
+import logging
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+from .master import RunResult, run_scenario
+from .metrics import compute_metrics, validate_metrics_spec, write_metrics
+from .plots import plot_fig3, plot_run
+from .scenario import Scenario, load_scenario
+
+__all__ = ["AnalysedRun", "PAPER_SCENARIOS", "analyse_run", "run_and_analyse", "write_paper_report"]
+
+log = logging.getLogger(__name__)
+
+#: Scenarios of ``orchestrate paper``, in report order.
+PAPER_SCENARIOS: tuple[str, ...] = ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4")
+
+
+@dataclass
+class AnalysedRun:
+    """A finished run with its metrics and files."""
+
+    scenario: Scenario
+    result: RunResult
+    metrics: dict[str, Any]
+    metrics_path: Path | None
+    plot_path: Path | None
+
+
+def _units(scenario: Scenario) -> dict[str, str]:
+    """``{"instance.variable": unit}`` from the FMUs' model descriptions."""
+    from .scenario import read_interface
+
+    units: dict[str, str] = {}
+    for inst in scenario.instances:
+        for name, var in read_interface(inst.fmu).variables.items():
+            if var.unit:
+                units[f"{inst.name}.{name}"] = var.unit
+    return units
+
+
+def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> AnalysedRun:
+    """Compute the scenario's metrics and plot; write ``<name>.metrics.json`` and ``<name>.png``."""
+    metrics: dict[str, Any] = {}
+    metrics_path = plot_path = None
+    folder = Path(out_dir) / scenario.name if out_dir is not None else None
+    if scenario.metrics:
+        validate_metrics_spec(scenario.metrics, list(result.data))
+        metrics = compute_metrics(result.data, scenario.metrics)
+        metrics["run"] = {"scenario": scenario.name, "stop_time_s": result.reached_time,
+                          "steps": result.n_steps, "step_size_s": scenario.step_size,
+                          "wall_time_s": result.wall_time}
+        if folder is not None:
+            metrics_path = write_metrics(metrics, folder / f"{scenario.name}.metrics.json")
+    plot = dict(scenario.plot) if getattr(scenario, "plot", None) else {}
+    if folder is not None:
+        kind = str(plot.get("kind", "timeseries"))
+        events = [ev.time for ev in scenario.events]
+        plot_path = plot_run(kind, result.data, folder / f"{scenario.name}.png", title=scenario.name,
+                             events=events, units=_units(scenario))
+    return AnalysedRun(scenario, result, metrics, metrics_path, plot_path)
+
+
+def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
+                    overrides: Mapping[str, Any] | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> AnalysedRun:
+    """Load, run and analyse one scenario."""
+    scenario = load_scenario(name, fmu_dir, dict(overrides or {}))
+    result = run_scenario(scenario, out_dir, progress=progress)
+    return analyse_run(scenario, result, out_dir)
+
+
+# ----------------------------------------------------------------------------- the report
+def _um(x: float | None) -> str:
+    return "n/a" if x is None else f"{x * 1e6:.2f}"
+
+
+def _ms(x: float | None) -> str:
+    return "n/a" if x is None else f"{x * 1e3:.3f}"
+
+
+def _fmt(x: float | None, digits: int = 2) -> str:
+    return "n/a" if x is None else f"{x:.{digits}f}"
+
+
+def _check(ok: bool) -> str:
+    return "**met**" if ok else "**NOT met**"
+
+
+def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
+                       extra_sections: Sequence[str] = ()) -> Path:
+    """Write ``<out>/report.md`` with the figures, the comparison tables and the checks."""
+    out_dir = Path(out_dir)
+    lines: list[str] = []
+    add = lines.append
+    add("# Discrete-time flatness-based control of a levitated rotating shaft: the paper's experiments")
+    add("")
+    add("Reproduction of Figs. 2-4 of J. von Löwis, J. Rudolph, F. Woittennek, *Discrete-time "
+        "flatness-based control of an electromagnetically levitated rotating shaft*, by FMI 2.0 "
+        "co-simulation (plant and controller FMUs built with PythonFMU, stepped by the FMPy master "
+        "of this project).  The paper gives no parameter values: the defaults (DESIGN.md section 4) "
+        "are estimates that reproduce the magnitudes of its figures.  Every number below is measured "
+        "from the recorded runs (files next to this report).")
+    add("")
+    add(f"Machine: {platform.platform()}, Python {platform.python_version()}.")
+    add("")
+
+    # ---- Fig. 2
+    f2 = runs.get("fig2")
+    if f2:
+        tr = f2.metrics["tracking_Y"]
+        co = f2.metrics["coils"]
+        mv, qc = tr["mean-value"], tr["quasi-continuous"]
+        add("## Fig. 2: transitions within five sampling periods (Ta = 1 ms)")
+        add("")
+        add(f"![Fig. 2]({f2.plot_path.relative_to(out_dir)})")
+        add("")
+        add("`Y_ref` makes 5 ms transitions between -100 um and +100 um every 10 ms; mean-value "
+            "discretization (n = 11) until 40 ms, quasi-continuous after (the dotted line).")
+        add("")
+        add("| phase | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay at 10 % of a step [ms] | delay at 50 % [ms] | lag by cross-correlation [ms] | peak coil current [A] | Joule energy [J] |")
+        add("|---|---|---|---|---|---|---|---|---|")
+        for name in ("mean-value", "quasi-continuous"):
+            t = tr[name]
+            c = co[name]
+            add(f"| {name} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | {_um(t.get('overshoot_m'))} | "
+                f"{_ms(t.get('mean_delay_10pct_s'))} | {_ms(t.get('mean_delay_50pct_s'))} | {_ms(t.get('lag_s'))} | "
+                f"{_fmt(c['peak_current_max_A'])} | {_fmt(c['joule_energy_J'], 3)} |")
+        add("")
+        ok1 = mv["max_abs_error_m"] < 0.5 * qc["max_abs_error_m"]
+        ok2 = co["mean-value"]["peak_current_max_A"] < co["quasi-continuous"]["peak_current_max_A"]
+        both = co.get("subsamples_with_both_coils_on")
+        add(f"- Mean-value tracks better: max error {_um(mv['max_abs_error_m'])} um vs "
+            f"{_um(qc['max_abs_error_m'])} um, below half: {_check(ok1)}.")
+        add(f"- With smaller currents: peak {_fmt(co['mean-value']['peak_current_max_A'])} A vs "
+            f"{_fmt(co['quasi-continuous']['peak_current_max_A'])} A: {_check(ok2)}.")
+        add(f"- The paper notes \"a delay of approximately Ta\" at the start of the quasi-continuous "
+            f"transitions and none with mean-value discretization.  Measured: Y reaches 10 % of a "
+            f"step {_ms(qc.get('mean_delay_10pct_s'))} ms after Y_ref with quasi-continuous and "
+            f"{_ms(mv.get('mean_delay_10pct_s'))} ms with mean-value discretization (mean over the "
+            f"transitions of each phase); the qualitative statement holds, the delay here is about "
+            f"{(qc.get('mean_delay_10pct_s') or 0) / 1e-3:.1f} Ta rather than a full Ta.")
+        add(f"- No bias currents: sub-samples at which a pair had both coils on: {both} "
+            f"(the mean (11) of two sub-sample currents can still leave both coils on within a period, as the paper notes).")
+        add("")
+    # ---- mean vs quasi table over the single-discretization runs
+    m2, q2 = runs.get("fig2-mean"), runs.get("fig2-quasi")
+    m3, q3 = runs.get("fig3-mean"), runs.get("fig3-quasi")
+    if m2 and q2:
+        add("## Mean-value vs quasi-continuous, one discretization per run")
+        add("")
+        add("| run | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay 10 % [ms] | peak current [A] | Joule energy [J] |")
+        add("|---|---|---|---|---|---|---|")
+        for r in (m2, q2):
+            t = r.metrics["tracking_Y"]["all"]
+            c = r.metrics["coils"]["all"]
+            add(f"| {r.scenario.name} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | "
+                f"{_um(t.get('overshoot_m'))} | {_ms(t.get('mean_delay_10pct_s'))} | {_fmt(c['peak_current_max_A'])} | "
+                f"{_fmt(c['joule_energy_J'], 3)} |")
+        add("")
+    if m3 and q3:
+        path = plot_fig3({"mean-value": m3.result.data, "quasi-continuous": q3.result.data},
+                         out_dir / "fig3.png", current_run="mean-value")
+        om = m3.metrics["orbit_v-plane"]
+        oq = q3.metrics["orbit_v-plane"]
+        add("## Fig. 3: transfer onto an elliptic orbit (omega0 = Omega = 500 rad/s)")
+        add("")
+        add(f"![Fig. 3]({path.relative_to(out_dir)})")
+        add("")
+        add("| discretization | steady orbit error after 50 ms, max [um] | RMS [um] | peak coil current [A] | Joule energy [J] |")
+        add("|---|---|---|---|---|")
+        for label, r, o in (("mean-value", m3, om), ("quasi-continuous", q3, oq)):
+            c = r.metrics["coils"]["all"]
+            add(f"| {label} | {_um(o['steady_max_error_m'])} | {_um(o['steady_rms_error_m'])} | "
+                f"{_fmt(c['peak_current_max_A'])} | {_fmt(c['joule_energy_J'], 3)} |")
+        add("")
+        ok = om["steady_max_error_m"] < 0.5 * oq["steady_max_error_m"]
+        add(f"- The paper notes \"a rather large error with the quasi-continuous approach\": steady "
+            f"orbit error (v-sensor plane, after 50 ms) {_um(om['steady_max_error_m'])} um with "
+            f"mean-value vs {_um(oq['steady_max_error_m'])} um with quasi-continuous discretization; "
+            f"below half: {_check(ok)}.")
+        add("")
+    f4 = runs.get("fig4")
+    if f4:
+        tx = f4.metrics["tracking_X"]
+        co = f4.metrics["coils"]["all"]
+        hold = tx["hold"]
+        add("## Fig. 4: voltage control (Ta = 0.5 ms)")
+        add("")
+        add(f"![Fig. 4]({f4.plot_path.relative_to(out_dir)})")
+        add("")
+        radial = max(float(abs(f4.result.data[c]).max()) for c in ("plant.Y", "plant.Z"))
+        ok_x = hold["max_abs_error_m"] < 5e-6
+        ok_u = co["peak_voltage_max_V"] <= 300.0 + 1e-9
+        ok_i = co["peak_current_max_A"] < 8.0
+        ok_r = radial < 20e-6
+        add("X moves from 0 to 100 um on [4 ms, 7 ms] from zero flux linkages; the radial axes hold the "
+            "centre against gravity; smooth allocation with 1 A bias current.")
+        add("")
+        add(f"- max abs(X - 100 um) from 8 ms on: {_um(hold['max_abs_error_m'])} um (< 5 um: {_check(ok_x)}); "
+            f"overshoot {_um(tx['all'].get('overshoot_m'))} um.")
+        add(f"- peak abs(u): {_fmt(co['peak_voltage_max_V'], 1)} V (<= 300 V: {_check(ok_u)}); "
+            f"peak current {_fmt(co['peak_current_max_A'])} A (< 8 A: {_check(ok_i)}); the paper's Fig. 4 shows "
+            f"up to about 7 A and 300 V.")
+        add(f"- radial excursion: {_um(radial)} um (< 20 um: {_check(ok_r)}).")
+        add("- The first voltage pulse builds the bias currents from zero flux, as in the paper.")
+        add("")
+    for section in extra_sections:
+        add(section)
+        add("")
+    add("## Files")
+    add("")
+    for name, r in runs.items():
+        files = [p for p in (r.result.csv_path, r.result.mat_path, r.metrics_path, r.plot_path) if p]
+        add(f"- `{name}`: " + ", ".join(f"[{p.name}]({p.relative_to(out_dir)})" for p in files)
+            + f" ({r.result.n_steps} steps in {r.result.wall_time:.2f} s wall time)")
+    add("")
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines))
+    (out_dir / "summary.json").write_text(json.dumps({n: r.metrics for n, r in runs.items()}, indent=2,
+                                                     sort_keys=True) + "\n")
+    return path

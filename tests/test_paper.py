@@ -1,0 +1,166 @@
+"""The paper's experiments through the master (acceptance of the fig2/fig3/fig4 claims), metrics, plots."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from orchestrator import cli
+from orchestrator.errors import ScenarioError
+from orchestrator.metrics import (compute_metrics, lag_by_cross_correlation, transition_delays,
+                                  validate_metrics_spec)
+from orchestrator.plots import plot_run
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> tuple[Path, dict]:
+    """``orchestrate paper`` once: the output folder and its summary.json."""
+    out = tmp_path_factory.mktemp("paper")
+    assert cli.main(["paper", "--out", str(out), "--fmu-dir", str(fmu_dir)]) == 0
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_paper_report_and_files(paper):
+    out, summary = paper
+    report = (out / "report.md").read_text()
+    assert "NOT met" not in report and report.count("**met**") >= 7
+    for name in ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4"):
+        for ext in (".csv", ".mat", ".metrics.json", ".png"):
+            assert (out / name / f"{name}{ext}").is_file(), (name, ext)
+        assert f"({name}/{name}.png)" in report or name.startswith(("fig2-", "fig3-"))
+    assert (out / "fig3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_fig2_mean_value_tracks_better_with_smaller_currents(paper):
+    _, s = paper
+    tr = s["fig2"]["tracking_Y"]
+    co = s["fig2"]["coils"]
+    assert tr["mean-value"]["max_abs_error_m"] < 0.5 * tr["quasi-continuous"]["max_abs_error_m"]
+    assert co["mean-value"]["peak_current_max_A"] < co["quasi-continuous"]["peak_current_max_A"]
+    # magnitudes of the paper's Fig. 2 (peaks 4-6 A) and no bias currents at any sub-sample
+    assert 3.0 < co["quasi-continuous"]["peak_current_max_A"] < 6.5
+    assert co["subsamples_with_both_coils_on"] == 0
+    # the delay at the start of the transitions: present with quasi-continuous, not with mean-value
+    assert tr["quasi-continuous"]["mean_delay_10pct_s"] > 0.2e-3
+    assert abs(tr["mean-value"]["mean_delay_10pct_s"]) < 0.1e-3
+    # single-discretization runs agree with the switched run's phases
+    assert s["fig2-mean"]["tracking_Y"]["all"]["max_abs_error_m"] == pytest.approx(
+        tr["mean-value"]["max_abs_error_m"], rel=0.05)
+
+
+def test_fig3_steady_orbit_error_mean_value_below_half(paper):
+    _, s = paper
+    mean = s["fig3-mean"]["orbit_v-plane"]["steady_max_error_m"]
+    quasi = s["fig3-quasi"]["orbit_v-plane"]["steady_max_error_m"]
+    assert mean < 0.5 * quasi
+    assert mean < 10e-6
+    assert s["fig3-mean"]["coils"]["all"]["peak_current_max_A"] < 3.5     # paper: 0-2.5 A
+
+
+def test_fig4_voltage_control_acceptance(paper):
+    out, s = paper
+    f4 = s["fig4"]
+    assert f4["tracking_X"]["hold"]["max_abs_error_m"] < 5e-6
+    assert f4["coils"]["all"]["peak_voltage_max_V"] <= 300.0
+    assert f4["coils"]["all"]["peak_current_max_A"] < 8.0
+    import csv
+    with open(out / "fig4" / "fig4.csv") as f:
+        rows = list(csv.DictReader(f))
+    radial = max(max(abs(float(r["plant.Y"])), abs(float(r["plant.Z"]))) for r in rows)
+    assert radial < 20e-6
+    # bias currents: at the centre before the move both axial coils carry about 1 A
+    at3ms = next(r for r in rows if abs(float(r["time"]) - 0.003) < 1e-9)
+    assert float(at3ms["plant.i_x_p"]) == pytest.approx(1.0, abs=0.01)
+    assert float(at3ms["plant.i_x_n"]) == pytest.approx(1.0, abs=0.01)
+
+
+# ---------------------------------------------------------------- metrics on synthetic signals
+def _smooth_step(t, t0, T):
+    tau = np.clip((t - t0) / T, 0, 1)
+    return tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+
+
+def test_lag_by_cross_correlation_recovers_a_known_shift():
+    t = np.arange(0, 0.05, 1e-4)
+    r = _smooth_step(t, 0.01, 0.005) - _smooth_step(t, 0.03, 0.005)
+    y = _smooth_step(t, 0.01037, 0.005) - _smooth_step(t, 0.03037, 0.005)
+    assert lag_by_cross_correlation(t, y, r, max_lag=2e-3) == pytest.approx(0.37e-3, abs=5e-6)
+
+
+def test_transition_delays_measure_level_crossings():
+    t = np.arange(0, 0.04, 1e-5)
+    r = 1e-4 * (_smooth_step(t, 0.01, 0.005) * 2 - 1)
+    y = 1e-4 * (_smooth_step(t, 0.0106, 0.005) * 2 - 1)
+    d = transition_delays(t, y, r)
+    assert len(d) == 1
+    assert d[0]["delay_10pct_s"] == pytest.approx(0.6e-3, abs=2e-5)
+    assert d[0]["delay_50pct_s"] == pytest.approx(0.6e-3, abs=2e-5)
+    assert d[0]["step"] == pytest.approx(2e-4)
+
+
+def test_metrics_energy_peaks_and_phases():
+    t = np.arange(0, 0.1 + 1e-12, 1e-3)
+    data = {"time": t, "p.P": np.full_like(t, 2.0), "c.i": np.where(t < 0.05, 1.0, -3.0),
+            "p.Y": np.zeros_like(t), "c.Yr": np.zeros_like(t), "c.n": np.zeros_like(t)}
+    spec = {"phases": [["a", 0.0, 0.05], ["b", 0.05, 0.1]],
+            "tracking": [{"name": "Y", "signal": "p.Y", "reference": "c.Yr"}],
+            "coils": {"currents": ["c.i"], "power": "p.P", "both_on": "c.n"}}
+    validate_metrics_spec(spec, list(data))
+    m = compute_metrics(data, spec)
+    assert m["coils"]["all"]["joule_energy_J"] == pytest.approx(0.2)          # 2 W for 0.1 s
+    assert m["coils"]["a"]["peak_current_max_A"] == 1.0
+    assert m["coils"]["b"]["peak_current_max_A"] == 3.0
+    assert m["tracking_Y"]["all"]["max_abs_error_m"] == 0.0
+    assert m["coils"]["subsamples_with_both_coils_on"] == 0
+
+
+@pytest.mark.parametrize("spec, words", [
+    ({"phasez": []}, "phasez"),
+    ({"tracking": [{"name": "Y", "signal": "plant.Yy", "reference": "c.Yr"}]}, "plant.Yy"),
+    ({"coils": {"power": "nope"}}, "nope"),
+    ({"phases": [["a", 0.1, 0.0]]}, "stop > start"),
+])
+def test_bad_metrics_specs_are_refused(spec, words):
+    with pytest.raises(ScenarioError, match=words):
+        validate_metrics_spec(spec, ["time", "plant.Y", "c.Yr"])
+
+
+def test_plot_kinds(tmp_path):
+    t = np.linspace(0, 0.1, 101)
+    data = {"time": t, "plant.Y": 1e-4 * np.sin(t), "plant.P_loss": t}
+    path = plot_run("timeseries", data, tmp_path / "a.png", units={"plant.Y": "m", "plant.P_loss": "W"})
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ValueError, match="unknown plot kind"):
+        plot_run("fig9", data, tmp_path / "b.png")
+
+
+def test_run_command_writes_metrics_and_plot(tmp_path, fmu_dir, capsys):
+    rc = cli.main(["run", "fig2-mean", "--out", str(tmp_path), "--fmu-dir", str(fmu_dir),
+                   "--set", "scenario.stop_time=0.02"])
+    assert rc == 0
+    printed = capsys.readouterr().out.split()
+    folder = tmp_path / "fig2-mean"
+    for ext in (".csv", ".mat", ".metrics.json", ".png"):
+        assert str(folder / f"fig2-mean{ext}") in printed
+    m = json.loads((folder / "fig2-mean.metrics.json").read_text())
+    assert m["run"]["stop_time_s"] == pytest.approx(0.02)
+    assert m["tracking_Y"]["all"]["max_abs_error_m"] < 20e-6
+
+
+def test_stale_fmus_detects_changed_sources(tmp_path):
+    import zipfile
+
+    from orchestrator.build import build_fmus, stale_fmus
+
+    [path] = build_fmus(tmp_path, ["ShaftPlantCurrent"])
+    assert stale_fmus(tmp_path, ["ShaftPlantCurrent"]) == []
+    assert stale_fmus(tmp_path, ["ShaftPlantVoltage"]) == ["ShaftPlantVoltage"]    # missing
+    with zipfile.ZipFile(path) as z:
+        entries = {n: z.read(n) for n in z.namelist()}
+    entries["resources/maglev_shaft/model.py"] += b"\n# edited\n"
+    with zipfile.ZipFile(path, "w") as z:
+        for n, data in entries.items():
+            z.writestr(n, data)
+    assert stale_fmus(tmp_path, ["ShaftPlantCurrent"]) == ["ShaftPlantCurrent"]
