@@ -81,8 +81,7 @@ class ControllerSlaveBase(ModelSlave):
         self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
                      "(0 for the allocation (8) without bias currents)", 0.0)
         self._declare_extra_outputs()
-        self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
-                     MODEL_SHA256, kind="String", variability="constant")
+        self.declare_fingerprint(MODEL_SHA256)
 
     # -- subclass extension points
     def _declare_extra_inputs(self) -> None:

@@ -167,6 +167,12 @@ class ModelSlave(Fmi2Slave):
         if causality == "input" and kind == "Real":
             self._input_names.append(name)
 
+    def declare_fingerprint(self, sha256: str) -> None:
+        """Declare ``model_sha256``: String, local, constant; the master refuses to couple FMUs
+        whose bundled models differ (DESIGN.md section 8)."""
+        self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
+                     sha256, kind="String", variability="constant")
+
     # ------------------------------------------------------------------ hooks
     def _initialize(self) -> None:
         """Build the model from parameter values; raise ``ValueError`` on bad values."""

@@ -85,8 +85,7 @@ class ShaftPlantBase(ModelSlave):
         self._declare_extra_outputs()
         for name, unit, desc in _TRUTH_OUTPUTS:
             self.declare(name, "output", unit, desc, 0.0)
-        self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
-                     MODEL_SHA256, kind="String", variability="constant")
+        self.declare_fingerprint(MODEL_SHA256)
 
     # -- subclass extension points
     def _declare_extra_parameters(self) -> None:
