@@ -172,6 +172,10 @@ class DiscreteFlatnessController:
         self.obs_chi = SubsystemObserver(Ta, poles, p.Theta1 / p.Theta2)
         self.n_saturated = 0
         self.n_both_on = 0
+        self.n_missing = 0
+        self.missing: tuple[str, ...] = ()
+        #: levitation on; when False the coil inputs are zero (the observer keeps running)
+        self.enabled = True
         self._first_sample = True
         self._U = np.zeros(N_COILS)
         self._D = 0.0
@@ -282,6 +286,10 @@ class DiscreteFlatnessController:
     def _apply(self, t: float) -> ControllerOutput:
         q, v, beta = self._estimate()
         law = self.control(t, q, v, beta)
+        if not self.enabled:
+            # levitation off: no currents; the observer is driven by gravity alone
+            law = law._replace(coil=np.zeros(N_COILS), D_phi=0.0, saturated=False, both_on=0,
+                               nu=self.model.bearing_accelerations(q[0], np.zeros(5)))
         return self._commit(t, law)
 
     def _commit(self, t: float, law: LawResult) -> ControllerOutput:
@@ -303,28 +311,53 @@ class DiscreteFlatnessController:
         self._first_sample = True
         self.n_saturated = 0
         self.n_both_on = 0
+        self.n_missing = 0
         return self._apply(t0)
 
     def _observe(self, t_k: float, y: Measurement, nu: Array) -> None:
         """Observer step (section 5.3) from the samples at ``t_k`` and the mean accelerations
-        ``nu`` of the input applied on ``[t_k, t_{k+1})``; spin predicted with the torque."""
+        ``nu`` of the input applied on ``[t_k, t_{k+1})``; spin predicted with the torque.
+
+        A non-finite sample (a failed sensor) removes the correction of the subsystems that
+        need it: ``X`` needs ``X``; ``p`` and ``chi`` need all four radial sensors (4).  Those
+        subsystems are then predicted with the model alone (``Phi x + b_d nu``); a missing
+        ``omega``/``phi`` is replaced by its prediction.  :attr:`missing` names the signals.
+        """
         Ta = self.settings.Ta
-        Y, Z, psi, theta = self.model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
-        p_meas = complex(Y, Z)
-        chi_meas = complex(psi, theta)
-        if self._first_sample:
+        radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
+        x_ok = math.isfinite(y.X)
+        r_ok = all(math.isfinite(v) for v in radial)
+        w_ok = math.isfinite(y.omega) and math.isfinite(y.phi)
+        self.missing = tuple(n for n, v in zip(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"),
+                                               (y.X, *radial, y.omega, y.phi)) if not math.isfinite(v))
+        if self.missing:
+            self.n_missing += 1
+        omega = y.omega if w_ok else self._omega_hat
+        if r_ok:
+            Y, Z, psi, theta = self.model.coordinates_from_sensors(*radial)
+            p_meas, chi_meas = complex(Y, Z), complex(psi, theta)
+        if self._first_sample and x_ok and r_ok:
             # start the observer from the first measured positions
             self.obs_x.x[0] = complex(y.X)
             self.obs_p.x[0] = p_meas
             self.obs_chi.x[0] = chi_meas
             self._first_sample = False
-        self.obs_x.update(complex(y.X), complex(nu[0]))
-        self.obs_p.update(p_meas, complex(nu[1], nu[2]))
-        self.obs_chi.update(chi_meas, complex(nu[3], nu[4]), omega=y.omega)
+        if x_ok:
+            self.obs_x.update(complex(y.X), complex(nu[0]))
+        else:
+            self.obs_x.x = self.obs_x.predict(complex(nu[0]))
+        if r_ok:
+            self.obs_p.update(p_meas, complex(nu[1], nu[2]))
+            self.obs_chi.update(chi_meas, complex(nu[3], nu[4]), omega=omega)
+        else:
+            self.obs_p.x = self.obs_p.predict(complex(nu[1], nu[2]))
+            self.obs_chi.set_omega(omega)
+            self.obs_chi.x = self.obs_chi.predict(complex(nu[3], nu[4]))
         # spin: measured angle and rate, predicted with the applied torque
         alpha = self._D / self.model.params.Theta1
-        self._phi_hat = y.phi + y.omega * Ta + 0.5 * alpha * Ta * Ta
-        self._omega_hat = y.omega + alpha * Ta
+        phi0 = y.phi if w_ok else self._phi_hat
+        self._phi_hat = phi0 + omega * Ta + 0.5 * alpha * Ta * Ta
+        self._omega_hat = omega + alpha * Ta
 
     def step(self, t_k: float, y: Measurement) -> ControllerOutput:
         """Sample at ``t_k``, predict the state at ``t_{k+1}``, compute ``U_{k+1}``.

@@ -149,6 +149,11 @@ class SubsystemObserver:
         self._omega: float | None = None
         self._set_omega(0.0)
 
+    def set_omega(self, omega: float) -> None:
+        """Recompute ``Phi(omega)``, ``b_d`` and ``l_d`` if ``omega`` changed (tilt subsystem)."""
+        if self.ratio:
+            self._set_omega(float(omega))
+
     def _set_omega(self, omega: float) -> None:
         if omega == self._omega:
             return

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from pythonfmu.enums import Fmi2Status
+
 from maglev_fmi import ModelSlave
 from maglev_shaft import COILS, MODEL_SHA256, PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
 
@@ -43,6 +45,8 @@ class ControllerSlaveBase(ModelSlave):
 
     #: symbol, unit and meaning of the coil outputs
     coil_output: ClassVar[tuple[str, str, str]] = ("i", "A", "current")
+    #: a failed sensor (NaN/Inf) is handled by the observer, not refused
+    nonfinite_inputs_ok = frozenset(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"))
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -52,6 +56,8 @@ class ControllerSlaveBase(ModelSlave):
             self.declare(spec.name, "parameter", spec.unit, "controller model: " + spec.description, spec.default)
         for name, kind, default, unit, desc, variability in CONTROLLER_PARAMETER_SPECS:
             self.declare(name, "parameter", unit, desc, default, kind=kind, variability=variability)
+        self.declare("levitation", "parameter", None, "tunable: levitation on; off = all coil inputs zero "
+                     "(the observer keeps running)", True, kind="Boolean", variability="tunable")
         for name, unit, desc in (
                 ("X", "m", "measured axial position X"),
                 ("Y_mv", "m", "measured y displacement at sensor plane v, eq. (4)"),
@@ -78,6 +84,8 @@ class ControllerSlaveBase(ModelSlave):
         for ax in _AXES:
             self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"mean acceleration (30) on {ax} that the current inputs produce at the predicted positions", 0.0)
         self.declare("n_saturated", "output", "1", "number of samples so far at which a coil input was clipped to its limit", 0.0)
+        self.declare("n_missing", "output", "1", "number of samples so far with a non-finite (failed) "
+                     "measurement, bridged by the observer's prediction", 0.0)
         self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
                      "(0 for the allocation (8) without bias currents)", 0.0)
         self._declare_extra_outputs()
@@ -125,9 +133,20 @@ class ControllerSlaveBase(ModelSlave):
             raise ParameterError(f"communication step {step_size!r} s does not divide Ta = {Ta!r} s "
                                  "(it must be Ta/N for an integer N >= 1)")
         ctl.discretization = int(self.discretization)
+        ctl.enabled = bool(self.levitation)
         if abs(rel - k) < 1e-6:
+            before = ctl.missing
             self._pending = ctl.step(self._start_time + k * Ta, self._measurement())
             self._pending_k = k + 1
+            if ctl.missing != before:
+                t = self._start_time + k * Ta
+                if ctl.missing:
+                    self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: non-finite "
+                             f"measurement of {', '.join(ctl.missing)}; predicting with the observer",
+                             Fmi2Status.warning)
+                else:
+                    self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: "
+                             "measurements finite again; observer corrected", Fmi2Status.warning)
         end = (current_time + step_size - self._start_time) / Ta
         if self._pending is not None and abs(end - self._pending_k) < 1e-6:
             self._show(self._pending)
@@ -149,6 +168,7 @@ class ControllerSlaveBase(ModelSlave):
         assert self.ctl is not None
         self.n_saturated = float(self.ctl.n_saturated)
         self.n_both_on = float(self.ctl.n_both_on)
+        self.n_missing = float(self.ctl.n_missing)
 
     def _show_reference(self, t: float) -> None:
         """References at every communication point (the law itself uses them at ``t_k``)."""

@@ -178,6 +178,11 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             F2, _ = model.pair_forces_for_accelerations(a2, q2[0], v2[5], v2[3], v2[4])
             wanted, psi_wanted = self._wanted_flux(q2, F2)
             V, requested, nu = self._solve_voltage(psi_wanted, A, B, q)
+        if not self.enabled:
+            # levitation off: zero voltages, the flux decays through the winding resistance
+            V = np.zeros(N_COILS)
+            requested = V
+            nu = self._mean_accelerations(A * self._psi_next, q)
         self.wanted_currents = wanted
         self._q_grid = q
         saturated = bool(np.any(np.abs(requested) > self.voltage.u_max))
@@ -203,13 +208,20 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         if y.currents is None:
             raise ValueError("the voltage controller needs the measured coil currents")
         model = self.model
-        Y, Z, psi, theta = model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
-        q_meas = np.array([y.X, Y, Z, psi, theta, y.phi])
-        psi_k = model.flux_from_current(np.asarray(y.currents, dtype=float),
-                                        model.checked_air_gaps(q_meas))             # (32)
+        q_hat, _, _ = self._estimate()
         q_grid = self._q_grid
         if q_grid is None:
-            q_grid = np.broadcast_to(q_meas, (len(self.taus), 6))
+            q_grid = np.broadcast_to(q_hat, (len(self.taus), 6))
+        currents = np.asarray(y.currents, dtype=float)
+        radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
+        if all(math.isfinite(v) for v in radial) and math.isfinite(y.X):
+            Y, Z, psi, theta = model.coordinates_from_sensors(*radial)
+            q_meas = np.array([y.X, Y, Z, psi, theta, 0.0])
+        else:
+            q_meas = q_grid[0]                       # failed position sensor: predicted position
+        psi_k = model.flux_from_current(currents, model.checked_air_gaps(q_meas))        # (32)
+        # a failed current measurement: keep the predicted flux of that coil
+        psi_k = np.where(np.isfinite(psi_k), psi_k, self._psi_next)
         A, B = self._flux_map(q_grid)
         psi_grid = A * psi_k + B * self._U                                           # (33)
         nu = self._mean_accelerations(psi_grid, q_grid)                             # (30)

@@ -114,6 +114,9 @@ class ModelSlave(Fmi2Slave):
 
     #: Set by subclasses: short description written to ``modelDescription.xml``.
     description: ClassVar[str] = ""
+    #: Real inputs that may be NaN/Inf (handled by the slave, e.g. a failed sensor);
+    #: every other non-finite input makes ``do_step`` refuse the step.
+    nonfinite_inputs_ok: ClassVar[frozenset[str]] = frozenset()
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1.0e-3)
     author = "maglev-shaft-fmi contributors"
     license = "MIT"
@@ -164,7 +167,7 @@ class ModelSlave(Fmi2Slave):
         cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[kind]
         self.register_variable(cls(name, **var_kw))
         self.variable_info[name] = VariableInfo(name, unit, causality)
-        if causality == "input" and kind == "Real":
+        if causality == "input" and kind == "Real" and name not in self.nonfinite_inputs_ok:
             self._input_names.append(name)
 
     def declare_fingerprint(self, sha256: str) -> None:

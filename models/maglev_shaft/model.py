@@ -281,6 +281,23 @@ class ShaftModel:
         ratio = self.params.Theta1 / self.params.Theta2
         return -ratio * omega * theta_dot, ratio * omega * psi_dot  # type: ignore[return-value]
 
+    def unbalance_force(self, phi: float, omega: float, alpha: float, eccentricity: float,
+                        angle: float = 0.0) -> tuple[float, float]:
+        """Force [N] on the shaft's geometric centre from a static mass unbalance.
+
+        The centre of mass sits at ``e (cos t_u, sin t_u)`` in the ``(y, z)`` plane from the
+        geometric centre, ``t_u = phi + angle`` rotating with the shaft.  Newton for the centre
+        of mass, written for the geometric centre (whose coordinates the model uses), gives the
+        extra force ``m e (omega^2 cos t_u + alpha sin t_u, omega^2 sin t_u - alpha cos t_u)``
+        with ``alpha = phi''``.  Balance grade ``G = e omega`` (G2.5: 2.5 mm/s).  Dynamic (couple)
+        unbalance is not modelled.
+        """
+        m = self.params.m
+        tu = phi + angle
+        c, s = np.cos(tu), np.sin(tu)
+        w2 = omega * omega
+        return (m * eccentricity * (w2 * c + alpha * s), m * eccentricity * (w2 * s - alpha * c))
+
     # ------------------------------------------------------------------ inverse maps (5), (8)
     def pair_forces_for_accelerations(self, a: Array, X: Array | float, omega: Array | float,
                                       psi_dot: Array | float, theta_dot: Array | float

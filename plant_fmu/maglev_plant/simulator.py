@@ -34,8 +34,9 @@ from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftM
 _RK_STAGES: int = DOP853.n_stages
 _RK_A: list[Array] = [np.ascontiguousarray(DOP853.A[s, :s]) for s in range(_RK_STAGES)]
 _RK_B: Array = np.ascontiguousarray(DOP853.B)
+_RK_C: list[float] = [float(c) for c in DOP853.C[:_RK_STAGES]]
 
-__all__ = ["InitialState", "PlantInputs", "ShaftSimulator", "SimulationError"]
+__all__ = ["InitialState", "PlantEffects", "PlantInputs", "ShaftSimulator", "SimulationError"]
 
 Array = NDArray[np.float64]
 Mode = Literal["current", "voltage"]
@@ -66,6 +67,40 @@ class PlantInputs:
     F_dist: Array = field(default_factory=lambda: np.zeros(3))
 
 
+@dataclass(frozen=True)
+class PlantEffects:
+    """Non-ideal effects of a real rig (all off by default).
+
+    Attributes
+    ----------
+    unbalance_e : float
+        Eccentricity [m] of the centre of mass (static unbalance, see
+        :meth:`ShaftModel.unbalance_force`); 0 = balanced.
+    unbalance_angle : float
+        Angle [rad] of the eccentricity relative to ``phi``.
+    amp_tau : float
+        Time constant [s] of the first-order current amplifiers (current mode); 0 = ideal.
+    amp_i_max : float
+        Current limit [A] of the amplifiers (commands are clipped to ``+-amp_i_max``); 0 = none.
+    """
+
+    unbalance_e: float = 0.0
+    unbalance_angle: float = 0.0
+    amp_tau: float = 0.0
+    amp_i_max: float = 0.0
+
+    def validate(self) -> None:
+        """Raise :class:`~maglev_shaft.ParameterError` for impossible values."""
+        from maglev_shaft import ParameterError
+
+        for name in ("unbalance_e", "amp_tau", "amp_i_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ParameterError(f"parameter {name} = {value!r} must be finite and >= 0")
+        if not math.isfinite(self.unbalance_angle):
+            raise ParameterError(f"parameter unbalance_angle = {self.unbalance_angle!r} must be finite")
+
+
 class ShaftSimulator:
     """Shaft driven by coil currents (eqs. 1-3) or coil voltages (eqs. 1-3, 31-33).
 
@@ -79,6 +114,8 @@ class ShaftSimulator:
         Largest Runge-Kutta sub-step [s].
     contact_refinement : int
         Sub-step refinement factor near or in backup-bearing contact.
+    effects : PlantEffects, optional
+        Unbalance and amplifier dynamics (off by default).
 
     Raises
     ------
@@ -88,7 +125,8 @@ class ShaftSimulator:
 
     def __init__(self, params: ShaftParameters, bearings: BackupBearings | None = None,
                  mode: Mode = "current", initial: InitialState | None = None,
-                 h_max: float = 1.0e-3, contact_refinement: int = 10) -> None:
+                 h_max: float = 1.0e-3, contact_refinement: int = 10,
+                 effects: PlantEffects | None = None) -> None:
         from maglev_shaft import ParameterError
 
         if mode not in ("current", "voltage"):
@@ -98,6 +136,8 @@ class ShaftSimulator:
         if int(contact_refinement) < 1:
             raise ParameterError("contact_refinement must be >= 1")
         self.model = ShaftModel(params)
+        self.effects = effects or PlantEffects()
+        self.effects.validate()
         self.bearings = bearings or BackupBearings()
         self.bearings.validate(self.model)
         self.mode: Mode = mode
@@ -121,6 +161,9 @@ class ShaftSimulator:
         self.x = x
         self.touchdown = False
         self.steps = 0  # Runge-Kutta stages evaluated (cost accounting)
+        #: actual amplifier currents at the current time (current mode with amp_tau > 0)
+        self.i_amp = np.zeros(N_COILS)
+        self._cmd: Array | None = None   # limited current commands during a step
         p = params
         # highest contact frequency (translation plus tilt at the farther bearing plane)
         omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
@@ -138,19 +181,52 @@ class ShaftSimulator:
         """Generalized velocities."""
         return self.x[N_Q:2 * N_Q]
 
+    def commanded_currents(self, coil: Array) -> Array:
+        """Current commands after the amplifier limit (current mode)."""
+        coil = np.asarray(coil, dtype=float)
+        lim = self.effects.amp_i_max
+        return np.clip(coil, -lim, lim) if lim > 0.0 else coil
+
     def coil_currents(self, inputs: PlantInputs) -> Array:
-        """Coil currents [A]: the inputs (current mode) or from the flux linkages, eq. (32)."""
+        """Coil currents [A] now: the (limited) inputs, the amplifier states (with a lag), or
+        from the flux linkages, eq. (32) (voltage mode)."""
         if self.mode == "current":
-            return np.asarray(inputs.coil, dtype=float)
+            if self.effects.amp_tau > 0.0:
+                return self.i_amp.copy()
+            return self.commanded_currents(inputs.coil)
         return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
+
+    def settle_amplifiers(self, coil: Array) -> None:
+        """Set the amplifier currents to the (limited) commands, as after a long hold."""
+        self.i_amp = self.commanded_currents(coil).copy()
 
     def measured_currents(self) -> Array:
         """Voltage mode: coil currents from the flux-linkage states, eq. (32)."""
         return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
 
     # ------------------------------------------------------------------ dynamics
-    def rhs(self, x: Array, inputs: PlantInputs) -> tuple[Array, bool]:
+    def _currents_at(self, inputs: PlantInputs, tau: float) -> Array:
+        """Coil currents ``tau`` after the start of the communication step (current mode).
+
+        With amplifier lag the exact solution of ``i' = (i_cmd - i)/amp_tau`` for the held
+        command is used: ``i(tau) = i_cmd + (i_0 - i_cmd) exp(-tau/amp_tau)``.
+        """
+        cmd = self._cmd if self._cmd is not None else inputs.coil
+        if self.effects.amp_tau > 0.0:
+            return cmd + (self.i_amp - cmd) * math.exp(-tau / self.effects.amp_tau)
+        return cmd
+
+    def rhs(self, x: Array, inputs: PlantInputs, tau: float = 0.0) -> tuple[Array, bool]:
         """State derivative for held inputs; returns ``(x', touching)``.
+
+        Parameters
+        ----------
+        x : array
+            State.
+        inputs : PlantInputs
+            Held inputs.
+        tau : float
+            Time since the start of the communication step (amplifier lag only).
 
         Raises
         ------
@@ -161,7 +237,7 @@ class ShaftSimulator:
         v = x[N_Q:2 * N_Q]
         gaps = model.checked_air_gaps(q)
         if self.mode == "current":
-            coil_forces = model.coil_forces(inputs.coil, gaps)
+            coil_forces = model.coil_forces(self._currents_at(inputs, tau), gaps)
         else:
             psi = x[2 * N_Q:]
             coil_forces = model.coil_forces_from_flux(psi)
@@ -169,9 +245,15 @@ class ShaftSimulator:
         Fc, touching = self.bearings.contact_pair_forces(model, q, v)
         if touching:
             F = F + Fc
+        F_ext = inputs.F_dist
+        e = self.effects.unbalance_e
+        if e > 0.0:
+            Fy, Fz = model.unbalance_force(float(q[5]), float(v[5]), inputs.D_phi / model.params.Theta1,
+                                           e, self.effects.unbalance_angle)
+            F_ext = np.array([F_ext[0], F_ext[1] + Fy, F_ext[2] + Fz])
         dx = np.empty_like(x)
         dx[:N_Q] = v
-        dx[N_Q:2 * N_Q] = model.accelerations(q, v, F, inputs.D_phi, inputs.F_dist)
+        dx[N_Q:2 * N_Q] = model.accelerations(q, v, F, inputs.D_phi, F_ext)
         if self.mode == "voltage":
             dx[2 * N_Q:] = model.flux_rate(x[2 * N_Q:], inputs.coil, gaps)
         return dx, touching
@@ -186,10 +268,11 @@ class ShaftSimulator:
         rhs = self.rhs
         touched = False
         K = np.empty((_RK_STAGES, x.size))
-        for _ in range(n):
+        for j in range(n):
+            t0 = j * h
             for s in range(_RK_STAGES):
                 xs = x + h * (_RK_A[s] @ K[:s]) if s else x
-                K[s], t = rhs(xs, inputs)
+                K[s], t = rhs(xs, inputs, t0 + _RK_C[s] * h)
                 touched = touched or t
             x = x + h * (_RK_B @ K)
         self.steps += _RK_STAGES * n
@@ -211,25 +294,32 @@ class ShaftSimulator:
         if not (np.all(np.isfinite(coil)) and math.isfinite(inputs.D_phi)
                 and np.all(np.isfinite(inputs.F_dist))):
             raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
+        self._cmd = self.commanded_currents(coil) if self.mode == "current" else None
         try:
-            x, touched = self._integrate(self.x, dt, self.h_max, inputs)
-        except AirGapClosedError:
-            touched = True          # a coarse step through a contact can overshoot the stop
-        if touched:
-            # contact met somewhere in the step: redo it with the contact sub-step
             try:
-                x, touched = self._integrate(self.x, dt, self.h_contact, inputs)
-            except AirGapClosedError as exc:
-                raise SimulationError(str(exc)) from exc
-        if not np.all(np.isfinite(x)):
-            raise SimulationError("integration produced a non-finite state")
+                x, touched = self._integrate(self.x, dt, self.h_max, inputs)
+            except AirGapClosedError:
+                touched = True      # a coarse step through a contact can overshoot the stop
+            if touched:
+                # contact met somewhere in the step: redo it with the contact sub-step
+                try:
+                    x, touched = self._integrate(self.x, dt, self.h_contact, inputs)
+                except AirGapClosedError as exc:
+                    raise SimulationError(str(exc)) from exc
+            if not np.all(np.isfinite(x)):
+                raise SimulationError("integration produced a non-finite state")
+            if self.mode == "current" and self.effects.amp_tau > 0.0:
+                self.i_amp = self._currents_at(inputs, dt)
+        finally:
+            self._cmd = None
         self.x = x
         self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
 
     # ------------------------------------------------------------------ state save/restore
     def get_state(self) -> dict[str, object]:
         """JSON-serializable snapshot of the complete simulator state."""
-        return {"x": [float(v) for v in self.x], "touchdown": bool(self.touchdown), "steps": int(self.steps)}
+        return {"x": [float(v) for v in self.x], "touchdown": bool(self.touchdown), "steps": int(self.steps),
+                "i_amp": [float(v) for v in self.i_amp]}
 
     def set_state(self, state: dict[str, object]) -> None:
         """Restore a snapshot of :meth:`get_state`."""
@@ -239,6 +329,7 @@ class ShaftSimulator:
         self.x = x
         self.touchdown = bool(state["touchdown"])
         self.steps = int(state["steps"])  # type: ignore[arg-type]
+        self.i_amp = np.array(state.get("i_amp", np.zeros(N_COILS)), dtype=float)
 
     @staticmethod
     def parameters_from_flat(values: dict[str, float]) -> ShaftParameters:

@@ -13,7 +13,8 @@ from maglev_fmi import ModelSlave
 from maglev_shaft import (BACKUP_SPECS, COILS, MODEL_SHA256, PARAMETER_SPECS, BackupBearings,
                           ShaftParameters)
 
-from .simulator import InitialState, PlantInputs, ShaftSimulator
+from .sensors import SensorChain
+from .simulator import InitialState, PlantEffects, PlantInputs, ShaftSimulator
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
 
@@ -34,7 +35,7 @@ INITIAL_STATE_SPECS: tuple[tuple[str, str, str], ...] = (
 )
 
 _SENSOR_OUTPUTS = (
-    ("X", "m", "measured axial position X, eq. (4)"),
+    ("X", "m", "measured axial position X"),
     ("Y_mv", "m", "measured displacement in y at sensor plane v, Y_mv = Y + l_mv theta, eq. (4)"),
     ("Y_mh", "m", "measured displacement in y at sensor plane h, Y_mh = Y - l_mh theta, eq. (4)"),
     ("Z_mv", "m", "measured displacement in z at sensor plane v, Z_mv = Z - l_mv psi, eq. (4)"),
@@ -72,6 +73,18 @@ class ShaftPlantBase(ModelSlave):
                      "sub-step refinement factor while a backup bearing is touched", 10, kind="Integer")
         for name, unit, desc in INITIAL_STATE_SPECS:
             self.declare(name, "parameter", unit, desc, 0.0)
+        # non-ideal effects of a real rig, all off by default
+        self.declare("unbalance_e", "parameter", "m", "eccentricity of the centre of mass (static unbalance, "
+                     "force m e omega^2 rotating with phi); balance grade G = e omega, G2.5 at 500 rad/s: 5 um", 0.0)
+        self.declare("unbalance_angle", "parameter", "rad", "angle of the unbalance relative to phi", 0.0)
+        if self.mode == "current":
+            self.declare("amp_tau", "parameter", "s", "time constant of the first-order current amplifiers (0 = ideal)", 0.0)
+            self.declare("amp_i_max", "parameter", "A", "current limit of the amplifiers, commands clipped to +-amp_i_max (0 = none)", 0.0)
+        self.declare("noise_std", "parameter", "m", "standard deviation of white Gaussian noise on the position sensors X, Y_mv, Y_mh, Z_mv, Z_mh", 0.0)
+        self.declare("noise_seed", "parameter", None, "seed of the sensor-noise generator (reproducible runs)", 0, kind="Integer")
+        self.declare("quantization", "parameter", "m", "quantization step of the position sensors (0 = none)", 0.0)
+        self.declare("sensor_dropout", "parameter", None, "tunable: the position sensor that reads NaN (0 = none, "
+                     "1 = X, 2 = Y_mv, 3 = Y_mh, 4 = Z_mv, 5 = Z_mh)", 0, kind="Integer", variability="tunable")
         self._declare_extra_parameters()
         sym, unit, what = self.coil_input
         self._coil_inputs = [f"{sym}_{c}" for c in COILS]
@@ -106,15 +119,22 @@ class ShaftPlantBase(ModelSlave):
         bearings = BackupBearings(**{name: float(getattr(self, name)) for name, *_ in BACKUP_SPECS})
         init = [float(getattr(self, name)) for name, *_ in INITIAL_STATE_SPECS]
         initial = InitialState(q=np.array(init[:6]), v=np.array(init[6:]), psi=self._initial_flux())
+        effects = PlantEffects(unbalance_e=float(self.unbalance_e), unbalance_angle=float(self.unbalance_angle),
+                               amp_tau=float(getattr(self, "amp_tau", 0.0)),
+                               amp_i_max=float(getattr(self, "amp_i_max", 0.0)))
+        self.sensors = SensorChain(float(self.noise_std), float(self.quantization), int(self.noise_seed))
         try:
             self.sim = ShaftSimulator(params, bearings, mode=self.mode, initial=initial,  # type: ignore[arg-type]
-                                      h_max=float(self.h_max), contact_refinement=int(self.contact_refinement))
+                                      h_max=float(self.h_max), contact_refinement=int(self.contact_refinement),
+                                      effects=effects)
         except ValueError as exc:
             if "initial state" in str(exc):
                 raise type(exc)(f"{exc}; check the parameters X_0, Y_0, Z_0, psi_0, theta_0") from exc
             raise
         self._inputs = PlantInputs()
         self._read_inputs()
+        if self.mode == "current":
+            self.sim.settle_amplifiers(self._inputs.coil)
         self._update_outputs()
 
     def _read_inputs(self) -> None:
@@ -135,14 +155,19 @@ class ShaftPlantBase(ModelSlave):
         q = sim.q
         self.X, self.Y, self.Z, self.psi, self.theta, self.phi = (float(v) for v in q)
         self.omega = float(sim.v[5])
-        self.Y_mv, self.Y_mh, self.Z_mv, self.Z_mh = (float(v) for v in sim.model.sensor_outputs(q))
+        raw = np.concatenate(([q[0]], sim.model.sensor_outputs(q)))
+        self.X, self.Y_mv, self.Y_mh, self.Z_mv, self.Z_mh = (
+            float(v) for v in self.sensors.measure(raw, int(self.sensor_dropout)))
         self.touchdown = 1.0 if sim.touchdown else 0.0
         self.P_loss = sim.model.joule_power(sim.coil_currents(self._inputs))
         self._update_extra_outputs()
 
     def _internal_state(self) -> dict[str, Any]:
-        return {"sim": self.sim.get_state() if self.sim is not None else None}
+        if self.sim is None:
+            return {"sim": None}
+        return {"sim": self.sim.get_state(), "sensors": self.sensors.get_state()}
 
     def _restore_internal_state(self, state: dict[str, Any]) -> None:
         if state.get("sim") is not None and self.sim is not None:
             self.sim.set_state(state["sim"])
+            self.sensors.set_state(state["sensors"])

@@ -1,0 +1,72 @@
+"""Measurement chain of the plant FMUs: sensor noise, quantization and dropout (no physics).
+
+The five position signals ``(X, Y_mv, Y_mh, Z_mv, Z_mh)`` of eq. (4) pass, in this order,
+
+1. additive white Gaussian noise of standard deviation ``noise_std`` [m], drawn once per
+   communication point from a seeded PCG64 generator (reproducible; the generator state is
+   part of the FMU state);
+2. quantization to multiples of ``quantization`` [m] (round to nearest; 0 = none);
+3. dropout: the signal selected by ``dropout`` (1 = X, 2 = Y_mv, 3 = Y_mh, 4 = Z_mv,
+   5 = Z_mh; 0 = none) reads NaN, as a failed sensor or a broken cable would.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SENSOR_NAMES", "SensorChain"]
+
+#: Signals of the chain, in order (the index + 1 is the dropout code).
+SENSOR_NAMES: tuple[str, ...] = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh")
+
+
+class SensorChain:
+    """Noise, quantization and dropout of the position sensors.
+
+    Parameters
+    ----------
+    noise_std : float
+        Standard deviation [m] of the additive noise (0 = none).
+    quantization : float
+        Quantization step [m] (0 = none).
+    seed : int
+        Seed of the noise generator.
+
+    Raises
+    ------
+    ValueError
+        For negative or non-finite values.
+    """
+
+    def __init__(self, noise_std: float = 0.0, quantization: float = 0.0, seed: int = 0) -> None:
+        for name, value in (("noise_std", noise_std), ("quantization", quantization)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"parameter {name} = {value!r} must be finite and >= 0")
+        if int(seed) < 0:
+            raise ValueError(f"parameter noise_seed = {seed!r} must be >= 0")
+        self.noise_std = float(noise_std)
+        self.quantization = float(quantization)
+        self.rng = np.random.Generator(np.random.PCG64(int(seed)))
+
+    def measure(self, values: NDArray[np.float64], dropout: int = 0) -> NDArray[np.float64]:
+        """Measured signals for the true ``values`` (shape (5,)); see the module docstring."""
+        y = np.array(values, dtype=float)
+        if self.noise_std > 0.0:
+            y += self.noise_std * self.rng.standard_normal(len(SENSOR_NAMES))
+        if self.quantization > 0.0:
+            y = np.round(y / self.quantization) * self.quantization
+        if 1 <= dropout <= len(SENSOR_NAMES):
+            y[dropout - 1] = math.nan
+        return y
+
+    def get_state(self) -> dict[str, Any]:
+        """Generator state (JSON-serializable)."""
+        return copy.deepcopy(self.rng.bit_generator.state)
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state of :meth:`get_state`."""
+        self.rng.bit_generator.state = copy.deepcopy(state)
