@@ -117,12 +117,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .report import PAPER_SCENARIOS, write_paper_report
+    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
 
     fmu_dir = _ensure_fmus(args.fmu_dir)
     out = Path(args.out)
     runs = {}
-    for name in PAPER_SCENARIOS:
+    for name in PAPER_SCENARIOS + (() if args.no_robustness else FAULT_SCENARIOS):
         log.info("running %s", name)
         runs[name] = _run_one(name, out, fmu_dir, {})
     report = write_paper_report(runs, out)
@@ -159,11 +159,13 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "paper", help="run the paper's scenarios (Figs. 2-4) and write a Markdown report",
-        description="Runs fig2, fig2-mean, fig2-quasi, fig3-mean, fig3-quasi and fig4; writes "
-                    "<out>/report.md with the figures, metrics and checks.")
+        description="Runs fig2, fig2-mean, fig2-quasi, fig3-mean, fig3-quasi and fig4, and the fault "
+                    "scenarios; writes <out>/report.md with the figures, metrics and checks.")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
                    help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+    p.add_argument("--no-robustness", action="store_true",
+                   help="skip the fault scenarios (robustness section of the report)")
     p.set_defaults(func=_cmd_paper)
     return parser
 

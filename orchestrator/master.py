@@ -34,7 +34,9 @@ import ctypes
 import importlib
 import logging
 import shutil
+import signal
 import sys
+import threading
 import tempfile
 import time as _time
 from collections.abc import Callable, Sequence
@@ -609,8 +611,16 @@ class Master:
         cur = instances[0]
         t = 0.0
         phase = "reading outputs"
+        # Ctrl-C: a SIGINT raised inside an FMU's Python code would become fmi2Fatal (PythonFMU
+        # turns every exception into it), so the signal only sets a flag, checked between steps.
+        interrupted: list[int] = []
+        old_handler = None
+        if threading.current_thread() is threading.main_thread():
+            old_handler = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
         try:
             for k in range(K + 1):
+                if interrupted:
+                    raise KeyboardInterrupt
                 t = k * h
                 phase = "reading outputs"
                 for cur, calls in readers:
@@ -646,6 +656,9 @@ class Master:
                     progress(k + 1, K)
         except FMICallException as exc:
             raise self._call_error(cur, exc, f"{phase} at t = {t:.9g} s", t) from None
+        finally:
+            if old_handler is not None:
+                signal.signal(signal.SIGINT, old_handler)
         if self._steps_done != K or self._last_time != K * h:
             raise MasterError(f"scenario {sc.name} stopped at t = {self._last_time!r} s before "
                               f"its stop time {K * h!r} s")

@@ -17,6 +17,22 @@ Schema (every key optional, unknown keys are an error)::
     references = ["controller.Y_ref", "controller.Z_ref"]
     settle = 0.05                  # steady part starts here [s]
 
+    [[metrics.excursion]]          # disturbance rejection: peak error and recovery after `after`
+    name = "impulse"
+    signal = "plant.Y"
+    reference = "controller.Y_ref"
+    after = 0.03                   # [s]
+    threshold = 1e-6               # [m]: recovered once abs(error) stays below it
+
+    [[metrics.jitter]]             # RMS of sample-to-sample changes (on the sample grid)
+    name = "currents"
+    signals = ["controller.i_vy_p", "controller.i_vy_n"]
+    windows = [[0.012, 0.015], [0.022, 0.025]]   # [start, stop) [s]; default: the whole run
+
+    [metrics.health]
+    touchdown = "plant.touchdown"           # first touchdown time and time spent touching
+    allow_nonfinite = ["plant.Y_mv"]        # every other recorded column must stay finite
+
     [metrics.coils]
     currents = ["controller.i_vy_p", "controller.i_vy_n"]   # peak values per phase
     power = "plant.P_loss"                                    # Joule energy = integral
@@ -45,7 +61,10 @@ __all__ = ["compute_metrics", "lag_by_cross_correlation", "transition_delays", "
 
 Array = NDArray[np.float64]
 
-_TOP = ("sample_period", "phases", "tracking", "orbit", "coils")
+_TOP = ("sample_period", "phases", "tracking", "orbit", "coils", "excursion", "jitter", "health")
+_EXCURSION = ("name", "signal", "reference", "after", "threshold")
+_JITTER = ("name", "signals", "windows")
+_HEALTH = ("touchdown", "allow_nonfinite")
 _TRACK = ("name", "signal", "reference")
 _ORBIT = ("name", "signals", "references", "settle")
 _COILS = ("currents", "power", "both_on", "voltages")
@@ -89,6 +108,24 @@ def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
             col(c, "[metrics.orbit]")
         if len(orb.get("signals", [])) != 2 or len(orb.get("references", [])) != 2:
             raise ScenarioError("[metrics.orbit] needs two signals and two references")
+    for i, ex in enumerate(spec.get("excursion", [])):
+        _keys(ex, _EXCURSION, f"[metrics.excursion] #{i + 1}")
+        col(ex.get("signal"), "[metrics.excursion] signal")
+        col(ex.get("reference"), "[metrics.excursion] reference")
+    for i, ji in enumerate(spec.get("jitter", [])):
+        _keys(ji, _JITTER, f"[metrics.jitter] #{i + 1}")
+        for w in ji.get("windows", []):
+            if (not isinstance(w, list) or len(w) != 2
+                    or not all(isinstance(v, (int, float)) for v in w) or w[1] <= w[0]):
+                raise ScenarioError(f"[metrics.jitter] windows: {w!r} must be [start, stop] with stop > start")
+        for c in ji.get("signals", []):
+            col(c, "[metrics.jitter]")
+    health = spec.get("health", {})
+    _keys(health, _HEALTH, "[metrics.health]")
+    if "touchdown" in health:
+        col(health["touchdown"], "[metrics.health] touchdown")
+    for c in health.get("allow_nonfinite", []):
+        col(c, "[metrics.health] allow_nonfinite")
     coils = spec.get("coils", {})
     _keys(coils, _COILS, "[metrics.coils]")
     for c in list(coils.get("currents", [])) + list(coils.get("voltages", [])):
@@ -199,7 +236,8 @@ def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[
             e = y[m] - r[m]
             span = float(np.ptp(r[m]))
             entry = {"max_abs_error_m": float(np.abs(e).max()),
-                     "rms_error_m": float(np.sqrt(np.mean(e ** 2)))}
+                     "rms_error_m": float(np.sqrt(np.mean(e ** 2))),
+                     "final_abs_error_m": float(abs(e[-1]))}
             if span > 0.0:
                 over = max(float(y[m].max() - r[m].max()), float(r[m].min() - y[m].min()), 0.0)
                 entry["overshoot_m"] = over
@@ -226,6 +264,49 @@ def compute_metrics(data: Mapping[str, Array], spec: Mapping[str, Any]) -> dict[
             "steady_rms_error_m": float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None,
             "max_error_m": float(err.max()),
         }
+    for ex in spec.get("excursion", []):
+        e = np.asarray(data[ex["signal"]]) - np.asarray(data[ex["reference"]])
+        after = float(ex.get("after", 0.0))
+        thr = float(ex.get("threshold", 1e-6))
+        m = t >= after - 1e-12
+        err = np.abs(e[m])
+        tm = t[m]
+        above = np.nonzero(~(err < thr))[0]      # NaN counts as not recovered
+        if above.size == 0:
+            recovery = 0.0
+        elif above[-1] == len(err) - 1:
+            recovery = None
+        else:
+            recovery = float(tm[above[-1] + 1] - after)
+        out[f"excursion_{ex.get('name', ex['signal'])}"] = {
+            "after_s": after, "threshold_m": thr,
+            "peak_abs_error_m": _finite(float(np.nanmax(err))) if err.size else None,
+            "recovery_time_s": recovery}
+    for ji in spec.get("jitter", []):
+        windows = ji.get("windows") or [[-np.inf, np.inf]]
+        on_grid = np.ones_like(t, dtype=bool)
+        if Ta > 0.0:
+            k = t / Ta
+            on_grid = np.abs(k - np.round(k)) < 1e-6
+        res_j = {}
+        for c in ji["signals"]:
+            x = np.asarray(data[c])
+            diffs = [np.diff(x[(t >= a - 1e-12) & (t < b - 1e-12) & on_grid]) for a, b in windows]
+            d = np.concatenate(diffs) if diffs else np.zeros(0)
+            res_j[c] = float(np.sqrt(np.mean(d ** 2))) if d.size else None
+        vals = [v for v in res_j.values() if v is not None]
+        out[f"jitter_{ji.get('name', 'signals')}"] = {"rms_step_change": res_j,
+                                                       "max_rms_step_change": max(vals) if vals else None}
+    health = spec.get("health")
+    if health is not None:
+        allowed = set(health.get("allow_nonfinite", []))
+        bad = [c for c, x in data.items() if c not in allowed and not np.all(np.isfinite(x))]
+        entry_h: dict[str, Any] = {"nonfinite_columns": bad}
+        if "touchdown" in health:
+            td = np.asarray(data[health["touchdown"]]) > 0.5
+            entry_h["first_touchdown_s"] = float(t[np.argmax(td)]) if td.any() else None
+            entry_h["touchdown_time_s"] = float(np.sum(np.diff(t)[td[1:]]))
+        out["health"] = entry_h
     coils = spec.get("coils", {})
     if coils:
         res = {}

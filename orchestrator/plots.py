@@ -122,10 +122,12 @@ _UNIT_SCALE = {"m": (UM, "µm"), "rad": (1e3, "mrad")}
 
 
 def plot_timeseries(data: Data, path: Path, title: str = "",
-                    units: Mapping[str, str] | None = None, max_panels: int = 8) -> Path:
-    """Generic plot: one panel per recorded column (first ``max_panels``), units on the axes."""
+                    units: Mapping[str, str] | None = None, max_panels: int = 8,
+                    columns: Sequence[str] | None = None, events: Sequence[float] = ()) -> Path:
+    """Generic plot: one panel per column (``columns``, else the first ``max_panels``
+    recorded), units on the axes."""
     plt = _plt()
-    cols = [c for c in data if c != "time"][:max_panels]
+    cols = list(columns) if columns else [c for c in data if c != "time"][:max_panels]
     units = units or {}
     fig, axes = plt.subplots(len(cols), 1, figsize=(8, 1.8 * len(cols) + 1), sharex=True, squeeze=False)
     for ax, c in zip(axes[:, 0], cols):
@@ -134,6 +136,7 @@ def plot_timeseries(data: Data, path: Path, title: str = "",
         ax.plot(data["time"], np.asarray(data[c]) * scale, lw=1.0)
         ax.set_ylabel(f"{c}\nin {shown}" if shown else c, fontsize=8)
         ax.grid(alpha=0.3)
+        _switch_lines(ax, events)
     axes[-1, 0].set_xlabel("t in s")
     if title:
         axes[0, 0].set_title(title)
@@ -147,8 +150,9 @@ PLOT_KINDS = ("fig2", "fig3", "fig4", "timeseries")
 
 
 def plot_run(kind: str, data: Data, path: Path, title: str = "", events: Sequence[float] = (),
-             units: Mapping[str, str] | None = None) -> Path:
-    """Plot one run with the layout ``kind`` (one of :data:`PLOT_KINDS`)."""
+             units: Mapping[str, str] | None = None, columns: Sequence[str] | None = None) -> Path:
+    """Plot one run with the layout ``kind`` (one of :data:`PLOT_KINDS`); ``columns`` selects
+    the panels of ``timeseries``."""
     if kind == "fig2":
         return plot_fig2(data, path, title, events)
     if kind == "fig3":
@@ -156,5 +160,5 @@ def plot_run(kind: str, data: Data, path: Path, title: str = "", events: Sequenc
     if kind == "fig4":
         return plot_fig4(data, path, title)
     if kind == "timeseries":
-        return plot_timeseries(data, path, title, units)
+        return plot_timeseries(data, path, title, units, columns=columns, events=events)
     raise ValueError(f"unknown plot kind {kind!r}; known: {', '.join(PLOT_KINDS)}")

@@ -13,12 +13,16 @@ from .metrics import compute_metrics, validate_metrics_spec, write_metrics
 from .plots import plot_fig3, plot_run
 from .scenario import Scenario, load_scenario
 
-__all__ = ["AnalysedRun", "PAPER_SCENARIOS", "analyse_run", "run_and_analyse", "write_paper_report"]
+__all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "analyse_run", "robustness_section",
+           "run_and_analyse", "write_paper_report"]
 
 log = logging.getLogger(__name__)
 
 #: Scenarios of ``orchestrate paper``, in report order.
 PAPER_SCENARIOS: tuple[str, ...] = ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4")
+#: Fault scenarios of the report's robustness section.
+FAULT_SCENARIOS: tuple[str, ...] = ("unbalance", "noise", "mismatch", "mismatch-nobeta", "impulse",
+                                    "dropout", "drop")
 
 
 @dataclass
@@ -62,7 +66,7 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
         kind = str(plot.get("kind", "timeseries"))
         events = [ev.time for ev in scenario.events]
         plot_path = plot_run(kind, result.data, folder / f"{scenario.name}.png", title=scenario.name,
-                             events=events, units=_units(scenario))
+                             events=events, units=_units(scenario), columns=plot.get("columns"))
     return AnalysedRun(scenario, result, metrics, metrics_path, plot_path)
 
 
@@ -210,6 +214,9 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         add(f"- radial excursion: {_um(radial)} um (< 20 um: {_check(ok_r)}).")
         add("- The first voltage pulse builds the bias currents from zero flux, as in the paper.")
         add("")
+    robust = robustness_section(runs, out_dir)
+    if robust:
+        add(robust)
     for section in extra_sections:
         add(section)
         add("")
@@ -225,3 +232,67 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     (out_dir / "summary.json").write_text(json.dumps({n: r.metrics for n, r in runs.items()}, indent=2,
                                                      sort_keys=True) + "\n")
     return path
+
+
+def _touch(h: Mapping[str, Any]) -> str:
+    first = h.get("first_touchdown_s")
+    return "none" if first is None else f"at {first * 1e3:.1f} ms, {h['touchdown_time_s'] * 1e3:.1f} ms in contact"
+
+
+def robustness_section(runs: Mapping[str, AnalysedRun], out_dir: Path) -> str:
+    """Markdown section on the fault scenarios present in ``runs`` (empty if none)."""
+    present = [n for n in FAULT_SCENARIOS if n in runs]
+    if not present:
+        return ""
+    L: list[str] = ["## Robustness: faults, disturbances and model errors", ""]
+    ref2 = runs.get("fig2-mean")
+    ref3 = runs.get("fig3-mean")
+    rows: list[str] = []
+    for name in present:
+        r = runs[name]
+        m = r.metrics
+        h = m.get("health", {})
+        bad = h.get("nonfinite_columns", [])
+        if name == "unbalance":
+            o = m["orbit_v-plane"]
+            base = f" (balanced: {_um(ref3.metrics['orbit_v-plane']['steady_max_error_m'])} um)" if ref3 else ""
+            result = (f"steady orbit error {_um(o['steady_max_error_m'])} um{base}; the constant-disturbance "
+                      "observer does not cancel the rotating force (harmonic estimation, the paper's ref. [6], is not implemented)")
+        elif name == "noise":
+            j = m["jitter_currents"]["max_rms_step_change"]
+            base = ""
+            if ref2 and "jitter_currents" in ref2.metrics:
+                base = f" (noise-free: {_fmt(ref2.metrics['jitter_currents']['max_rms_step_change'], 3)} A)"
+            result = (f"max abs tracking error {_um(m['tracking_Y']['all']['max_abs_error_m'])} um; current jitter "
+                      f"(RMS sample-to-sample change in the holds) {_fmt(j, 3)} A{base}")
+        elif name in ("mismatch", "mismatch-nobeta"):
+            st = m["tracking_Y"]["steady"]
+            result = (f"steady error (60-100 ms) max {_um(st['max_abs_error_m'])} um, at 100 ms "
+                      f"{_um(st['final_abs_error_m'])} um")
+        elif name == "impulse":
+            ex = m["excursion_impulse"]
+            rec = ex["recovery_time_s"]
+            result = (f"peak excursion {_um(ex['peak_abs_error_m'])} um; back within 1 um "
+                      f"{'never' if rec is None else f'{rec * 1e3:.1f} ms'} after the pulse began")
+        elif name == "dropout":
+            tr = m["tracking_Y"]
+            nm = int(r.result.data["controller.n_missing"][-1]) if "controller.n_missing" in r.result.data else None
+            result = (f"{nm} samples bridged by the observer; max abs error during the dropout "
+                      f"{_um(tr['dropout']['max_abs_error_m'])} um, after it {_um(tr['after']['max_abs_error_m'])} um "
+                      f"(the transitions' own error)")
+        elif name == "drop":
+            result = "the shaft lands on the backup bearing and rests there"
+        else:  # pragma: no cover - FAULT_SCENARIOS and this list are kept together
+            result = ""
+        rows.append(f"| [{name}]({name}/{name}.png) | {r.scenario.description} | {result} | {_touch(h)} | "
+                    f"{'yes' if not bad else 'NO: ' + ', '.join(bad)} |")
+    L.append("| scenario | what | result | touchdown | all signals finite |")
+    L.append("|---|---|---|---|---|")
+    L.extend(rows)
+    L.append("")
+    for name in present:
+        r = runs[name]
+        if r.plot_path is not None:
+            L.append(f"**{name}**: ![{name}]({r.plot_path.relative_to(out_dir)})")
+            L.append("")
+    return "\n".join(L)
