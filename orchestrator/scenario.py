@@ -378,9 +378,15 @@ def _close(word: str, candidates: Iterable[str], n: int = 3) -> str:
     return f"; close matches: {', '.join(matches)}" if matches else ""
 
 
+#: Upper bound on the number of communication steps of one run.
+MAX_STEPS = 100_000_000
+
+
 def on_grid(value: float, step: float, rtol: float = GRID_RTOL) -> int | None:
     """``n`` if ``value == n * step`` within relative tolerance ``rtol`` on ``value/step``, else None."""
     ratio = value / step
+    if not math.isfinite(ratio):
+        return None
     n = round(ratio)
     if abs(ratio - n) <= rtol * max(1.0, abs(ratio)):
         return int(n)
@@ -695,6 +701,9 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     if n_steps is None or n_steps < 1:
         raise ctx.error(f"[scenario] stop_time = {stop_time!r} s is not a multiple of "
                         f"step_size = {step_size!r} s (ratio {stop_time / step_size!r})")
+    if n_steps > MAX_STEPS:
+        raise ctx.error(f"[scenario] stop_time / step_size = {n_steps} communication steps; more than "
+                        f"{MAX_STEPS} is surely a unit mistake (step_size is in seconds)")
 
     # [fmus.*]
     fmus = ctx.table(data, "fmus", "[fmus]", required=True)

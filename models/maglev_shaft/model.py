@@ -382,11 +382,11 @@ class ShaftModel:
         """
         F = np.asarray(pair_forces)
         out = np.empty(F.shape[:-1] + (N_COILS,))
-        if bias_current <= 0.0:
+        f0 = 2.0 * self.k[0::2] * (bias_current / self.sigma[0::2]) ** 2
+        if not np.all(f0 > 0.0):          # no (or a vanishing) bias: the split of (8)
             out[..., 0::2] = np.maximum(F, 0.0)
             out[..., 1::2] = np.maximum(-F, 0.0)
             return out
-        f0 = 2.0 * self.k[0::2] * (bias_current / self.sigma[0::2]) ** 2
         x = F / f0
         xc = np.clip(x, -2.0, 2.0)
         Fn = np.where(x <= -2.0, -F, f0 * (2.0 - xc) ** 2 / 8.0)    # exactly 0 for x >= 2
