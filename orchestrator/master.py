@@ -400,8 +400,12 @@ class Master:
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path | str | None = None, *,
-                 progress: ProgressCallback | None = None, flush_every: int = 1) -> None:
+                 progress: ProgressCallback | None = None, flush_every: int = 1,
+                 timing: bool = False) -> None:
         self.scenario = scenario
+        #: with ``timing``: seconds spent in each instance's doStep and in the whole loop
+        self.timing = timing
+        self.timings: dict[str, float] = {}
         self.csv_path: Path | None = None
         self.mat_path: Path | None = None
         if out_dir is not None:
@@ -604,6 +608,9 @@ class Master:
         writers = [(i, [b.set for b in i.in_blocks]) for i in instances if i.in_blocks]
         post = [(i, [b.get for b in i.post_blocks]) for i in instances if i.post_blocks]
         steppers = [(i, i.do_step) for i in instances]
+        if self.timing:
+            steppers = [(i, _timed(i.do_step, self.timings, f"doStep.{i.name}")) for i in instances]
+            loop_start = _time.perf_counter()
         row = np.zeros(len(sc.record))
         progress = self.progress
         if progress is not None:
@@ -659,9 +666,26 @@ class Master:
         finally:
             if old_handler is not None:
                 signal.signal(signal.SIGINT, old_handler)
+            if self.timing:
+                self.timings["loop"] = _time.perf_counter() - loop_start
         if self._steps_done != K or self._last_time != K * h:
             raise MasterError(f"scenario {sc.name} stopped at t = {self._last_time!r} s before "
                               f"its stop time {K * h!r} s")
+
+
+def _timed(call: Callable[[float, float], None], acc: dict[str, float],
+           key: str) -> Callable[[float, float], None]:
+    """``call`` with its run time accumulated in ``acc[key]`` (benchmarks only)."""
+    acc.setdefault(key, 0.0)
+    clock = _time.perf_counter
+
+    def wrapped(t: float, h: float) -> None:
+        t0 = clock()
+        try:
+            call(t, h)
+        finally:
+            acc[key] += clock() - t0
+    return wrapped
 
 
 def _cleanup_sys_path(unzipdirs: Sequence[Path]) -> None:

@@ -3,11 +3,9 @@ from typing import Any
 
 import numpy as np
 
-from maglev_control.controller import ControllerSettings, Measurement
+from maglev_control.controller import Measurement
 from maglev_control.slave import ControllerSlaveBase
-from maglev_control.trajectory import Reference
-from maglev_control.voltage import VoltageFlatnessController, VoltageSettings
-from maglev_shaft import COILS, ShaftModel
+from maglev_shaft import COILS
 from maglev_fmi import pin_slave_module
 
 
@@ -18,15 +16,10 @@ class ShaftControllerVoltage(ControllerSlaveBase):
                    "allocation for the voltage-controlled levitated shaft; coil voltages out "
                    "(von Loewis, Rudolph, Woittennek, section 6)")
     coil_output = ("u", "V", "voltage")
+    kind = "voltage"
     nonfinite_inputs_ok = ControllerSlaveBase.nonfinite_inputs_ok | frozenset(f"i_{c}" for c in COILS)
 
     def _declare_extra_inputs(self) -> None:
-        for name, default, unit, desc, kind in (
-                ("u_max", 300.0, "V", "coil voltage limit (symmetric); larger voltages are clipped and counted", "Real"),
-                ("bias_current", 1.0, "A", "bias current of the smooth allocation at zero force (replaces (8) near F = 0)", "Real"),
-                ("flux_prediction", 0, None, "0 = exact solution of the flux ODE (33) over the period, 1 = the paper's (34)/(35) with V Ta", "Integer"),
-                ("end_state", 0, None, "state at the end of the period where the law is evaluated: 0 = predicted by the observer model under the applied voltage, 1 = by the error dynamics (12), the paper's literal reading", "Integer")):
-            self.declare(name, "parameter", unit, desc, default, kind=kind)
         self._current_inputs = [f"i_{c}" for c in COILS]
         for c in COILS:
             self.declare(f"i_{c}", "input", "A", f"measured current of coil {c}", 0.0)
@@ -34,12 +27,6 @@ class ShaftControllerVoltage(ControllerSlaveBase):
     def _declare_extra_outputs(self) -> None:
         for c in COILS:
             self.declare(f"i_wanted_{c}", "output", "A", f"current of coil {c} wanted at the end of the current period", 0.0)
-
-    def _make_controller(self, model: ShaftModel, reference: Reference,
-                         settings: ControllerSettings) -> VoltageFlatnessController:
-        return VoltageFlatnessController(model, reference, settings, VoltageSettings(
-            u_max=float(self.u_max), bias_current=float(self.bias_current),
-            flux_prediction=int(self.flux_prediction), end_state=int(self.end_state)))
 
     def _measurement(self) -> Measurement:
         y = super()._measurement()

@@ -14,37 +14,25 @@ from typing import Any, ClassVar
 from pythonfmu.enums import Fmi2Status
 
 from maglev_fmi import ModelSlave
-from maglev_shaft import COILS, MODEL_SHA256, PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
+from maglev_shaft import COILS, MODEL_SHA256, ParameterError
 
-from .controller import ControllerOutput, ControllerSettings, DiscreteFlatnessController, Measurement
-from .trajectory import Reference
+from .builder import build_controller, controller_parameters
+from .controller import ControllerOutput, DiscreteFlatnessController, Measurement
 
-__all__ = ["ControllerSlaveBase", "CONTROLLER_PARAMETER_SPECS"]
+__all__ = ["ControllerSlaveBase"]
 
 _AXES = ("X", "Y", "Z", "psi", "theta")
 _AXIS_UNITS = {"X": "m", "Y": "m", "Z": "m", "psi": "rad", "theta": "rad", "phi": "rad"}
 _RATE_UNITS = {"m": "m/s", "rad": "rad/s"}
 _ACC_UNITS = {"m": "m/s2", "rad": "rad/s2"}
 
-#: (name, kind, default, unit, description, variability) of the controller's own settings.
-CONTROLLER_PARAMETER_SPECS: tuple[tuple[str, str, Any, str | None, str, str], ...] = (
-    ("Ta", "Real", 1.0e-3, "s", "sampling period Ta; the communication step must be Ta/N", "fixed"),
-    ("n_sub", "Integer", 11, None, "number n of sub-samples tau_i = i Ta/(n-1) of the mean-value discretization (10), (11), (30)", "fixed"),
-    ("discretization", "Integer", 0, None, "0 = mean-value discretization (10)-(12), 1 = quasi-continuous U_k = u(t_k); tunable", "tunable"),
-    ("s0", "Real", 500.0, "rad/s", "double pole -s0 of the tracking error dynamics (7): k0 = s0^2, k1 = 2 s0", "fixed"),
-    ("s_obs", "Real", 1250.0, "rad/s", "observer poles z = exp(-s_obs Ta) of the discrete observers (section 5.3)", "fixed"),
-    ("i_max", "Real", 8.0, "A", "coil current limit; larger currents are clipped and counted", "fixed"),
-    ("beta_feedback", "Boolean", True, None, "feed the estimated constant disturbance accelerations beta back (section 5.2)", "fixed"),
-    ("trajectory", "String", "{}", None, "reference trajectory of the flat output as JSON (see maglev_control.trajectory): "
-     "keys X, Y, Z, psi, theta ({initial, moves: [{start, duration, to}]}), ellipse {t_star, r_y, r_z, Omega, start}, spin {omega0, phi0}", "fixed"),
-)
-
-
 class ControllerSlaveBase(ModelSlave):
     """Common FMI interface of the controller FMUs."""
 
     #: symbol, unit and meaning of the coil outputs
     coil_output: ClassVar[tuple[str, str, str]] = ("i", "A", "current")
+    #: "current" or "voltage" (selects the parameter table and the controller class)
+    kind: ClassVar[str] = "current"
     #: a failed sensor (NaN/Inf) is handled by the observer, not refused
     nonfinite_inputs_ok = frozenset(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"))
 
@@ -52,12 +40,10 @@ class ControllerSlaveBase(ModelSlave):
         super().__init__(**kwargs)
         self.ctl: DiscreteFlatnessController | None = None
         self._start_time = 0.0
-        for spec in PARAMETER_SPECS:
-            self.declare(spec.name, "parameter", spec.unit, "controller model: " + spec.description, spec.default)
-        for name, kind, default, unit, desc, variability in CONTROLLER_PARAMETER_SPECS:
-            self.declare(name, "parameter", unit, desc, default, kind=kind, variability=variability)
-        self.declare("levitation", "parameter", None, "tunable: levitation on; off = all coil inputs zero "
-                     "(the observer keeps running)", True, kind="Boolean", variability="tunable")
+        self._parameters = controller_parameters(self.kind)
+        for p in self._parameters:
+            self.declare(p.name, "parameter", p.unit, p.description, p.default, kind=p.kind,
+                         variability=p.variability)
         for name, unit, desc in (
                 ("X", "m", "measured axial position X"),
                 ("Y_mv", "m", "measured y displacement at sensor plane v, eq. (4)"),
@@ -98,10 +84,6 @@ class ControllerSlaveBase(ModelSlave):
     def _declare_extra_outputs(self) -> None:
         pass
 
-    def _make_controller(self, model: ShaftModel, reference: Reference,
-                         settings: ControllerSettings) -> DiscreteFlatnessController:
-        return DiscreteFlatnessController(model, reference, settings)
-
     def _measurement(self) -> Measurement:
         return Measurement(float(self.X), float(self.Y_mv), float(self.Y_mh), float(self.Z_mv),
                            float(self.Z_mh), float(self.omega), float(self.phi))
@@ -111,13 +93,7 @@ class ControllerSlaveBase(ModelSlave):
         self._start_time = float(start_time)
 
     def _initialize(self) -> None:
-        params = ShaftParameters.from_flat({s.name: getattr(self, s.name) for s in PARAMETER_SPECS})
-        settings = ControllerSettings(Ta=float(self.Ta), n_sub=int(self.n_sub), s0=float(self.s0),
-                                      s_obs=float(self.s_obs), i_max=float(self.i_max),
-                                      beta_feedback=bool(self.beta_feedback),
-                                      discretization=int(self.discretization))
-        reference = Reference(str(self.trajectory))
-        self.ctl = self._make_controller(ShaftModel(params), reference, settings)
+        self.ctl = build_controller({p.name: getattr(self, p.name) for p in self._parameters}, self.kind)
         self._pending: ControllerOutput | None = None
         self._pending_k = -1
         self._show(self.ctl.initialize(self._start_time))

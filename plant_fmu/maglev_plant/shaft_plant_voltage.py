@@ -1,6 +1,4 @@
 """FMU slave ``ShaftPlantVoltage``: the shaft driven by coil voltages (flux linkages as states)."""
-import numpy as np
-
 from maglev_shaft import COILS
 from maglev_plant.slave import ShaftPlantBase
 from maglev_fmi import pin_slave_module
@@ -14,16 +12,9 @@ class ShaftPlantVoltage(ShaftPlantBase):
     mode = "voltage"
     coil_input = ("u", "V", "voltage")
 
-    def _declare_extra_parameters(self) -> None:
-        for c in COILS:
-            self.declare(f"Psi_{c}_0", "parameter", "V.s", f"initial flux linkage of coil {c}, eq. (32)", 0.0)
-
     def _declare_extra_outputs(self) -> None:
         for c in COILS:
             self.declare(f"i_{c}", "output", "A", f"measured current of coil {c}, from eq. (32)", 0.0)
-
-    def _initial_flux(self) -> np.ndarray:
-        return np.array([float(getattr(self, f"Psi_{c}_0")) for c in COILS])
 
     def _update_extra_outputs(self) -> None:
         assert self.sim is not None

@@ -10,29 +10,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from maglev_fmi import ModelSlave
-from maglev_shaft import (BACKUP_SPECS, COILS, MODEL_SHA256, PARAMETER_SPECS, BackupBearings,
-                          ShaftParameters)
+from maglev_shaft import COILS, MODEL_SHA256
 
-from .sensors import SensorChain
-from .simulator import InitialState, PlantEffects, PlantInputs, ShaftSimulator
+from .builder import INITIAL_STATE_SPECS, build_plant, plant_parameters
+from .simulator import PlantInputs, ShaftSimulator
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
-
-#: (name, unit, description) of the initial-state parameters, in (q, v) order.
-INITIAL_STATE_SPECS: tuple[tuple[str, str, str], ...] = (
-    ("X_0", "m", "initial axial position X of the centre of mass G"),
-    ("Y_0", "m", "initial position Y of G"),
-    ("Z_0", "m", "initial position Z of G"),
-    ("psi_0", "rad", "initial tilt angle psi about the y axis"),
-    ("theta_0", "rad", "initial tilt angle theta about the z axis"),
-    ("phi_0", "rad", "initial spin angle phi about the x axis"),
-    ("X_dot_0", "m/s", "initial axial velocity"),
-    ("Y_dot_0", "m/s", "initial velocity along y"),
-    ("Z_dot_0", "m/s", "initial velocity along z"),
-    ("psi_dot_0", "rad/s", "initial tilt rate psi'"),
-    ("theta_dot_0", "rad/s", "initial tilt rate theta'"),
-    ("omega_0", "rad/s", "initial spin rate omega = phi'"),
-)
 
 _SENSOR_OUTPUTS = (
     ("X", "m", "measured axial position X"),
@@ -63,29 +46,10 @@ class ShaftPlantBase(ModelSlave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.sim: ShaftSimulator | None = None
-        for spec in PARAMETER_SPECS:
-            self.declare(spec.name, "parameter", spec.unit, spec.description, spec.default)
-        for name, default, unit, desc in BACKUP_SPECS:
-            self.declare(name, "parameter", unit, desc, default)
-        self.declare("h_max", "parameter", "s",
-                     "largest Runge-Kutta sub-step of the plant integration (8th order, fixed step)", 1.0e-3)
-        self.declare("contact_refinement", "parameter", None,
-                     "sub-step refinement factor while a backup bearing is touched", 10, kind="Integer")
-        for name, unit, desc in INITIAL_STATE_SPECS:
-            self.declare(name, "parameter", unit, desc, 0.0)
-        # non-ideal effects of a real rig, all off by default
-        self.declare("unbalance_e", "parameter", "m", "eccentricity of the centre of mass (static unbalance, "
-                     "force m e omega^2 rotating with phi); balance grade G = e omega, G2.5 at 500 rad/s: 5 um", 0.0)
-        self.declare("unbalance_angle", "parameter", "rad", "angle of the unbalance relative to phi", 0.0)
-        if self.mode == "current":
-            self.declare("amp_tau", "parameter", "s", "time constant of the first-order current amplifiers (0 = ideal)", 0.0)
-            self.declare("amp_i_max", "parameter", "A", "current limit of the amplifiers, commands clipped to +-amp_i_max (0 = none)", 0.0)
-        self.declare("noise_std", "parameter", "m", "standard deviation of white Gaussian noise on the position sensors X, Y_mv, Y_mh, Z_mv, Z_mh", 0.0)
-        self.declare("noise_seed", "parameter", None, "seed of the sensor-noise generator (reproducible runs)", 0, kind="Integer")
-        self.declare("quantization", "parameter", "m", "quantization step of the position sensors (0 = none)", 0.0)
-        self.declare("sensor_dropout", "parameter", None, "tunable: the position sensor that reads NaN (0 = none, "
-                     "1 = X, 2 = Y_mv, 3 = Y_mh, 4 = Z_mv, 5 = Z_mh)", 0, kind="Integer", variability="tunable")
-        self._declare_extra_parameters()
+        self._parameters = plant_parameters(self.mode)
+        for p in self._parameters:
+            self.declare(p.name, "parameter", p.unit, p.description, p.default, kind=p.kind,
+                         variability=p.variability)
         sym, unit, what = self.coil_input
         self._coil_inputs = [f"{sym}_{c}" for c in COILS]
         for c, name in zip(COILS, self._coil_inputs):
@@ -101,36 +65,16 @@ class ShaftPlantBase(ModelSlave):
         self.declare_fingerprint(MODEL_SHA256)
 
     # -- subclass extension points
-    def _declare_extra_parameters(self) -> None:
-        pass
-
     def _declare_extra_outputs(self) -> None:
         pass
-
-    def _initial_flux(self) -> np.ndarray:
-        return np.zeros(len(COILS))
 
     def _update_extra_outputs(self) -> None:
         pass
 
     # -- ModelSlave hooks
     def _initialize(self) -> None:
-        params = ShaftParameters.from_flat({s.name: getattr(self, s.name) for s in PARAMETER_SPECS})
-        bearings = BackupBearings(**{name: float(getattr(self, name)) for name, *_ in BACKUP_SPECS})
-        init = [float(getattr(self, name)) for name, *_ in INITIAL_STATE_SPECS]
-        initial = InitialState(q=np.array(init[:6]), v=np.array(init[6:]), psi=self._initial_flux())
-        effects = PlantEffects(unbalance_e=float(self.unbalance_e), unbalance_angle=float(self.unbalance_angle),
-                               amp_tau=float(getattr(self, "amp_tau", 0.0)),
-                               amp_i_max=float(getattr(self, "amp_i_max", 0.0)))
-        self.sensors = SensorChain(float(self.noise_std), float(self.quantization), int(self.noise_seed))
-        try:
-            self.sim = ShaftSimulator(params, bearings, mode=self.mode, initial=initial,  # type: ignore[arg-type]
-                                      h_max=float(self.h_max), contact_refinement=int(self.contact_refinement),
-                                      effects=effects)
-        except ValueError as exc:
-            if "initial state" in str(exc):
-                raise type(exc)(f"{exc}; check the parameters X_0, Y_0, Z_0, psi_0, theta_0") from exc
-            raise
+        self.sim, self.sensors = build_plant({p.name: getattr(self, p.name) for p in self._parameters},
+                                             self.mode)
         self._inputs = PlantInputs()
         self._read_inputs()
         if self.mode == "current":

@@ -1,0 +1,95 @@
+"""Controller parameters (name, default, unit, description) and the builder of the controller.
+
+One table serves the FMU adapters (one FMI parameter per entry) and the in-process loop of
+the benchmark, so both are configured identically.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from maglev_shaft import PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
+
+from .controller import ControllerSettings, DiscreteFlatnessController
+from .trajectory import Reference
+from .voltage import VoltageFlatnessController, VoltageSettings
+
+__all__ = ["ControllerParameter", "build_controller", "controller_parameters"]
+
+
+@dataclass(frozen=True)
+class ControllerParameter:
+    """One FMU parameter of a controller."""
+
+    name: str
+    default: Any
+    unit: str | None
+    description: str
+    kind: str = "Real"
+    variability: str = "fixed"
+
+
+_COMMON = (
+    ControllerParameter("Ta", 1.0e-3, "s", "sampling period Ta; the communication step must be Ta/N"),
+    ControllerParameter("n_sub", 11, None, "number n of sub-samples tau_i = i Ta/(n-1) of the mean-value "
+                        "discretization (10), (11), (30)", "Integer"),
+    ControllerParameter("discretization", 0, None, "0 = mean-value discretization (10)-(12), 1 = quasi-continuous "
+                        "U_k = u(t_k); tunable", "Integer", "tunable"),
+    ControllerParameter("s0", 500.0, "rad/s", "double pole -s0 of the tracking error dynamics (7): k0 = s0^2, k1 = 2 s0"),
+    ControllerParameter("s_obs", 1250.0, "rad/s", "observer poles z = exp(-s_obs Ta) of the discrete observers (section 5.3)"),
+    ControllerParameter("i_max", 8.0, "A", "coil current limit; larger currents are clipped and counted"),
+    ControllerParameter("beta_feedback", True, None, "feed the estimated constant disturbance accelerations beta "
+                        "back (section 5.2)", "Boolean"),
+    ControllerParameter("trajectory", "{}", None, "reference trajectory of the flat output as JSON (see "
+                        "maglev_control.trajectory): keys X, Y, Z, psi, theta ({initial, moves: [{start, duration, "
+                        "to}]}), ellipse {t_star, r_y, r_z, Omega, start}, spin {omega0, phi0}", "String"),
+    ControllerParameter("levitation", True, None, "tunable: levitation on; off = all coil inputs zero (the "
+                        "observer keeps running)", "Boolean", "tunable"),
+)
+_VOLTAGE = (
+    ControllerParameter("u_max", 300.0, "V", "coil voltage limit (symmetric); larger voltages are clipped and counted"),
+    ControllerParameter("bias_current", 1.0, "A", "bias current of the smooth allocation at zero force (replaces "
+                        "(8) near F = 0)"),
+    ControllerParameter("flux_prediction", 0, None, "0 = exact solution of the flux ODE (33) over the period, "
+                        "1 = the paper's (34)/(35) with V Ta", "Integer"),
+    ControllerParameter("end_state", 0, None, "state at the end of the period where the law is evaluated: 0 = "
+                        "predicted by the observer model under the applied voltage, 1 = by the error dynamics (12), "
+                        "the paper's literal reading", "Integer"),
+)
+
+
+def controller_parameters(kind: str) -> tuple[ControllerParameter, ...]:
+    """All parameters of the ``"current"`` or ``"voltage"`` controller, in FMU order: the
+    controller's own copy of the model parameters, then its settings."""
+    model = tuple(ControllerParameter(s.name, s.default, s.unit, "controller model: " + s.description)
+                  for s in PARAMETER_SPECS)
+    return model + _COMMON + (_VOLTAGE if kind == "voltage" else ())
+
+
+def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessController:
+    """The controller for parameter ``values`` (defaults for missing names).
+
+    Raises
+    ------
+    ParameterError, TrajectoryError
+        For unknown names or impossible values.
+    """
+    specs = {p.name: p for p in controller_parameters(kind)}
+    unknown = sorted(set(values) - set(specs))
+    if unknown:
+        raise ParameterError(f"unknown controller parameter(s): {', '.join(unknown)}")
+    v = {name: values.get(name, p.default) for name, p in specs.items()}
+    model = ShaftModel(ShaftParameters.from_flat({s.name: v[s.name] for s in PARAMETER_SPECS}))
+    settings = ControllerSettings(Ta=float(v["Ta"]), n_sub=int(v["n_sub"]), s0=float(v["s0"]),
+                                  s_obs=float(v["s_obs"]), i_max=float(v["i_max"]),
+                                  beta_feedback=bool(v["beta_feedback"]),
+                                  discretization=int(v["discretization"]))
+    reference = Reference(str(v["trajectory"]))
+    if kind == "voltage":
+        ctl: DiscreteFlatnessController = VoltageFlatnessController(model, reference, settings, VoltageSettings(
+            u_max=float(v["u_max"]), bias_current=float(v["bias_current"]),
+            flux_prediction=int(v["flux_prediction"]), end_state=int(v["end_state"])))
+    else:
+        ctl = DiscreteFlatnessController(model, reference, settings)
+    ctl.enabled = bool(v["levitation"])
+    return ctl
