@@ -130,6 +130,21 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    fmu_dir = _ensure_fmus(args.fmu_dir)
+    sweep = load_sweep(args.spec, fmu_dir)
+    level = logging.getLogger().getEffectiveLevel()
+    res = run_sweep(sweep, Path(args.out), workers=args.workers, scheduler=args.scheduler,
+                    retry_failed=args.retry_failed, log_level=max(level, logging.WARNING))
+    log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped, %d of %d not ok",
+             sweep.name, res.ran, res.runs_per_second, res.backend, res.skipped, res.failed,
+             len(res.rows))
+    print(res.table)
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orchestrate",
@@ -167,6 +182,25 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-robustness", action="store_true",
                    help="skip the fault scenarios (robustness section of the report)")
     p.set_defaults(func=_cmd_paper)
+
+    p = sub.add_parser(
+        "sweep", help="run a parameter sweep (built-in name or .toml file) in parallel",
+        description="Runs every point of a sweep file (grid and/or random samples over any "
+                    "instance.parameter, see orchestrator/sweep.py) on a local pool of spawned "
+                    "processes or on a Dask cluster; writes <out>/<name>/<name>.csv, one row per "
+                    "run, and skips the runs already in it.")
+    p.add_argument("spec", help="built-in sweep name (orchestrator/sweeps/) or a .toml file")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local worker processes (default: the CPUs; 0: in this process)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on this Dask distributed scheduler, e.g. tcp://host:8786")
+    p.add_argument("--out", default="results", help="output folder (default: ./results)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="re-run the runs whose row says failed or crashed")
+    p.set_defaults(func=_cmd_sweep)
     return parser
 
 

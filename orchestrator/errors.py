@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # pragma: no cover
     from .master import RunResult
 
-__all__ = ["ScenarioError", "MasterError", "FmuCallError"]
+__all__ = ["ScenarioError", "SweepError", "MasterError", "FmuCallError"]
 
 
 class ScenarioError(ValueError):
@@ -18,6 +18,14 @@ class ScenarioError(ValueError):
     missing FMU file, incompatible FMUs (fingerprints, sampling period).
 
     Raised before any FMU is instantiated.
+    """
+
+
+class SweepError(ScenarioError):
+    """A sweep file is invalid (unknown key, parameter or variable, bad expression or
+    distribution), or a sweep cannot be run (conflicting options, Dask missing, no workers).
+
+    Raised before any run starts; a run that fails inside a sweep is a row, not an error.
     """
 
 

@@ -1,0 +1,317 @@
+"""Sweeps: schema validation, local pool and Dask results equal to one-by-one runs, resume,
+failed and crashed runs as rows, the CLI."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from orchestrator import cli, sweep
+from orchestrator.errors import SweepError
+from orchestrator.sweep import load_sweep, read_table, run_sweep
+
+K_COILS = ("k_x_p", "k_x_n", "k_vy_p", "k_vy_n", "k_hy_p", "k_hy_n", "k_vz_p", "k_vz_n",
+           "k_hz_p", "k_hz_n")
+
+#: 8 runs: Ta x discretization x s0; s0 = -1 fails in the controller's initialization.
+SMALL = """
+[sweep]
+name = "small"
+base = "study-step"
+
+[grid]
+Ta = [0.0005, 0.001]
+"controller.discretization" = [0, 1]
+"controller.s0" = [500.0, -1.0]
+
+[set]
+"controller.Ta" = "Ta"
+"scenario.step_size" = "Ta / 2"
+"scenario.stop_time" = 0.02
+"metrics.sample_period" = "Ta"
+"metrics.phases" = [["moves", 0.0, 0.02]]
+
+[summary]
+touchdown = ["max", "plant.touchdown"]
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> sweep.Sweep:
+    folder = tmp_path_factory.mktemp("sweepspec")
+    return load_sweep(_write(folder, SMALL), fmu_dir)
+
+
+#: The same runs done one by one with the master, overrides written out by hand.  In a
+#: subprocess with single-threaded OpenBLAS like the sweep's workers: the lag metric sums
+#: 20 000-term dot products whose last bits depend on the BLAS thread count.
+ONE_BY_ONE = """
+import json, sys
+from orchestrator.master import run_scenario
+from orchestrator.metrics import compute_metrics
+from orchestrator.scenario import load_scenario
+from orchestrator.sweep import flatten_metrics
+fmu_dir, points = sys.argv[1], json.loads(sys.argv[2])
+out = {}
+for run_id, v in points.items():
+    Ta = v["Ta"]
+    sc = load_scenario("study-step", fmu_dir, {
+        "controller.Ta": Ta, "controller.discretization": v["controller.discretization"],
+        "controller.s0": v["controller.s0"], "scenario.step_size": Ta / 2,
+        "scenario.stop_time": 0.02})
+    result = run_scenario(sc)
+    spec = dict(sc.metrics, sample_period=Ta, phases=[["moves", 0.0, 0.02]])
+    out[run_id] = flatten_metrics(compute_metrics(result.data, spec))
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def reference(small: sweep.Sweep, fmu_dir: Path) -> dict[str, dict]:
+    points = {p.run_id: p.variables for p in small.points if p.variables["controller.s0"] > 0}
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-c", ONE_BY_ONE, str(fmu_dir), json.dumps(points)],
+                          capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def pool_run(small: sweep.Sweep, tmp_path_factory: pytest.TempPathFactory):
+    out = tmp_path_factory.mktemp("pool")
+    return out, run_sweep(small, out, workers=2, progress=False)
+
+
+def _metric_columns(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k.startswith(("tracking_", "coils."))}
+
+
+# ---------------------------------------------------------------- the sweep file
+def test_small_sweep_points_and_derived_settings(small):
+    assert len(small.points) == 8
+    assert small.variables == ("Ta", "controller.discretization", "controller.s0")
+    p = small.points[2]
+    assert p.variables == {"Ta": 0.0005, "controller.discretization": 1, "controller.s0": 500.0}
+    assert p.settings["controller.Ta"] == 0.0005
+    assert p.settings["scenario.step_size"] == 0.00025
+    assert p.settings["metrics.sample_period"] == 0.0005
+    assert p.settings["scenario.stop_time"] == 0.02
+    assert len({q.run_id for q in small.points}) == 8
+    assert small.columns[:7] == list(sweep.FIXED_COLUMNS)
+
+
+def test_glob_targets_and_base_values(tmp_path, fmu_dir):
+    spec = _write(tmp_path, """
+        [sweep]
+        name = "mm"
+        base = "study-step"
+        [grid]
+        m_factor = [0.7, 1.3]
+        k_factor = {start = 0.8, stop = 1.2, num = 3}
+        [set]
+        "controller.m" = "base * m_factor"
+        "controller.k_*" = "base * k_factor"
+        """)
+    sw = load_sweep(spec, fmu_dir)
+    assert len(sw.points) == 6
+    last = sw.points[-1].settings
+    assert last["controller.m"] == pytest.approx(6.0 * 1.3)
+    assert sorted(t.partition(".")[2] for t in last if t.startswith("controller.k_")) == sorted(K_COILS)
+    assert last["controller.k_x_p"] == pytest.approx(9.5e-6 * 1.2)
+    assert last["controller.k_vy_n"] == pytest.approx(3.8e-6 * 1.2)
+    assert "plant.m" not in last
+
+
+def test_random_samples_are_reproducible_and_cross_the_grid(tmp_path, fmu_dir):
+    text = """
+        [sweep]
+        name = "mc"
+        base = "study-step"
+        [grid]
+        "controller.discretization" = [0, 1]
+        [random]
+        samples = 5
+        rng_seed = 7
+        [random.m_err]
+        distribution = "uniform"
+        low = -0.3
+        high = 0.3
+        [random.seed]
+        distribution = "integers"
+        low = 0
+        high = 1000000
+        [set]
+        "controller.m" = "6.0 * (1 + m_err)"
+        "controller.s_obs" = "1250.0 + seed % 3"
+        """
+    a = load_sweep(_write(tmp_path, text), fmu_dir)
+    b = load_sweep(_write(tmp_path, text, "again.toml"), fmu_dir)
+    assert len(a.points) == 10
+    assert [p.run_id for p in a.points] == [p.run_id for p in b.points]
+    errs = [p.variables["m_err"] for p in a.points]
+    assert all(-0.3 <= e <= 0.3 for e in errs) and len(set(errs[:5])) == 5
+    assert errs[:5] == errs[5:]                      # the same samples at every grid point
+    assert isinstance(a.points[0].variables["seed"], int)
+
+
+@pytest.mark.parametrize("body, words", [
+    ('[grid]\nTa = [1e-3]\n[sett]\n"controller.Ta" = "Ta"', "unknown key 'sett'.*close matches: set"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Taa" = "Ta"', "no parameter or input 'Taa'.*close matches: Ta"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controler.Ta" = "Ta"', "unknown instance 'controler'.*close matches: controller"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Ta" = "Taa * 2"', "unknown name 'Taa'.*close matches: Ta"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Ta" = "sqr(Ta)"', "unknown function 'sqr'.*sqrt"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Ta" = "__import__(\'os\')"', "unknown function"),
+    ('[grid]\nTa = [1e-3]\ns = [1.0]\n[set]\n"controller.Ta" = "Ta"', "variable s is not used"),
+    ('[grid]\n"controller.Ta" = [1e-3]\n[set]\n"controller.Ta" = 1e-3', "already set"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.k_q*" = "Ta"', "matches no parameter"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"scenario.stop" = "Ta"', "close matches: stop_time"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Y_ref" = "Ta"', "output"),
+    ('[grid]\nTa = []\n[set]\n"controller.Ta" = "Ta"', "empty array"),
+    ('[grid]\nstatus = [1]\n[set]\n"controller.Ta" = "status"', "reserved"),
+    ('[random]\nsamples = 2\n[random.x]\ndistribution = "unifrom"\n[set]\n"controller.m" = "x"',
+     "close matches: uniform"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Ta" = "Ta"\n[summary]\ntd = ["maxx", "plant.touchdown"]',
+     "unknown reduction 'maxx'"),
+    ('[grid]\nTa = [1e-3]\n[set]\n"controller.Ta" = "Ta"\n[summary]\ntd = ["max", "plant.touchdwn"]',
+     "not recorded.*plant.touchdown"),
+])
+def test_bad_sweep_files_are_refused_with_close_matches(tmp_path, fmu_dir, body, words):
+    spec = _write(tmp_path, f'[sweep]\nname = "bad"\nbase = "study-step"\n{body}\n')
+    with pytest.raises(SweepError, match=words):
+        load_sweep(spec, fmu_dir)
+
+
+def test_unknown_base_and_builtin_names(tmp_path, fmu_dir):
+    with pytest.raises(SweepError, match="fig2-mean"):
+        load_sweep(_write(tmp_path, '[sweep]\nname = "b"\nbase = "fig2-maen"\n[grid]\nTa = [1]\n'), fmu_dir)
+    with pytest.raises(SweepError, match="ta-discretization"):
+        load_sweep("ta-discretisation", fmu_dir)
+
+
+def test_builtin_sweeps_load(fmu_dir):
+    ta = load_sweep("ta-discretization", fmu_dir)
+    assert len(ta.points) == 16
+    assert sorted({p.settings["controller.Ta"] for p in ta.points}) == pytest.approx(
+        [0.25e-3 * i for i in range(1, 9)])
+    mm = load_sweep("model-mismatch", fmu_dir)
+    assert len(mm.points) == 50
+    assert sum(1 for t in mm.targets if t.startswith("controller.k_")) == 10
+
+
+# ---------------------------------------------------------------- running
+def test_local_pool_equals_one_by_one_runs(pool_run, reference):
+    out, res = pool_run
+    assert res.ran == 8 and res.skipped == 0 and res.backend.startswith("local pool (2")
+    ok = [r for r in res.rows if r["status"] == "ok"]
+    assert len(ok) == 4
+    table = {r["run_id"]: r for r in read_table(res.table)}
+    for row in ok:
+        expected = reference[row["run_id"]]
+        assert _metric_columns(row) == expected              # exact: same floats
+        assert _metric_columns(table[row["run_id"]]) == expected   # and through the CSV
+        assert row["touchdown"] == 0.0
+        assert row["n_steps"] == round(0.02 / (row["Ta"] / 2))
+    # the quasi-continuous runs track worse than the mean-value ones, as in the paper
+    err = {(r["Ta"], r["controller.discretization"]): r["tracking_Y.all.max_abs_error_m"] for r in ok}
+    assert err[(0.001, 0)] < err[(0.001, 1)]
+
+
+def test_failed_runs_are_rows_with_their_error(pool_run):
+    _, res = pool_run
+    bad = [r for r in res.rows if r["controller.s0"] < 0]
+    assert len(bad) == 4 and res.failed == 4
+    for r in bad:
+        assert r["status"] == "failed"
+        assert "FmuCallError" in r["error"] and "s0" in r["error"]
+        assert r.get("tracking_Y.all.max_abs_error_m") is None
+
+
+def test_resume_skips_finished_runs_and_retries_failed_on_request(pool_run, small, tmp_path):
+    out, first = pool_run
+    folder = tmp_path / "small"
+    folder.mkdir()
+    lines = first.table.read_text().splitlines(keepends=True)
+    keep = [lines[0]] + [ln for ln in lines[1:] if first.rows[2]["run_id"] not in ln]
+    assert len(keep) == len(lines) - 1
+    (folder / "small.csv").write_text("".join(keep) + "1234abcd,0,o")   # a killed write
+    again = run_sweep(small, tmp_path, workers=1, progress=False)
+    assert again.ran == 1 and again.skipped == 7
+    assert [r["run_id"] for r in again.rows] == [p.run_id for p in small.points]
+    assert again.rows[2]["status"] == "ok"
+    assert _metric_columns(again.rows[2]) == _metric_columns(first.rows[2])
+    assert len(read_table(again.table)) == 8
+    nothing = run_sweep(small, tmp_path, workers=2, progress=False)
+    assert nothing.ran == 0 and nothing.skipped == 8
+    retried = run_sweep(small, tmp_path, workers=0, progress=False, retry_failed=True)
+    assert retried.ran == 4 and retried.failed == 4
+    assert len(read_table(retried.table)) == 8
+
+
+def test_dask_local_cluster_equals_one_by_one_runs(small, reference, tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        res = run_sweep(small, tmp_path, scheduler=cluster.scheduler_address, progress=False)
+    assert res.ran == 8 and res.backend == "dask"
+    ok = [r for r in res.rows if r["status"] == "ok"]
+    assert len(ok) == 4
+    for row in ok:
+        assert _metric_columns(row) == reference[row["run_id"]]
+    assert sum(1 for r in res.rows if r["status"] == "failed" and "s0" in r["error"]) == 4
+
+
+def crash_on_index_1(job, point):
+    """Runner for the crash test: kills its worker process on point 1."""
+    import os
+
+    if point.index == 1:
+        os._exit(7)
+    return {"run_id": point.run_id, "index": point.index, "status": "ok", "error": ""}
+
+
+def test_a_run_that_kills_its_worker_is_a_crashed_row(small):
+    job = sweep._Job(key="crash-test", base_raw={}, base_dir=".", label="x", fmus={}, summary={})
+    rows: list[dict] = []
+    sweep._run_pool(job, list(small.points[:5]), 2, rows.append, None, runner=crash_on_index_1)
+    by_index = {r["index"]: r for r in rows}
+    assert sorted(by_index) == [0, 1, 2, 3, 4] and len(rows) == 5
+    assert by_index[1]["status"] == "crashed" and "worker process died" in by_index[1]["error"]
+    assert all(by_index[i]["status"] == "ok" for i in (0, 2, 3, 4))
+
+
+def test_sweep_command(tmp_path, fmu_dir, capsys):
+    spec = _write(tmp_path, """
+        [sweep]
+        name = "cli"
+        base = "study-step"
+        [grid]
+        "controller.s0" = [400.0, 600.0]
+        [set]
+        "scenario.stop_time" = 0.01
+        "scenario.step_size" = 0.001
+        "metrics.phases" = []
+        """)
+    rc = cli.main(["sweep", str(spec), "--workers", "0", "--out", str(tmp_path / "o"),
+                   "--fmu-dir", str(fmu_dir)])
+    assert rc == 0
+    table = tmp_path / "o" / "cli" / "cli.csv"
+    assert str(table) in capsys.readouterr().out
+    rows = read_table(table)
+    assert [r["controller.s0"] for r in rows] == [400.0, 600.0]
+    assert all(r["status"] == "ok" and math.isfinite(r["tracking_Y.all.max_abs_error_m"]) for r in rows)
+    rc = cli.main(["sweep", str(tmp_path / "missing.toml"), "--fmu-dir", str(fmu_dir)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "orchestrate: error: sweep file" in err and len(err.strip().splitlines()) == 1
