@@ -116,6 +116,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import format_table, run_benchmarks, write_json
+
+    fmu_dir = _ensure_fmus(args.fmu_dir)
+    res = run_benchmarks(fmu_dir, samples=args.samples, repeats=args.repeats,
+                         progress=lambda what: log.info("benchmark: %s", what))
+    print(format_table(res))
+    if args.json:
+        print(write_json(res, Path(args.json)))
+    return 0
+
+
 def _cmd_paper(args: argparse.Namespace) -> int:
     from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
 
@@ -171,6 +183,17 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a start value, instance.name=VALUE, or scenario.stop_time=VALUE "
                         "(repeatable)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "bench", help="measure controller, plant and closed-loop cost (a benchmark, not a test)",
+        description="Controller doStep at a sample (n_sub 1 and 11, current and voltage), plant doStep per "
+                    "1 ms and its accuracy, closed loops through the master and in process.")
+    p.add_argument("--json", help="also write the results to this JSON file")
+    p.add_argument("--samples", type=int, default=2000, help="controller samples per case (default 2000)")
+    p.add_argument("--repeats", type=int, default=3, help="closed-loop repetitions, best kept (default 3)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+    p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser(
         "paper", help="run the paper's scenarios (Figs. 2-4) and write a Markdown report",

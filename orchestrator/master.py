@@ -401,11 +401,13 @@ class Master:
 
     def __init__(self, scenario: Scenario, out_dir: Path | str | None = None, *,
                  progress: ProgressCallback | None = None, flush_every: int = 1,
-                 timing: bool = False) -> None:
+                 timing: bool = False, step_samples: bool = False) -> None:
         self.scenario = scenario
         #: with ``timing``: seconds spent in each instance's doStep and in the whole loop
-        self.timing = timing
+        self.timing = timing or step_samples
         self.timings: dict[str, float] = {}
+        #: with ``step_samples``: every doStep duration [s] per instance (benchmarks)
+        self.step_samples: dict[str, list[float]] | None = {} if step_samples else None
         self.csv_path: Path | None = None
         self.mat_path: Path | None = None
         if out_dir is not None:
@@ -609,7 +611,10 @@ class Master:
         post = [(i, [b.get for b in i.post_blocks]) for i in instances if i.post_blocks]
         steppers = [(i, i.do_step) for i in instances]
         if self.timing:
-            steppers = [(i, _timed(i.do_step, self.timings, f"doStep.{i.name}")) for i in instances]
+            samples = self.step_samples
+            steppers = [(i, _timed(i.do_step, self.timings, f"doStep.{i.name}",
+                                   None if samples is None else samples.setdefault(i.name, [])))
+                        for i in instances]
             loop_start = _time.perf_counter()
         row = np.zeros(len(sc.record))
         progress = self.progress
@@ -673,9 +678,9 @@ class Master:
                               f"its stop time {K * h!r} s")
 
 
-def _timed(call: Callable[[float, float], None], acc: dict[str, float],
-           key: str) -> Callable[[float, float], None]:
-    """``call`` with its run time accumulated in ``acc[key]`` (benchmarks only)."""
+def _timed(call: Callable[[float, float], None], acc: dict[str, float], key: str,
+           samples: list[float] | None = None) -> Callable[[float, float], None]:
+    """``call`` with its run time accumulated in ``acc[key]`` (and appended to ``samples``)."""
     acc.setdefault(key, 0.0)
     clock = _time.perf_counter
 
@@ -684,7 +689,10 @@ def _timed(call: Callable[[float, float], None], acc: dict[str, float],
         try:
             call(t, h)
         finally:
-            acc[key] += clock() - t0
+            dt = clock() - t0
+            acc[key] += dt
+            if samples is not None:
+                samples.append(dt)
     return wrapped
 
 

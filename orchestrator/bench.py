@@ -1,0 +1,230 @@
+"""``orchestrate bench``: what the FMUs and the master cost, measured in one run on this machine.
+
+A benchmark, not a test: it reports numbers, it asserts nothing.  Measured:
+
+* controller ``doStep`` at a sample (through FMI, every step a sample) and the pure compute
+  time of :meth:`DiscreteFlatnessController.step` (median, p99, max over >= 2000 samples),
+  for ``n_sub = 1`` and ``11``, current (``Ta = 1 ms``) and voltage (``Ta = 0.5 ms``) control;
+* plant ``doStep`` per 1 ms of simulated time (through FMI) and the plant's position error
+  against an adaptive DOP853 reference at ``rtol = 1e-12`` (Fig. 2-like closed loop);
+* closed loops ``fig2-mean`` (communication step ``Ta``) and ``fig4`` through the master:
+  wall time per simulated second, real-time factor, share of each FMU's ``doStep`` and of
+  the master (FMI calls, recording);
+* the same closed loops in process without FMI (simulator and controller objects), and the
+  ratio of the two.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+__all__ = ["run_benchmarks", "format_table"]
+
+_clock = time.perf_counter
+
+
+def _stats(samples_s: list[float]) -> dict[str, float]:
+    a = np.asarray(samples_s) * 1e6
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
+            "max_us": float(a.max()), "n": int(a.size)}
+
+
+def _scenario_parts(name: str, fmu_dir: Path, overrides: Mapping[str, str]) -> tuple[Any, dict, dict]:
+    from .scenario import load_scenario
+
+    sc = load_scenario(name, fmu_dir, dict(overrides))
+    plant = dict(sc.instance("plant").parameters)
+    ctl = dict(sc.instance("controller").parameters)
+    return sc, plant, ctl
+
+
+def in_process_loop(plant_values: Mapping[str, Any], ctl_values: Mapping[str, Any], mode: str,
+                    stop_time: float, step_timer: Callable[[float], None] | None = None
+                    ) -> tuple[float, np.ndarray]:
+    """Closed loop without FMI at communication step ``Ta`` (timing of DESIGN.md section 5).
+
+    Returns the wall time [s] and the plant positions ``Y`` at the samples.
+    """
+    from maglev_control import Measurement
+    from maglev_control.builder import build_controller
+    from maglev_plant import PlantInputs
+    from maglev_plant.builder import build_plant
+
+    sim, sensors = build_plant(plant_values, mode)
+    ctl = build_controller(ctl_values, mode)
+    Ta = ctl.settings.Ta
+    K = int(round(stop_time / Ta))
+    model = sim.model
+    t0 = _clock()
+    out = ctl.initialize(0.0)
+    U, D = out.coil, out.D_phi
+    inputs = PlantInputs()
+    Y = np.empty(K)
+    for k in range(K):
+        q = sim.q
+        raw = np.concatenate(([q[0]], model.sensor_outputs(q)))
+        y = sensors.measure(raw)
+        currents = sim.measured_currents() if mode == "voltage" else None
+        ts = _clock()
+        nxt = ctl.step(k * Ta, Measurement(*y.tolist(), omega=float(sim.v[5]), phi=float(q[5]),
+                                           currents=currents))
+        if step_timer is not None:
+            step_timer(_clock() - ts)
+        inputs.coil, inputs.D_phi = U, D
+        sim.step(Ta, inputs)
+        Y[k] = sim.q[1]
+        U, D = nxt.coil, nxt.D_phi
+    return _clock() - t0, Y
+
+
+def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: int) -> dict[str, Any]:
+    """Pure compute (in process) and FMU doStep time of the controller at a sample."""
+    from .master import Master
+
+    sc, plant, ctl = _scenario_parts(name, fmu_dir, {"controller.n_sub": str(n_sub)})
+    Ta = float(ctl.get("Ta", 1e-3))
+    stop = samples * Ta
+    compute: list[float] = []
+    in_process_loop(plant, ctl, mode, stop, compute.append)
+    # through FMI: the master with step Ta, so every controller doStep is a sample
+    from .scenario import load_scenario
+
+    sc = load_scenario(name, fmu_dir, {"controller.n_sub": str(n_sub), "scenario.step_size": repr(Ta),
+                                       "scenario.stop_time": repr(stop)})
+    master = Master(sc, None, timing=True, step_samples=True)
+    master.run()
+    return {"scenario": name, "Ta_s": Ta, "n_sub": n_sub, "compute": _stats(compute),
+            "fmu_doStep": _stats(master.step_samples["controller"])}
+
+
+def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
+    """Plant doStep per 1 ms (through FMI) and position error against a DOP853 reference."""
+    from scipy.integrate import solve_ivp
+
+    from maglev_control import Measurement
+    from maglev_control.builder import build_controller
+    from maglev_plant import PlantInputs
+    from maglev_plant.builder import build_plant
+
+    from .master import Master
+    from .scenario import load_scenario
+
+    sc = load_scenario("fig2-mean", fmu_dir, {"scenario.step_size": "0.001",
+                                              "scenario.stop_time": repr(samples * 1e-3)})
+    master = Master(sc, None, timing=True, step_samples=True)
+    master.run()
+    # accuracy: the fig2-mean loop with our integrator vs. one with a tight adaptive reference
+    _, plant, ctl_values = _scenario_parts("fig2-mean", fmu_dir, {})
+    paths = []
+    for reference in (False, True):
+        sim, _ = build_plant(plant, "current")
+        ctl = build_controller(ctl_values, "current")
+        out = ctl.initialize(0.0)
+        U, D = out.coil, out.D_phi
+        pos = []
+        for k in range(100):
+            q = sim.q
+            s = sim.model.sensor_outputs(q)
+            nxt = ctl.step(k * 1e-3, Measurement(float(q[0]), *s.tolist(), omega=float(sim.v[5]), phi=float(q[5])))
+            inp = PlantInputs(coil=U, D_phi=D)
+            if reference:
+                sol = solve_ivp(lambda t, x: sim.rhs(x, inp)[0], (0.0, 1e-3), sim.x, method="DOP853",
+                                rtol=1e-12, atol=1e-15)
+                sim.x = sol.y[:, -1].copy()
+            else:
+                sim.step(1e-3, inp)
+            pos.append(np.concatenate(([sim.q[0]], sim.model.sensor_outputs(sim.q))))
+            U, D = nxt.coil, nxt.D_phi
+        paths.append(np.array(pos))
+    err = float(np.abs(paths[0] - paths[1]).max())
+    return {"per_1ms_of_simulated_time": _stats(master.step_samples["plant"]),
+            "position_error_vs_reference_m": err, "reference": "DOP853 rtol=1e-12 atol=1e-15, fig2-mean, 100 ms"}
+
+
+def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats: int) -> dict[str, Any]:
+    from .master import Master
+    from .scenario import load_scenario
+
+    sc0, plant, ctl = _scenario_parts(name, fmu_dir, {})
+    Ta = float(ctl.get("Ta", 1e-3))
+    over = {"scenario.step_size": repr(Ta)}
+    if stop is not None:
+        over["scenario.stop_time"] = repr(stop)
+    sc = load_scenario(name, fmu_dir, over)
+    best: dict[str, Any] | None = None
+    for _ in range(repeats):
+        master = Master(sc, None, timing=True)
+        master.run()
+        tm = dict(master.timings)
+        if best is None or tm["loop"] < best["loop"]:
+            best = tm
+    assert best is not None
+    loop = best["loop"]
+    sim_time = sc.final_time
+    fmu_share = {k.split(".", 1)[1]: v / loop for k, v in best.items() if k.startswith("doStep.")}
+    in_proc = min(in_process_loop(plant, ctl, mode, sim_time)[0] for _ in range(repeats))
+    return {"scenario": name, "step_size_s": sc.step_size, "simulated_s": sim_time,
+            "fmi_loop_wall_s": loop, "wall_per_simulated_s": loop / sim_time,
+            "real_time_factor": sim_time / loop,
+            "share": {**{f"doStep {k}": v for k, v in fmu_share.items()},
+                      "master (FMI get/set, recording)": 1.0 - sum(fmu_share.values())},
+            "in_process_wall_s": in_proc, "in_process_real_time_factor": sim_time / in_proc,
+            "fmi_over_in_process": loop / in_proc}
+
+
+def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run every benchmark; returns a JSON-ready dict."""
+    say = progress or (lambda s: None)
+    res: dict[str, Any] = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                                       "processor": platform.processor()}}
+    res["controller"] = []
+    for name, mode in (("fig2-mean", "current"), ("fig4", "voltage")):
+        for n_sub in (1, 11):
+            if mode == "voltage" and n_sub == 1:
+                n_sub = 2       # the voltage controller needs a flux sub-grid
+            say(f"controller {mode} n_sub={n_sub}")
+            res["controller"].append({"mode": mode, **_controller_bench(fmu_dir, name, mode, n_sub, samples)})
+    say("plant")
+    res["plant"] = _plant_bench(fmu_dir, samples)
+    res["closed_loop"] = []
+    for name, mode, stop in (("fig2-mean", "current", None), ("fig4", "voltage", None)):
+        say(f"closed loop {name}")
+        res["closed_loop"].append(_loop_bench(fmu_dir, name, mode, stop, repeats))
+    return res
+
+
+def format_table(res: Mapping[str, Any]) -> str:
+    """The benchmark as a plain-text table."""
+    L = [f"machine: {res['machine']['platform']}, Python {res['machine']['python']}", ""]
+    L.append("controller at a sample            compute median/p99/max [us]   FMU doStep median/p99/max [us]   p99/Ta")
+    for c in res["controller"]:
+        a, b = c["compute"], c["fmu_doStep"]
+        L.append(f"  {c['mode']:<7} Ta={c['Ta_s'] * 1e3:.1f} ms n_sub={c['n_sub']:<3}     "
+                 f"{a['median_us']:7.1f} {a['p99_us']:7.1f} {a['max_us']:8.1f}      "
+                 f"{b['median_us']:7.1f} {b['p99_us']:7.1f} {b['max_us']:8.1f}        "
+                 f"{b['p99_us'] * 1e-6 / c['Ta_s'] * 100:5.1f} %")
+    p = res["plant"]
+    s = p["per_1ms_of_simulated_time"]
+    L.append("")
+    L.append(f"plant doStep per 1 ms simulated: median {s['median_us']:.1f} us, p99 {s['p99_us']:.1f} us; "
+             f"position error vs reference {p['position_error_vs_reference_m']:.2e} m")
+    L.append("")
+    L.append("closed loop (step = Ta)   wall/sim s   real-time factor   in-process RTF   FMI/in-process   shares")
+    for c in res["closed_loop"]:
+        shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
+        L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      {c['real_time_factor']:8.1f}x"
+                 f"          {c['in_process_real_time_factor']:6.1f}x          {c['fmi_over_in_process']:5.2f}   {shares}")
+    return "\n".join(L)
+
+
+def write_json(res: Mapping[str, Any], path: Path) -> Path:
+    """Write the benchmark as JSON."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(res, indent=2) + "\n")
+    return path
