@@ -8,7 +8,9 @@ in every one).  The build then post-processes ``modelDescription.xml``:
 * replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
   generation time, and writes the archive with sorted entries and fixed time stamps,
 
-so that building twice from the same sources gives byte-identical FMUs.
+so that building twice from the same sources gives byte-identical FMUs.  Before that,
+:func:`orchestrator.embedding.prepare_for_hosts` makes each FMU loadable in hosts that are not
+Python processes (a ``libpython`` entry in the Linux binary, an entry module in ``resources/``).
 """
 from __future__ import annotations
 
@@ -25,6 +27,8 @@ from pathlib import Path
 from typing import Iterable, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
+
+from .embedding import host_files, prepare_for_hosts
 
 __all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir",
            "stale_fmus"]
@@ -118,6 +122,8 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
 def _rewrite(spec: FmuSpec, raw: Path, dest: Path) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist() if not i.is_dir()}
+    # loadable outside Python too: libpython entry, entry module (orchestrator.embedding)
+    entries = prepare_for_hosts(entries, spec.model_name, Path(spec.script).stem, spec.model_name)
     md = entries.pop("modelDescription.xml")
     digest = hashlib.sha256()
     for name in sorted(entries):
@@ -207,7 +213,10 @@ def _is_current(spec: FmuSpec, path: Path) -> bool:
             bundled = {n for n in names if n.startswith("resources/maglev_") and n.endswith(".py")}
             if bundled != {n for n in expected if n.startswith("resources/maglev_")}:
                 return False
-            return all(arc in names and z.read(arc) == src.read_bytes() for arc, src in expected.items())
+            if not all(arc in names and z.read(arc) == src.read_bytes() for arc, src in expected.items()):
+                return False
+            host = host_files(spec.model_name, Path(spec.script).stem, spec.model_name)
+            return all(arc in names and z.read(arc) == data for arc, data in host.items())
     except (OSError, zipfile.BadZipFile, KeyError):
         return False
 

@@ -1,0 +1,119 @@
+"""ctypes twin of ``fmu_host.c``: the same plan file, the same Jacobi loop, no FMPy, no numpy.
+
+Run it with an interpreter other than the one that built the FMUs, e.g. Debian's statically
+linked ``/usr/bin/python3`` (no numpy installed): the FMUs must then find numpy and scipy in
+the environment that built them.  Standard library only; Python >= 3.8.
+
+Usage: python3 ctypes_host.py PLAN_FILE   (rows "t,v1,v2,..." on stdout)
+"""
+import ctypes
+import sys
+
+LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_char_p)
+
+
+class Callbacks(ctypes.Structure):
+    _fields_ = [("logger", LOGGER), ("allocateMemory", ctypes.c_void_p),
+                ("freeMemory", ctypes.c_void_p), ("stepFinished", ctypes.c_void_p),
+                ("componentEnvironment", ctypes.c_void_p)]
+
+
+def _log(env, instance, status, category, message):
+    sys.stderr.write("[%s|%d] %s\n" % ((instance or b"?").decode(), status,
+                                        (message or b"").decode("utf-8", "replace")))
+
+
+class Fmu:
+    def __init__(self, name, unzipdir, model_id, guid):
+        self.name = name
+        self.guid = guid.encode()
+        self.resources = ("file://%s/resources" % unzipdir).encode()
+        self.lib = ctypes.CDLL("%s/binaries/linux64/%s.so" % (unzipdir, model_id))
+        self.lib.fmi2Instantiate.restype = ctypes.c_void_p
+        self.lib.fmi2Instantiate.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                                             ctypes.c_char_p, ctypes.POINTER(Callbacks),
+                                             ctypes.c_int, ctypes.c_int]
+        for fn in ("fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode",
+                   "fmi2GetReal", "fmi2SetReal", "fmi2SetInteger", "fmi2SetString", "fmi2DoStep",
+                   "fmi2Terminate", "fmi2FreeInstance"):
+            getattr(self.lib, fn).argtypes = None
+        self.c = None
+
+    def call(self, fn, *args):
+        status = getattr(self.lib, fn)(ctypes.c_void_p(self.c), *args)
+        if status > 1:
+            raise SystemExit("ctypes_host: %s of %s returned status %d" % (fn, self.name, status))
+
+    def get_real(self, vr):
+        value = ctypes.c_double()
+        self.call("fmi2GetReal", ctypes.byref(ctypes.c_uint(vr)), ctypes.c_size_t(1), ctypes.byref(value))
+        return value.value
+
+    def set_real(self, vr, value):
+        self.call("fmi2SetReal", ctypes.byref(ctypes.c_uint(vr)), ctypes.c_size_t(1),
+                  ctypes.byref(ctypes.c_double(value)))
+
+
+def main(plan_file):
+    fmus, starts, links, recs = {}, [], [], []
+    n_steps, h = None, None
+    with open(plan_file) as plan:
+        for line in plan:
+            words = line.split()
+            if not words or words[0].startswith("#"):
+                continue
+            kw = words[0]
+            if kw == "fmu":
+                fmus[words[1]] = Fmu(*words[1:5])
+            elif kw in ("real", "integer", "string"):
+                text = line.split(None, 3)[3].rstrip("\r\n") if kw == "string" else words[3]
+                starts.append((kw, words[1], int(words[2]), text))
+            elif kw == "connect":
+                links.append((words[1], int(words[2]), words[3], int(words[4])))
+            elif kw == "record":
+                recs.append((words[1], int(words[2])))
+            elif kw == "run":
+                n_steps, h = int(words[1]), float(words[2])
+            else:
+                raise SystemExit("ctypes_host: unknown keyword %r" % kw)
+    callbacks = Callbacks(LOGGER(_log), None, None, None, None)
+    for f in fmus.values():
+        f.c = f.lib.fmi2Instantiate(f.name.encode(), 1, f.guid, f.resources, ctypes.byref(callbacks), 0, 1)
+        if not f.c:
+            raise SystemExit("ctypes_host: fmi2Instantiate of %s failed" % f.name)
+        f.call("fmi2SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(0.0), 1,
+               ctypes.c_double(n_steps * h))
+        f.call("fmi2EnterInitializationMode")
+        for kind, name, vr, text in starts:
+            if name != f.name:
+                continue
+            ref = ctypes.byref(ctypes.c_uint(vr))
+            if kind == "real":
+                f.set_real(vr, float(text))
+            elif kind == "integer":
+                f.call("fmi2SetInteger", ref, ctypes.c_size_t(1), ctypes.byref(ctypes.c_int(int(text))))
+            else:
+                f.call("fmi2SetString", ref, ctypes.c_size_t(1),
+                       ctypes.byref(ctypes.c_char_p(text.encode())))
+        f.call("fmi2ExitInitializationMode")
+    out = []
+    for k in range(n_steps + 1):
+        t = k * h
+        values = [fmus[src].get_real(svr) for src, svr, _, _ in links]
+        row = [fmus[name].get_real(vr) for name, vr in recs]
+        for (_, _, dst, dvr), value in zip(links, values):
+            fmus[dst].set_real(dvr, value)
+        out.append(",".join(repr(v) for v in [t] + row))
+        if k == n_steps:
+            break
+        for f in fmus.values():
+            f.call("fmi2DoStep", ctypes.c_double(t), ctypes.c_double(h), 1)
+    for f in reversed(list(fmus.values())):
+        f.call("fmi2Terminate")
+        f.lib.fmi2FreeInstance(ctypes.c_void_p(f.c))
+    sys.stdout.write("\n".join(out) + "\n")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1])
