@@ -93,6 +93,13 @@ class BackupBearings:
                 self.clearance_radial - math.hypot(s[1], s[3]),
                 self.clearance_radial - math.hypot(s[2], s[4]))
 
+    def in_contact(self, s: list[float]) -> bool:
+        """Whether the coil displacements ``s`` (eq. (3), all ten, as a list) put any bearing
+        plane beyond its clearance (the cheap test of the plant's hot path)."""
+        cr2 = self.clearance_radial * self.clearance_radial
+        return (abs(s[0]) > self.clearance_axial or s[2] * s[2] + s[6] * s[6] > cr2
+                or s[4] * s[4] + s[8] * s[8] > cr2)
+
     def contact_pair_forces(self, model: ShaftModel, q: NDArray[np.float64],
                             v: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
         """Contact forces as equivalent pair forces ``(F_x, F_vy, F_hy, F_vz, F_hz)`` [N].

@@ -104,6 +104,9 @@ class ShaftModel:
         C1[4, 2], C1[3, 2] = -1.0 / L, 1.0 / L
         object.__setattr__(self, "C0T", np.ascontiguousarray(C0.T))
         object.__setattr__(self, "C1T", np.ascontiguousarray(C1.T))
+        # pair forces -> accelerations: ((B0 + X B1)^T) diag(1/inertia), split in X
+        inv = np.array([1.0 / p.m] * 3 + [1.0 / p.Theta2] * 2)
+        object.__setattr__(self, "W01", np.ascontiguousarray(np.hstack([B0.T * inv, B1.T * inv])))
 
     # Attributes created in __post_init__ (declared for type checkers).
     S: Array = None  # type: ignore[assignment]
@@ -119,6 +122,7 @@ class ShaftModel:
     inertia: Array = None  # type: ignore[assignment]
     C0T: Array = None  # type: ignore[assignment]
     C1T: Array = None  # type: ignore[assignment]
+    W01: Array = None  # type: ignore[assignment]
 
     # ------------------------------------------------------------------ geometry (3)
     def displacements(self, q: Array) -> Array:
@@ -264,16 +268,31 @@ class ShaftModel:
         F_dist : array, shape (3,), optional
             External force at G [N] along x, y, z.
         """
+        return self._rigid_body(self.bearing_accelerations(float(q[0]), pair_forces), v, D_phi, F_dist)
+
+    def accelerations_from_coil_forces(self, q: Array, v: Array, coil_forces: Array, D_phi: float,
+                                       F_dist: Array | None = None) -> Array:
+        """:meth:`accelerations` for coil forces, the plant's hot path.
+
+        Equal to ``accelerations(q, v, pair_forces(coil_forces), D_phi, F_dist)``: the lever
+        arms of (1d)/(1e) (linear in ``X``) and the inertias are folded into one 5x10 matrix
+        built from the same matrices as :meth:`generalized_forces`.
+        """
+        r = (coil_forces[0::2] - coil_forces[1::2]) @ self.W01       # pair forces first: exact symmetry
+        return self._rigid_body(r[:5] + float(q[0]) * r[5:] + self.gravity, v, D_phi, F_dist)
+
+    def _rigid_body(self, acc5: Array, v: Array, D_phi: float, F_dist: Array | None) -> Array:
+        """Complete (1): external force at G, gyroscopic terms, spin; ``acc5`` is modified."""
         p = self.params
-        a = np.empty(N_Q)
-        a[:5] = self.bearing_accelerations(float(q[0]), pair_forces)
         if F_dist is not None:
-            a[:3] += np.asarray(F_dist) * (1.0 / p.m)
+            acc5[:3] += np.asarray(F_dist) * (1.0 / p.m)
         gyro_psi, gyro_theta = self.gyroscopic_accelerations(float(v[5]), float(v[3]), float(v[4]))
-        a[3] += gyro_psi
-        a[4] += gyro_theta
-        a[5] = D_phi / p.Theta1
-        return a
+        out = np.empty(N_Q)
+        out[:5] = acc5
+        out[3] += gyro_psi
+        out[4] += gyro_theta
+        out[5] = D_phi / p.Theta1
+        return out
 
     def gyroscopic_accelerations(self, omega: Array | float, psi_dot: Array | float,
                                  theta_dot: Array | float) -> tuple[Array, Array]:

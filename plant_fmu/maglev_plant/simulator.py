@@ -164,6 +164,8 @@ class ShaftSimulator:
         #: actual amplifier currents at the current time (current mode with amp_tau > 0)
         self.i_amp = np.zeros(N_COILS)
         self._cmd: Array | None = None   # limited current commands during a step
+        self._ki2: Array | None = None   # k i^2 of the held commands (no amplifier lag)
+        self._has_dist = True            # any external force this step
         p = params
         # highest contact frequency (translation plus tilt at the farther bearing plane)
         omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
@@ -235,28 +237,34 @@ class ShaftSimulator:
         model = self.model
         q = x[:N_Q]
         v = x[N_Q:2 * N_Q]
-        gaps = model.checked_air_gaps(q)
+        s = q @ model.ST                                                          # (3)
+        gaps = model.sigma - s
+        touching = self.bearings.in_contact(s.tolist())
+        if touching and not gaps.min() > 0.0:
+            model.checked_air_gaps(q)          # raises AirGapClosedError naming the coil
+        # (outside the clearance every gap is open: BackupBearings.validate)
         if self.mode == "current":
-            coil_forces = model.coil_forces(self._currents_at(inputs, tau), gaps)
+            if self._ki2 is not None:                 # held commands, ideal amplifier
+                coil_forces = self._ki2 / (gaps * gaps)                          # (2), k i^2 precomputed
+            else:
+                i = self._currents_at(inputs, tau)
+                coil_forces = model.k * (i * i) / (gaps * gaps)                   # (2)
         else:
-            psi = x[2 * N_Q:]
-            coil_forces = model.coil_forces_from_flux(psi)
-        F = model.pair_forces(coil_forces)
-        Fc, touching = self.bearings.contact_pair_forces(model, q, v)
-        if touching:
-            F = F + Fc
-        F_ext = inputs.F_dist
+            coil_forces = model.coil_forces_from_flux(x[2 * N_Q:])               # (2), (32)
+        F_ext = inputs.F_dist if self._has_dist else None
         e = self.effects.unbalance_e
         if e > 0.0:
             Fy, Fz = model.unbalance_force(float(q[5]), float(v[5]), inputs.D_phi / model.params.Theta1,
                                            e, self.effects.unbalance_angle)
-            F_ext = np.array([F_ext[0], F_ext[1] + Fy, F_ext[2] + Fz])
-        dx = np.empty_like(x)
-        dx[:N_Q] = v
-        dx[N_Q:2 * N_Q] = model.accelerations(q, v, F, inputs.D_phi, F_ext)
+            F_ext = np.array([inputs.F_dist[0], inputs.F_dist[1] + Fy, inputs.F_dist[2] + Fz])
+        if touching:
+            Fc, touching = self.bearings.contact_pair_forces(model, q, v)
+            acc = model.accelerations(q, v, model.pair_forces(coil_forces) + Fc, inputs.D_phi, F_ext)
+        else:
+            acc = model.accelerations_from_coil_forces(q, v, coil_forces, inputs.D_phi, F_ext)
         if self.mode == "voltage":
-            dx[2 * N_Q:] = model.flux_rate(x[2 * N_Q:], inputs.coil, gaps)
-        return dx, touching
+            return np.concatenate((v, acc, model.flux_rate(x[2 * N_Q:], inputs.coil, gaps))), touching
+        return np.concatenate((v, acc)), touching
 
     def _integrate(self, x: Array, dt: float, h_max: float, inputs: PlantInputs) -> tuple[Array, bool]:
         """Explicit 8th-order Runge-Kutta over ``dt`` in ``ceil(dt/h_max)`` equal sub-steps.
@@ -295,6 +303,9 @@ class ShaftSimulator:
                 and np.all(np.isfinite(inputs.F_dist))):
             raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
         self._cmd = self.commanded_currents(coil) if self.mode == "current" else None
+        if self._cmd is not None and self.effects.amp_tau == 0.0:
+            self._ki2 = self.model.k * (self._cmd * self._cmd)
+        self._has_dist = bool(np.any(np.asarray(inputs.F_dist) != 0.0))
         try:
             try:
                 x, touched = self._integrate(self.x, dt, self.h_max, inputs)
@@ -312,6 +323,8 @@ class ShaftSimulator:
                 self.i_amp = self._currents_at(inputs, dt)
         finally:
             self._cmd = None
+            self._ki2 = None
+            self._has_dist = True
         self.x = x
         self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
 
