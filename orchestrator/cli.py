@@ -137,7 +137,13 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     for name in PAPER_SCENARIOS + (() if args.no_robustness else FAULT_SCENARIOS):
         log.info("running %s", name)
         runs[name] = _run_one(name, out, fmu_dir, {})
-    report = write_paper_report(runs, out)
+    extra = []
+    if not args.no_studies:
+        from .studies import run_studies
+
+        level = max(logging.getLogger().getEffectiveLevel(), logging.WARNING)
+        extra.append(run_studies(out, fmu_dir, log_level=level).section)
+    report = write_paper_report(runs, out, extra_sections=extra)
     print(report)
     return 0
 
@@ -204,6 +210,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
     p.add_argument("--no-robustness", action="store_true",
                    help="skip the fault scenarios (robustness section of the report)")
+    p.add_argument("--no-studies", action="store_true",
+                   help="skip the parameter studies (Ta and model-mismatch sweeps, about a minute "
+                        "on 2 cores; their tables in <out>/studies are reused when present)")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser(

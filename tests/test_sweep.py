@@ -315,3 +315,31 @@ def test_sweep_command(tmp_path, fmu_dir, capsys):
     rc = cli.main(["sweep", str(tmp_path / "missing.toml"), "--fmu-dir", str(fmu_dir)])
     err = capsys.readouterr().err
     assert rc == 1 and "orchestrate: error: sweep file" in err and len(err.strip().splitlines()) == 1
+
+
+def test_studies_on_coarse_grids(tmp_path, fmu_dir):
+    from orchestrator.studies import run_studies
+
+    res = run_studies(tmp_path, fmu_dir, workers=2, progress=False, overrides={
+        "ta-discretization": {"grid": {"Ta": [0.0005, 0.002], "controller.discretization": [0, 1]}},
+        "model-mismatch": {"grid": {"m_factor": [1.0], "k_factor": [0.85, 1.0],
+                                    "controller.beta_feedback": [True, False]}}})
+    for path in res.figures.values():
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({path.relative_to(tmp_path)})" in res.section
+    ta = {(r["Ta"], r["controller.discretization"]): r for r in res.sweeps["ta-discretization"].rows}
+    assert ta[(0.002, 1)]["status"] == "failed"            # quasi-continuous at s0 Ta = 1
+    assert ta[(0.002, 0)]["status"] == "ok"                # mean-value still holds
+    assert "**Quasi-continuous breaks down at Ta = 2 ms**" in res.section
+    mm = {(r["k_factor"], r["controller.beta_feedback"]): r for r in res.sweeps["model-mismatch"].rows}
+    hold = "tracking_Y.hold.max_abs_error_m"
+    assert mm[(1.0, True)][hold] < 1e-9 and mm[(1.0, False)][hold] < 1e-9      # nominal model
+    assert mm[(0.85, False)][hold] > 1e-6                  # k off by 15 %: a steady offset ...
+    assert mm[(0.85, True)][hold] < 0.1 * mm[(0.85, False)][hold]   # ... that beta feedback removes
+    assert "| on | 2 | 0 |" in res.section and "| off | 2 | 0 |" in res.section
+    again = run_studies(tmp_path, fmu_dir, workers=2, progress=False, overrides={
+        "ta-discretization": {"grid": {"Ta": [0.0005, 0.002], "controller.discretization": [0, 1]}},
+        "model-mismatch": {"grid": {"m_factor": [1.0], "k_factor": [0.85, 1.0],
+                                    "controller.beta_feedback": [True, False]}}})
+    assert sum(r.ran for r in again.sweeps.values()) == 0          # resumed from the tables
+    assert again.section.split("### ", 1)[1] == res.section.split("### ", 1)[1]    # same findings
