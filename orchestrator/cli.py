@@ -163,6 +163,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export_ssp(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+    from .ssp import export_ssp
+
+    scenario = load_scenario(args.scenario, _ensure_fmus(args.fmu_dir), _parse_sets(args.set))
+    print(export_ssp(scenario, Path(args.output)))
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="orchestrate",
@@ -233,6 +242,18 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--retry-failed", action="store_true",
                    help="re-run the runs whose row says failed or crashed")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "export-ssp", help="write a scenario as an SSP 1.0 archive (for OMSimulator, libcosim, ...)",
+        description="Writes SystemStructure.ssd (components, connectors with units, connections, "
+                    "start values) and the scenario's FMUs under resources/ (see orchestrator/ssp.py).")
+    p.add_argument("scenario", help="built-in scenario name or a .toml file")
+    p.add_argument("-o", "--output", required=True, metavar="FILE.ssp", help="the archive to write")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override a start value or scenario.stop_time (repeatable)")
+    p.set_defaults(func=_cmd_export_ssp)
     return parser
 
 

@@ -9,7 +9,9 @@ With ``h = step_size`` and ``K = n_steps``, for ``k = 0, 1, ..., K`` at ``t_k = 
 
 1. read the outputs of every instance (one ``getReal``/``getFloat64`` call per instance and
    FMI type, for all value references needed: connected and recorded outputs);
-2. set every connected input from its source output (one ``setReal`` call per instance);
+2. set every connected input from its source output (one ``setReal`` call per instance;
+   through a declared mapping of :mod:`orchestrator.mapping` as ``a * output + b``, with
+   ``a`` and ``b`` precomputed; FMUs used under their own names take the plain copy);
 3. apply the events due at step ``k`` (tunable parameters and unconnected inputs);
 4. record the row ``t_k``: outputs as read in 1., recorded non-outputs (inputs, parameters,
    locals) read after 2.-3., i.e. the values in effect over ``[t_k, t_k + h)``;
@@ -48,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import FmuCallError, MasterError
+from .mapping import connection_transform, fmu_value, mapped_interface
 from .recorder import Recorder
 from .scenario import (FmuInterface, Scenario, Value, VariableInfo, VariableRef,
                        check_compatibility, read_interface)
@@ -436,7 +439,8 @@ class Master:
         """
         sc = self.scenario
         wall0 = _time.perf_counter()
-        interfaces = {inst.name: read_interface(inst.fmu) for inst in sc.instances}
+        interfaces = {inst.name: mapped_interface(read_interface(inst.fmu), inst.mapping)
+                      for inst in sc.instances}
         check_compatibility(sc, interfaces)
         log.info("scenario %s: %d instance(s), %d steps of %g s to t = %g s", sc.name,
                  len(sc.instances), sc.n_steps, sc.step_size, sc.final_time)
@@ -518,7 +522,7 @@ class Master:
                 inst.instantiate(cb)
                 inst.enter_initialization(sc.final_time)
                 for pname, value in spec.parameters.items():
-                    inst.set_value(inst.iface.variables[pname], value)
+                    inst.set_value(inst.iface.variables[pname], fmu_value(spec.mapping, pname, value))
                 inst.sink.last_error = None
                 inst.exit_initialization()
                 if inst.sink.last_error is not None:
@@ -573,32 +577,46 @@ class Master:
             inst.in_blocks = list(dict.fromkeys(in_b[inst.name].values()))
             inst.post_blocks = list(dict.fromkeys(post_b[inst.name].values()))
 
-        # connections grouped per (target block, source block) -> one fancy-index copy each
-        routes: dict[tuple[int, int], tuple[_Block, _Block, list[int], list[int]]] = {}
+        # connections grouped per (target block, source block) -> one fancy-index copy each;
+        # connections through a declared mapping (orchestrator.mapping) get dst = a * src + b
+        maps = {spec.name: spec.mapping for spec in sc.instances}
+        routes: dict[tuple[int, int, bool], tuple[_Block, _Block, list[int], list[int], list[tuple[float, float]]]] = {}
         for c in sc.connections:
             sblock = out_b[c.source.instance][c.source.name]
             dblock = in_b[c.target.instance][c.target.name]
-            key = (id(dblock), id(sblock))
-            entry = routes.setdefault(key, (dblock, sblock, [], []))
+            ab = connection_transform(maps[c.source.instance].get(c.source.name),
+                                      maps[c.target.instance].get(c.target.name))
+            key = (id(dblock), id(sblock), ab is not None)
+            entry = routes.setdefault(key, (dblock, sblock, [], [], []))
             entry[2].append(dblock.index[c.target.name])
             entry[3].append(sblock.index[c.source.name])
+            entry[4].append(ab or (1.0, 0.0))
         self._routes = [(d.view, np.array(di, dtype=np.intp), s.view, np.array(si, dtype=np.intp))
-                        for d, s, di, si in routes.values()]
+                        for (_, _, mapped), (d, s, di, si, _) in routes.items() if not mapped]
+        self._xroutes = [(d.view, np.array(di, dtype=np.intp), s.view, np.array(si, dtype=np.intp),
+                          np.array([f for f, _ in ab]), np.array([o for _, o in ab]))
+                         for (_, _, mapped), (d, s, di, si, ab) in routes.items() if mapped]
 
-        gathers: dict[int, tuple[_Block, list[int], list[int]]] = {}
+        gathers: dict[tuple[int, bool], tuple[_Block, list[int], list[int], list[tuple[float, float]]]] = {}
         for col, ref in enumerate(sc.record):
             table = out_b if var(ref).causality == "output" else post_b
             block = table[ref.instance][ref.name]
-            entry = gathers.setdefault(id(block), (block, [], []))
+            ab = connection_transform(maps[ref.instance].get(ref.name), None)  # FMU -> scenario
+            entry = gathers.setdefault((id(block), ab is not None), (block, [], [], []))
             entry[1].append(block.index[ref.name])
             entry[2].append(col)
+            entry[3].append(ab or (1.0, 0.0))
         self._gathers = [(b.view, np.array(bi, dtype=np.intp), np.array(ci, dtype=np.intp))
-                         for b, bi, ci in gathers.values()]
+                         for (_, mapped), (b, bi, ci, _) in gathers.items() if not mapped]
+        self._xgathers = [(b.view, np.array(bi, dtype=np.intp), np.array(ci, dtype=np.intp),
+                           np.array([f for f, _ in ab]), np.array([o for _, o in ab]))
+                          for (_, mapped), (b, bi, ci, ab) in gathers.items() if mapped]
 
         self._events: dict[int, list[tuple[_Instance, VariableInfo, Value]]] = {}
         for ev in sc.events:
             inst = by_name[ev.variable.instance]
-            self._events.setdefault(ev.step, []).append((inst, var(ev.variable), ev.value))
+            value = fmu_value(maps[inst.name], ev.variable.name, ev.value)
+            self._events.setdefault(ev.step, []).append((inst, var(ev.variable), value))
 
     def _loop(self, instances: list[_Instance], recorder: Recorder) -> None:
         from fmpy.fmi1 import FMICallException
@@ -606,6 +624,7 @@ class Master:
         sc = self.scenario
         h, K = sc.step_size, sc.n_steps
         routes, gathers, events = self._routes, self._gathers, self._events
+        xroutes, xgathers = self._xroutes, self._xgathers  # mapped: empty for our own FMUs
         readers = [(i, [b.get for b in i.out_blocks]) for i in instances if i.out_blocks]
         writers = [(i, [b.set for b in i.in_blocks]) for i in instances if i.in_blocks]
         post = [(i, [b.get for b in i.post_blocks]) for i in instances if i.post_blocks]
@@ -640,6 +659,8 @@ class Master:
                         call()
                 for dst, di, src, si in routes:
                     dst[di] = src[si]
+                for dst, di, src, si, a, b in xroutes:
+                    dst[di] = src[si] * a + b
                 phase = "setting inputs"
                 for cur, calls in writers:
                     for call in calls:
@@ -656,6 +677,8 @@ class Master:
                         call()
                 for view, bi, ci in gathers:
                     row[ci] = view[bi]
+                for view, bi, ci, a, b in xgathers:
+                    row[ci] = view[bi] * a + b
                 recorder.record(t, row)
                 self._last_time = t
                 if k == K:

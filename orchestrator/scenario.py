@@ -13,6 +13,8 @@ timed events, what to record and (free-form) metrics::
     fmu = "ShaftPlantCurrent"     # model name (<fmu_dir>/<name>.fmu) or path to a .fmu
     [fmus.plant.parameters]       # start values of parameters and inputs
     Y_0 = -1e-4
+    [fmus.plant.map]              # optional: present a foreign FMU under our names and units
+    Y_mv = { variable = "y_A_um", unit = "m", sign = -1, offset = 0.0 }   # orchestrator.mapping
 
     [connections]
     auto = true                   # connect every input to the unique same-named output
@@ -47,6 +49,8 @@ from types import MappingProxyType
 from typing import Any, TypeAlias
 
 from .errors import ScenarioError
+from .mapping import (VariableMap, check_connection_units, check_mapped_causality, mapped_interface,
+                      parse_mapping, unit_table)
 
 __all__ = [
     "Value", "VariableInfo", "FmuInterface", "VariableRef", "InstanceSpec", "Connection",
@@ -269,11 +273,15 @@ class InstanceSpec:
         Resolved path of the ``.fmu`` file.
     parameters : Mapping[str, Value]
         Start values (parameters and inputs), coerced to the variables' types.
+    mapping : Mapping[str, VariableMap]
+        ``[fmus.<name>.map]``: scenario name -> the FMU's variable, unit, sign, offset
+        (:mod:`orchestrator.mapping`); empty for an FMU used under its own names.
     """
 
     name: str
     fmu: Path
     parameters: Mapping[str, Value] = field(default_factory=lambda: MappingProxyType({}))
+    mapping: Mapping[str, "VariableMap"] = field(default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
@@ -718,7 +726,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                             f"than {', '.join(sorted(_RESERVED_INSTANCES))}")
         if not isinstance(inst, dict):
             raise ctx.error(f"{where} must be a table, not {_type_name(inst)}")
-        ctx.check_keys(inst, ("fmu", "parameters"), where)
+        ctx.check_keys(inst, ("fmu", "parameters", "map"), where)
         ref = ctx.string(inst, "fmu", where)
         fmu_path, is_name = _fmu_file(ref, base, fdir)
         if not fmu_path.is_file():
@@ -726,11 +734,13 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                 raise ctx.error(f"FMU '{ref}' of instance {inst_name} not found: no file "
                                 f"{fmu_path}; run `orchestrate build` (or pass --fmu-dir)")
             raise ctx.error(f"FMU file {fmu_path} of instance {inst_name} not found")
+        map_raw = ctx.table(inst, "map", f"[fmus.{inst_name}.map]")
         try:
             iface = read_interface(fmu_path)
+            mapping = parse_mapping(map_raw, iface, inst_name, unit_table([fmu_path]))
         except ScenarioError as exc:
             raise ctx.error(str(exc)) from None
-        interfaces[inst_name] = iface
+        iface = interfaces[inst_name] = mapped_interface(iface, mapping)
         params_raw = ctx.table(inst, "parameters", f"[fmus.{inst_name}.parameters]")
         params: dict[str, Value] = {}
         for pname, pvalue in params_raw.items():
@@ -751,7 +761,13 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                 params[pname] = coerce_value(var, pvalue, pwhere)
             except ScenarioError as exc:
                 raise ctx.error(str(exc)) from None
-        instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params)))
+        instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params),
+                                      MappingProxyType(mapping)))
+
+    try:
+        check_mapped_causality({i.name: i.mapping for i in instances if i.mapping}, interfaces)
+    except ScenarioError as exc:
+        raise ctx.error(str(exc)) from None
 
     def lookup(text: object, where: str) -> tuple[VariableRef, VariableInfo]:
         if not isinstance(text, str):
@@ -926,7 +942,8 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
       value) needs ``Ta / step_size`` to be an integer (relative tolerance :data:`GRID_RTOL`);
     * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
       declare the same value (FMUs in one process share one Python interpreter, so their
-      bundled model modules must be identical; DESIGN.md section 8).
+      bundled model modules must be identical; DESIGN.md section 8);
+    * units: connected variables have the same unit (:func:`orchestrator.mapping.check_connection_units`).
 
     Raises
     ------
@@ -965,3 +982,4 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
         raise ScenarioError(f"the FMUs bundle different models (model_sha256 differs: {listing}); "
                             "FMUs in one process share one Python interpreter, so they must be "
                             "built from one checkout (run `orchestrate build`)")
+    check_connection_units(scenario, interfaces)

@@ -8,7 +8,9 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from xml.etree import ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -189,3 +191,260 @@ def test_other_python_host_finds_the_build_environment(fig2_short: tuple[Scenari
     assert rows.shape == (scenario.n_steps + 1, len(columns) + 1)
     for j, col in enumerate(columns, start=1):
         np.testing.assert_allclose(rows[:, j], ours.data[col], rtol=0, atol=1e-12, err_msg=col)
+
+
+# ----------------------------------------------------------------------------- item 2: libcosim
+@pytest.mark.parametrize("name", ["fig2-mean", "fig3-mean"])
+def test_libcosim_agrees_with_the_fmpy_master(fmu_dir: Path, tmp_path: Path, name: str) -> None:
+    """A second, independent master (DNV's libcosim) runs our SSP export of the scenario."""
+    pytest.importorskip("libcosimpy", reason="libcosimpy is in the test extra")
+    from orchestrator.libcosim_runner import run_libcosim
+
+    scenario = load_scenario(name, fmu_dir)
+    theirs = run_libcosim(scenario, tmp_path)
+    ours = run_scenario(scenario)
+    assert (tmp_path / f"{name}.ssp").is_file()
+    np.testing.assert_array_equal(theirs.data["time"], ours.data["time"])
+    for col in ("plant.Y_mv", "plant.Z_mv"):
+        assert theirs.data[col].shape == ours.data[col].shape == (scenario.n_steps + 1,)
+        np.testing.assert_allclose(theirs.data[col], ours.data[col], rtol=0, atol=1e-9, err_msg=col)
+    moving = "plant.Z_mv" if name.startswith("fig3") else "plant.Y_mv"
+    assert np.ptp(ours.data[moving]) > 5e-5  # the comparison is not between two resting shafts
+
+
+def test_libcosim_step_must_be_whole_nanoseconds() -> None:
+    from orchestrator.errors import ScenarioError
+    from orchestrator.libcosim_runner import step_size_ns
+
+    assert step_size_ns(1e-4) == 100_000
+    assert step_size_ns(2.5e-5) == 25_000
+    for bad in (0.5e-3 / 3, 1.5e-10):  # Ta/3 at Ta = 0.5 ms is 166666.67 ns
+        with pytest.raises(ScenarioError, match="nanoseconds"):
+            step_size_ns(bad)
+
+
+# ----------------------------------------------------------------------------- item 3: SSP export
+def test_export_ssp_cli_writes_a_valid_archive(fmu_dir: Path, tmp_path: Path) -> None:
+    from fmpy.ssp.ssd import read_ssd
+
+    from orchestrator.cli import main
+    from orchestrator.ssp import SSD_NAMESPACES
+
+    out = tmp_path / "fig2.ssp"
+    assert main(["export-ssp", "fig2-mean", "-o", str(out), "--fmu-dir", str(fmu_dir)]) == 0
+    ssd = read_ssd(str(out))  # validates against the SSP 1.0 schema
+    scenario = load_scenario("fig2-mean", fmu_dir)
+    assert [e.name for e in ssd.system.elements] == ["plant", "controller"]
+    assert len(ssd.system.connections) == len(scenario.connections) > 10
+    pairs = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    assert ("plant", "Y_mv", "controller", "Y_mv") in pairs and ("controller", "i_vy_p", "plant", "i_vy_p") in pairs
+    with zipfile.ZipFile(out) as z:
+        for inst in scenario.instances:
+            assert z.read(f"resources/{inst.fmu.name}") == inst.fmu.read_bytes()
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ns = SSD_NAMESPACES
+    plant = root.find("ssd:System/ssd:Elements/ssd:Component[@name='plant']", ns)
+    assert plant is not None and plant.get("source") == "resources/ShaftPlantCurrent.fmu"
+    y_mv = plant.find("ssd:Connectors/ssd:Connector[@name='Y_mv']", ns)
+    assert y_mv is not None and y_mv.get("kind") == "output"
+    assert y_mv.find("ssc:Real", ns).get("unit") == "m"
+    y0 = plant.find(".//ssv:Parameter[@name='Y_0']/ssv:Real", ns)
+    assert float(y0.get("value")) == -1e-4 and y0.get("unit") == "m"
+    traj = root.find(".//ssd:Component[@name='controller']//ssv:Parameter[@name='trajectory']/ssv:String", ns)
+    assert json.loads(traj.get("value")) == json.loads(str(scenario.instance("controller").parameters["trajectory"]))
+    newton = {u.name: u for u in ssd.units}["N.m"]
+    assert (newton.kg, newton.m, newton.s) == (1, 2, -2)
+    step = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", ns)
+    assert float(step.get("baseStepSize")) == scenario.step_size
+    assert float(root.find("ssd:DefaultExperiment", ns).get("stopTime")) == pytest.approx(0.1)
+
+
+# ----------------------------------------------------------------------------- item 4: vendor plant
+VENDOR_SCRIPT = Path(__file__).resolve().parent / "vendor_plant" / "acme_shaft_plant.py"
+_VENDOR_COILS = {"x_p": "coil_axial_front_mA", "x_n": "coil_axial_rear_mA",
+                 "vy_p": "coil_A_upper_mA", "vy_n": "coil_A_lower_mA",
+                 "hy_p": "coil_B_upper_mA", "hy_n": "coil_B_lower_mA",
+                 "vz_p": "coil_A_left_mA", "vz_n": "coil_A_right_mA",
+                 "hz_p": "coil_B_left_mA", "hz_n": "coil_B_right_mA"}
+#: our plant's interface onto the vendor's variables (the [fmus.plant.map] table)
+VENDOR_MAP: dict[str, Any] = {
+    "X": {"variable": "axial_um", "unit": "m"},
+    "Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sign": -1, "offset": 250.0},
+    "Y_mh": {"variable": "gap_B_vert_um", "unit": "m", "sign": -1, "offset": 250.0},
+    "Z_mv": {"variable": "gap_A_horiz_um", "unit": "m", "offset": 100.0},
+    "Z_mh": {"variable": "gap_B_horiz_um", "unit": "m", "offset": 100.0},
+    "omega": {"variable": "speed_rpm", "unit": "rad/s"},
+    "phi": {"variable": "angle_deg", "unit": "rad"},
+    "Y": {"variable": "centre_vert_um", "unit": "m", "sign": -1},
+    "Z": {"variable": "centre_horiz_um", "unit": "m"},
+    "D_phi": {"variable": "torque_mNm", "unit": "N.m"},
+    "Y_0": {"variable": "init_centre_vert_um", "unit": "m", "sign": -1},
+    "omega_0": {"variable": "init_speed_rpm", "unit": "rad/s"},
+    **{f"i_{c}": {"variable": v, "unit": "A"} for c, v in _VENDOR_COILS.items()},
+}
+
+
+@pytest.fixture(scope="module")
+def vendor_fmu(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The stand-in vendor plant (FMI 3.0, pythonfmu3), bundling the project's shaft model."""
+    pytest.importorskip("pythonfmu3", reason="pythonfmu3 is in the test extra")
+    from pythonfmu3 import FmuBuilder
+
+    import maglev_plant
+    import maglev_shaft
+
+    saved = list(sys.path)
+    try:
+        fmu = FmuBuilder.build_FMU(VENDOR_SCRIPT, dest=tmp_path_factory.mktemp("vendor"),
+                                   project_files=[Path(maglev_shaft.__file__).parent,
+                                                  Path(maglev_plant.__file__).parent])
+    finally:
+        sys.path[:] = saved
+        sys.modules.pop(VENDOR_SCRIPT.stem, None)
+    return Path(fmu)
+
+
+def _vendor_raw(vendor_fmu: Path, base: str = "fig2-mean", **plant: Any) -> dict[str, Any]:
+    import tomllib
+
+    from orchestrator.scenario import BUILTIN_DIR
+
+    raw = tomllib.loads((BUILTIN_DIR / f"{base}.toml").read_text())
+    raw["scenario"]["name"] = f"{base}-vendor"
+    params = {"Y_0": -1e-4} if base.startswith("fig2") else {"omega_0": 500.0}
+    raw["fmus"]["plant"] = {"fmu": str(vendor_fmu), "parameters": params, "map": dict(VENDOR_MAP), **plant}
+    raw["record"]["variables"] = [v for v in raw["record"]["variables"]
+                                  if not v.startswith("plant.") or v.split(".", 1)[1] in VENDOR_MAP]
+    return raw
+
+
+def test_vendor_plant_shares_none_of_our_names(vendor_fmu: Path, fmu_paths: dict[str, Path]) -> None:
+    theirs = read_interface(vendor_fmu)
+    ours = read_interface(fmu_paths["ShaftPlantCurrent"])
+    assert theirs.fmi_version == "3.0"
+    shared = {n for n, v in theirs.variables.items() if v.causality in ("input", "output")} & set(ours.variables)
+    assert not shared
+    assert {v.unit for v in theirs.inputs} == {"mA", "mN.m"}
+    assert {"um", "rpm", "deg"} <= {v.unit for v in theirs.outputs}
+
+
+def test_vendor_plant_closes_the_loop_like_ours(vendor_fmu: Path, fmu_dir: Path) -> None:
+    from orchestrator.scenario import scenario_from_dict
+
+    scenario = scenario_from_dict(_vendor_raw(vendor_fmu), fmu_dir=fmu_dir)
+    plant = scenario.instance("plant")
+    assert plant.mapping["Y_mv"].scale == -1e6 and plant.mapping["i_vy_p"].scale == pytest.approx(1e3)
+    vendor = run_scenario(scenario)
+    ours = run_scenario(load_scenario("fig2-mean", fmu_dir))
+    for col in ("plant.Y", "plant.Z", "plant.X", "plant.Y_mv", "plant.Y_mh", "plant.Z_mv", "plant.Z_mh"):
+        assert np.max(np.abs(vendor.data[col] - ours.data[col])) < 5e-9, col
+    np.testing.assert_allclose(vendor.data["controller.i_vy_p"], ours.data["controller.i_vy_p"], atol=1e-9)
+    assert np.ptp(ours.data["plant.Y"]) > 1.5e-4  # the transitions of Fig. 2 happened
+    # the recorded plant values are in our units although the vendor's are um, mA and rpm
+    assert vendor.data["plant.Y"][0] == pytest.approx(-1e-4, abs=1e-15)
+
+
+def test_vendor_mapping_with_spin_and_libcosim_ssp(vendor_fmu: Path, fmu_dir: Path, tmp_path: Path) -> None:
+    """Mapped parameters (rpm) and the SSP export of a mapping (ssc:LinearTransformation)."""
+    from orchestrator.scenario import scenario_from_dict
+    from orchestrator.ssp import SSD_NAMESPACES, export_ssp
+    from fmpy.ssp.ssd import read_ssd
+
+    raw = _vendor_raw(vendor_fmu, "fig3-mean")
+    raw["scenario"]["stop_time"] = 0.01
+    scenario = scenario_from_dict(raw, fmu_dir=fmu_dir)
+    run = run_scenario(scenario)
+    np.testing.assert_allclose(run.data["plant.omega"], 500.0, rtol=1e-12)
+    ssp = export_ssp(scenario, tmp_path / "vendor.ssp")
+    read_ssd(str(ssp))
+    with zipfile.ZipFile(ssp) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    ns = SSD_NAMESPACES
+    conn = root.find(".//ssd:Connection[@startConnector='gap_A_vert_um']", ns)
+    assert conn is not None and conn.get("endConnector") == "Y_mv"
+    lt = conn.find("ssc:LinearTransformation", ns)
+    factor, offset = float(lt.get("factor")), float(lt.get("offset"))
+    assert factor * 250.0 + offset == pytest.approx(0.0) and factor == pytest.approx(-1e-6)
+    speed = root.find(".//ssd:Component[@name='plant']//ssv:Parameter[@name='init_speed_rpm']/ssv:Real", ns)
+    assert float(speed.get("value")) == pytest.approx(500.0 * 60 / (2 * np.pi))
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "A"}}, r"Y_mv \[A\] has dimension A, the FMU variable \[um\] has dimension m"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sgn": -1}}, "unknown key 'sgn'; close matches: sign"),
+    ({"Y_mv": {"variable": "gap_A_vert", "unit": "m"}}, "no variable 'gap_A_vert'; close matches: gap_A_vert_um"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sign": 2}}, "sign must be 1 or -1"),
+    ({"Y_mh": {"variable": "gap_A_vert_um", "unit": "m"}}, "already mapped as Y_mv"),
+    ({"Y_mv": {"variable": "coil_A_lower_mA", "unit": "A"}, "i_vy_n": None},
+     r"plant.Y_mv \(AcmeShaftPlant.coil_A_lower_mA\) is an input, but controller.Y_mv needs an output"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "um", "sign": -1, "offset": 250.0}},
+     r"connection plant.Y_mv -> controller.Y_mv: plant.Y_mv is in um, controller.Y_mv in m .*declare a mapping"),
+])
+def test_vendor_mapping_errors_say_what_does_not_fit(vendor_fmu: Path, fmu_dir: Path,
+                                                     change: dict[str, Any], message: str) -> None:
+    from orchestrator.errors import ScenarioError
+    from orchestrator.scenario import scenario_from_dict
+
+    raw = _vendor_raw(vendor_fmu)
+    table = raw["fmus"]["plant"]["map"]
+    for key, value in change.items():
+        if value is None:
+            del table[key]
+        else:
+            table[key] = value
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_dict(raw, fmu_dir=fmu_dir)
+
+
+def test_unmapped_unit_mismatch_is_refused(vendor_fmu: Path, fmu_dir: Path) -> None:
+    from orchestrator.errors import ScenarioError
+    from orchestrator.scenario import scenario_from_dict
+
+    raw = _vendor_raw(vendor_fmu)
+    del raw["fmus"]["plant"]["map"]["X"]
+    raw["record"]["variables"].remove("plant.X")
+    raw["connections"] = {"explicit": [["plant.axial_um", "controller.X"]]}
+    with pytest.raises(ScenarioError, match=r"plant.axial_um is in um, controller.X in m \(factor 1e-06\)"):
+        scenario_from_dict(raw, fmu_dir=fmu_dir)
+
+
+# ----------------------------------------------------------------------------- item 5: compliance
+def _fmutool() -> Path:
+    exe = Path(sys.executable).parent / "fmutool"
+    found = exe if exe.is_file() else (Path(p) if (p := shutil.which("fmutool")) else None)
+    if found is None:
+        pytest.skip("fmutool (fmu-manipulation-toolbox, test extra) is not installed")
+    return found
+
+
+def _check_both(fmu: Path) -> tuple[list[str], subprocess.CompletedProcess[str]]:
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(fmu))
+    done = subprocess.run([str(_fmutool()), "-input", str(fmu), "-check"], capture_output=True,
+                          text=True, timeout=300, check=False)
+    return problems, done
+
+
+def test_every_built_fmu_passes_fmpy_validate_and_fmutool_check(fmu_paths: dict[str, Path],
+                                                                 vendor_fmu: Path) -> None:
+    assert set(fmu_paths) >= {"ShaftPlantCurrent", "ShaftPlantVoltage", "ShaftControllerCurrent",
+                              "ShaftControllerVoltage"}
+    for fmu in [*fmu_paths.values(), vendor_fmu]:
+        problems, done = _check_both(fmu)
+        assert problems == [], (fmu.name, problems)
+        text = done.stdout + done.stderr
+        assert done.returncode == 0 and "No semantic error" in text, (fmu.name, text[-2000:])
+
+
+def test_compliance_checks_catch_a_broken_fmu(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
+    bad = tmp_path / "Broken.fmu"
+    with zipfile.ZipFile(fmu_paths["ShaftPlantCurrent"]) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'causality="parameter"', b'causality="nonsense"', 1)
+            zout.writestr(item, data)
+    problems, done = _check_both(bad)
+    assert problems and any("nonsense" in p for p in problems)
+    assert done.returncode != 0 and "unknown causality 'nonsense'" in done.stdout + done.stderr

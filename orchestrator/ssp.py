@@ -1,0 +1,224 @@
+"""SSP 1.0 export of a scenario (``orchestrate export-ssp SCENARIO -o FILE.ssp``).
+
+The archive holds ``SystemStructure.ssd`` and the scenario's FMUs under ``resources/``:
+
+* one ``ssd:Component`` per instance (``source="resources/<file>.fmu"``), with a connector
+  for every input and output (type and, for reals, unit) and the scenario's start values as
+  an inline parameter set (``ssd:ParameterBindings``);
+* one ``ssd:Connection`` per connection of the scenario; a connection to or from a variable
+  behind a declared mapping (:mod:`orchestrator.mapping`) connects the FMU's own variable and
+  carries the mapping as ``ssc:LinearTransformation`` (``target = factor * source + offset``);
+* ``ssd:Units`` with the SI exponents of every unit used (from the FMUs' ``UnitDefinitions``);
+* ``ssd:DefaultExperiment`` with the run's stop time and an OSP annotation
+  ``osp:FixedStepAlgorithm baseStepSize`` with the communication step, which libcosim reads.
+
+fmpy's SSP reader validates the file against the SSP 1.0 schema.  The scenario's events,
+recorded variables and metrics have no place in SSP: they are left out (events with a
+warning, since a tool running the archive will not apply them).
+"""
+from __future__ import annotations
+
+import io
+import logging
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+from .errors import ScenarioError
+from .mapping import VariableMap, connection_transform, unit_table
+from .scenario import FmuInterface, Scenario, Value, VariableInfo, read_interface
+
+__all__ = ["SSD_NAMESPACES", "system_structure", "export_ssp"]
+
+log = logging.getLogger(__name__)
+
+SSD_NAMESPACES = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+_BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+for _prefix, _uri in SSD_NAMESPACES.items():
+    ET.register_namespace(_prefix, _uri)
+
+
+def _q(tag: str) -> str:
+    prefix, _, name = tag.partition(":")
+    return f"{{{SSD_NAMESPACES[prefix]}}}{name}"
+
+
+def _ssp_type(var: VariableInfo) -> str:
+    kind = var.kind
+    if kind == "float":
+        return "Real"
+    if kind == "int":
+        return "Enumeration" if var.type == "Enumeration" else "Integer"
+    if kind == "bool":
+        return "Boolean"
+    if kind == "string":
+        return "String"
+    raise ScenarioError(f"variable {var.name} of type {var.type} cannot be written to SSP")
+
+
+def _format(value: Value, ssp_type: str) -> str:
+    if ssp_type == "Boolean":
+        return "true" if bool(value) else "false"
+    if ssp_type == "Real":
+        return repr(float(value))
+    if ssp_type in ("Integer", "Enumeration"):
+        return str(int(value))
+    return str(value)
+
+
+def system_structure(scenario: Scenario, sources: Mapping[Path, str],
+                     interfaces: Mapping[str, FmuInterface] | None = None) -> bytes:
+    """The ``SystemStructure.ssd`` of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    sources : mapping
+        FMU path -> its ``source`` attribute in the archive (``resources/<file>``).
+    interfaces : mapping, optional
+        Instance name -> the FMU's own interface (default: read from the files).
+
+    Returns
+    -------
+    bytes
+        UTF-8 XML.
+    """
+    ifaces = dict(interfaces) if interfaces is not None else {
+        inst.name: read_interface(inst.fmu) for inst in scenario.instances}
+    root = ET.Element(_q("ssd:SystemStructureDescription"),
+                      {"version": "1.0", "name": scenario.name, "generationTool": "maglev-shaft-fmi orchestrate"})
+    system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name})
+    if scenario.description:
+        system.set("description", scenario.description)
+    elements = ET.SubElement(system, _q("ssd:Elements"))
+    used_units: list[str] = []
+    for inst in scenario.instances:
+        iface = ifaces[inst.name]
+        comp = ET.SubElement(elements, _q("ssd:Component"), {
+            "name": inst.name, "type": "application/x-fmu-sharedlibrary", "source": sources[inst.fmu]})
+        connectors = ET.SubElement(comp, _q("ssd:Connectors"))
+        for var in iface.variables.values():
+            if var.causality not in ("input", "output") or not var.numeric:
+                continue
+            ssp_type = _ssp_type(var)
+            conn = ET.SubElement(connectors, _q("ssd:Connector"), {"name": var.name, "kind": var.causality})
+            type_el = ET.SubElement(conn, _q(f"ssc:{ssp_type}"))
+            if ssp_type == "Real" and var.unit:
+                type_el.set("unit", var.unit)
+                if var.unit not in used_units:
+                    used_units.append(var.unit)
+        if inst.parameters:
+            bindings = ET.SubElement(comp, _q("ssd:ParameterBindings"))
+            binding = ET.SubElement(bindings, _q("ssd:ParameterBinding"))
+            values = ET.SubElement(binding, _q("ssd:ParameterValues"))
+            pset = ET.SubElement(values, _q("ssv:ParameterSet"), {"version": "1.0", "name": inst.name})
+            params = ET.SubElement(pset, _q("ssv:Parameters"))
+            for name, value in inst.parameters.items():
+                vmap: VariableMap | None = inst.mapping.get(name)
+                fmu_name = vmap.variable if vmap is not None else name
+                var = iface.variables[fmu_name]
+                ssp_type = _ssp_type(var)
+                if vmap is not None and ssp_type == "Real":
+                    value = vmap.to_fmu(float(value))
+                p = ET.SubElement(params, _q("ssv:Parameter"), {"name": fmu_name})
+                attrs = {"value": _format(value, ssp_type)}
+                if ssp_type == "Real" and var.unit:
+                    attrs["unit"] = var.unit
+                    if var.unit not in used_units:
+                        used_units.append(var.unit)
+                ET.SubElement(p, _q(f"ssv:{ssp_type}"), attrs)
+    if scenario.connections:
+        conns = ET.SubElement(system, _q("ssd:Connections"))
+        by_name = {inst.name: inst for inst in scenario.instances}
+        for c in scenario.connections:
+            smap = by_name[c.source.instance].mapping.get(c.source.name)
+            dmap = by_name[c.target.instance].mapping.get(c.target.name)
+            el = ET.SubElement(conns, _q("ssd:Connection"), {
+                "startElement": c.source.instance,
+                "startConnector": smap.variable if smap else c.source.name,
+                "endElement": c.target.instance,
+                "endConnector": dmap.variable if dmap else c.target.name})
+            transform = connection_transform(smap, dmap)
+            if transform is not None:
+                ET.SubElement(el, _q("ssc:LinearTransformation"),
+                              {"factor": repr(transform[0]), "offset": repr(transform[1])})
+    if used_units:
+        definitions = unit_table(dict.fromkeys(inst.fmu for inst in scenario.instances))
+        units = ET.SubElement(root, _q("ssd:Units"))
+        for name in sorted(used_units):
+            unit = ET.SubElement(units, _q("ssc:Unit"), {"name": name})
+            udef = definitions.get(name)
+            if udef is None:
+                raise ScenarioError(f"unit {name!r} is used but not defined by any FMU of {scenario.name}")
+            attrs = {k: str(e) for k, e in zip(_BASE_UNITS, udef.exponents) if e}
+            if udef.factor != 1.0:
+                attrs["factor"] = repr(udef.factor)
+            if udef.offset != 0.0:
+                attrs["offset"] = repr(udef.offset)
+            ET.SubElement(unit, _q("ssc:BaseUnit"), attrs)
+    experiment = ET.SubElement(root, _q("ssd:DefaultExperiment"),
+                               {"startTime": "0.0", "stopTime": repr(scenario.final_time)})
+    annotations = ET.SubElement(experiment, _q("ssd:Annotations"))
+    annotation = ET.SubElement(annotations, _q("ssc:Annotation"), {"type": "com.opensimulationplatform"})
+    algorithm = ET.SubElement(annotation, _q("osp:Algorithm"))
+    ET.SubElement(algorithm, _q("osp:FixedStepAlgorithm"), {"baseStepSize": repr(scenario.step_size)})
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def export_ssp(scenario: Scenario, dest: Path | str) -> Path:
+    """Write ``scenario`` as an SSP 1.0 archive (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    dest : Path or str
+        The ``.ssp`` file (its folder is created).
+
+    Returns
+    -------
+    Path
+        ``dest``.
+
+    Raises
+    ------
+    ScenarioError
+        If two different FMU files have the same file name, or a variable cannot be written.
+    """
+    dest = Path(dest)
+    if scenario.events:
+        log.warning("scenario %s has %d event(s): SSP cannot express them, they are not in %s",
+                    scenario.name, len(scenario.events), dest)
+    sources: dict[Path, str] = {}
+    for inst in scenario.instances:
+        if inst.fmu in sources:
+            continue
+        source = f"resources/{inst.fmu.name}"
+        if source in sources.values():
+            raise ScenarioError(f"two FMU files named {inst.fmu.name} in scenario {scenario.name}; "
+                                "rename one to export the scenario as SSP")
+        sources[inst.fmu] = source
+    ssd = system_structure(scenario, sources)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        entries: dict[str, Any] = {"SystemStructure.ssd": ssd}
+        entries.update({source: path.read_bytes() for path, source in sources.items()})
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=_FIXED_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            z.writestr(info, entries[name])
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_bytes(buf.getvalue())
+    log.info("wrote %s (%d component(s), %d connection(s))", dest, len(scenario.instances),
+             len(scenario.connections))
+    return dest
