@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import io
 import logging
+import re
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -96,7 +97,8 @@ def system_structure(scenario: Scenario, sources: Mapping[Path, str],
         inst.name: read_interface(inst.fmu) for inst in scenario.instances}
     root = ET.Element(_q("ssd:SystemStructureDescription"),
                       {"version": "1.0", "name": scenario.name, "generationTool": "maglev-shaft-fmi orchestrate"})
-    system = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name})
+    # the system name is an identifier: tools address it in component references (OMSimulator)
+    system = ET.SubElement(root, _q("ssd:System"), {"name": re.sub(r"\W", "_", scenario.name)})
     if scenario.description:
         system.set("description", scenario.description)
     elements = ET.SubElement(system, _q("ssd:Elements"))
