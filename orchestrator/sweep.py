@@ -52,13 +52,21 @@ exception of the sweep.
 
 Execution
 ---------
-* ``workers = N >= 1``: a local pool of ``N`` *spawned* worker processes (never forked: the
-  calling process may have loaded FMUs, and PythonFMU's embedded interpreter state must
-  not be inherited).  Each worker imports the FMUs' Python model once and reuses its
-  interpreter; every run instantiates fresh FMU instances through
-  :func:`~orchestrator.master.run_scenario` (measured: about 45 ms of a 0.2-1 s run; FMU
-  reset would save that but does not survive a failed run, see the design note).
-* ``workers = 0``: in this process, one run after the other (debugging).
+* ``workers = N >= 1``: a local pool of ``N`` *spawned* worker processes, kept for the
+  whole sweep.  Never forked: the calling process may have loaded FMUs (``orchestrate
+  paper`` has), and PythonFMU's embedded interpreter state must not be inherited; a fork
+  did work in a quick test, but spawning costs only about 1 s per worker (imports, first
+  FMU load 0.6 s) and is what Dask's nanny does too.  Each worker imports the FMUs' Python
+  model once and reuses its interpreter and the FMU files; every run instantiates fresh
+  FMU instances through the unchanged :func:`~orchestrator.master.run_scenario`.
+  Measured per FMU: extract + load + instantiate + initialize + free 45-52 ms, against
+  5 ms for ``fmi2Reset`` + initialize; that is 5-10 % of a 0.4-2 s run, and a fresh
+  instance is the only safe choice after a failed run (a PythonFMU instance must not be
+  used after ``fmi2Fatal``), so runs use fresh instances.
+  The workers get ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL, unless set): two workers with
+  multi-threaded BLAS on two cores made the metrics 5-20 times slower.
+* ``workers = 0``: in this process, one run after the other (debugging; BLAS keeps its
+  threads here, so the lag metric can differ from the pool's in the last bits).
 * ``scheduler``: a Dask distributed scheduler address (or a ``distributed.Client`` or a
   cluster object).  The FMU files are sent once to every worker (``scatter``, broadcast)
   and written to the worker's local directory on its first run; runs in one worker process
@@ -1129,6 +1137,11 @@ def _run_pool(job: _Job, points: list[RunPoint], workers: int, on_row: RowCallba
 
 
 def _dask_task(job: _Job, point: RunPoint) -> dict[str, Any]:
+    quiet = logging.getLogger("orchestrator")
+    if not quiet.handlers and not logging.getLogger().handlers:
+        # no logging set up in this worker: keep the FMUs' error logs (tracebacks of failing
+        # runs, already in the row) off the worker's stderr instead of Python's last resort
+        quiet.addHandler(logging.NullHandler())
     return execute_point(job, point)
 
 
