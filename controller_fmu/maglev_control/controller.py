@@ -164,6 +164,9 @@ class DiscreteFlatnessController:
         A_e = np.array([[0.0, 1.0], [-self.k0, -self.k1]])
         E = np.array([expm(A_e * tau) for tau in self.taus])   # (12), computed once
         self._E = E
+        # third row: e'' = -k0 e - k1 e' of the error dynamics (7)
+        self._E3 = np.concatenate((E, -(self.k0 * E[:, :1] + self.k1 * E[:, 1:2])), axis=1)
+        self._mean_weights = np.full(len(self.taus), 1.0 / len(self.taus))
         z = math.exp(-settings.s_obs * Ta)
         poles = (z, z, z)
         p = model.params
@@ -197,16 +200,13 @@ class DiscreteFlatnessController:
         r, q, v, a : ndarray, shape (n, 6)
         """
         r, rd, rdd = self.reference.evaluate(t + self.taus)
-        e0 = q_hat - r[0]
-        e1 = v_hat - rd[0]
-        E = self._E
-        e = E[:, 0, 0, None] * e0 + E[:, 0, 1, None] * e1
-        ed = E[:, 1, 0, None] * e0 + E[:, 1, 1, None] * e1
-        a = rdd - self.k1 * ed - self.k0 * e
-        return r, r + e, rd + ed, a
+        self._last_reference = (r, rd, rdd)      # reused by the voltage law (tau_{n-1} = Ta)
+        # (e, e', e'') at every tau_i in one product: rows of E3 are exp(A_e tau) and (-k0, -k1) of it
+        eee = self._E3 @ np.stack((q_hat - r[0], v_hat - rd[0]))
+        return r, r + eee[:, 0], rd + eee[:, 1], rdd + eee[:, 2]
 
-    def subsample_currents(self, q: Array, v: Array, a: Array, beta_hat: Array
-                           ) -> tuple[Array, Array, Array]:
+    def subsample_currents(self, q: Array, v: Array, a: Array, beta_hat: Array,
+                           gaps: Array | None = None) -> tuple[Array, Array, Array]:
         """Currents (8) and torques (5) of the continuous law at each sub-sample.
 
         Parameters
@@ -215,6 +215,8 @@ class DiscreteFlatnessController:
             Predicted positions, rates and auxiliary accelerations from :meth:`predict`.
         beta_hat : array, shape (5,)
             Disturbance estimate, subtracted from ``a`` when ``beta_feedback`` is on.
+        gaps : array, shape (m, 10), optional
+            Air gaps at ``q`` if already computed.
 
         Returns
         -------
@@ -228,7 +230,8 @@ class DiscreteFlatnessController:
             a = a.copy()
             a[:, :5] -= beta_hat
         F, D = model.pair_forces_for_accelerations(a, q[:, 0], v[:, 5], v[:, 3], v[:, 4])  # (5)
-        gaps = model.checked_air_gaps(q)
+        if gaps is None:
+            gaps = model.checked_air_gaps(q)
         return model.currents_for_pair_forces(F, gaps), D, gaps                        # (8)
 
     def control(self, t: float, q_hat: Array, v_hat: Array, beta_hat: Array,
@@ -257,17 +260,23 @@ class DiscreteFlatnessController:
         model = self.model
         mode = self.discretization if discretization is None else discretization
         r, q, v, a = self.predict(t, q_hat, v_hat)
-        m = len(self.taus) if mode == MEAN_VALUE else 1     # quasi-continuous: tau_0 = 0 only
-        I, D, _ = self.subsample_currents(q[:m], v[:m], a[:m], beta_hat)
-        requested = I.sum(axis=0) * (1.0 / m)                                          # (11)
-        currents = np.minimum(requested, self.settings.i_max)
-        saturated = bool(np.any(requested > self.settings.i_max))
-        # mean accelerations (30) of the applied constant currents at the predicted positions
         gaps = model.checked_air_gaps(q)
+        if mode == MEAN_VALUE:
+            I, D, _ = self.subsample_currents(q, v, a, beta_hat, gaps)
+            requested = self._mean_weights @ I                                          # (11)
+            D_phi = float(self._mean_weights @ D)
+        else:                                                   # quasi-continuous: tau_0 = 0 only
+            I, D, _ = self.subsample_currents(q[:1], v[:1], a[:1], beta_hat, gaps[:1])
+            requested = I[0]
+            D_phi = float(D[0])
+        i_max = self.settings.i_max
+        saturated = bool(requested.max() > i_max)
+        currents = np.minimum(requested, i_max) if saturated else requested
+        # mean accelerations (30) of the applied constant currents at the predicted positions
         forces = model.pair_forces(model.coil_forces(currents, gaps))
-        nu = model.bearing_accelerations(q[:, 0], forces).sum(axis=0) * (1.0 / len(q))
-        both_on = int(np.count_nonzero(np.minimum(I[:, 0::2], I[:, 1::2]) > 0.0))
-        return LawResult(currents, float(D.sum()) / m, nu, requested, saturated, r[0], both_on)
+        nu = self._mean_weights @ model.bearing_accelerations(q[:, 0], forces)
+        both_on = int(np.count_nonzero(np.minimum(I[:, 0::2], I[:, 1::2])))
+        return LawResult(currents, D_phi, nu, requested, saturated, r[0], both_on)
 
     # ------------------------------------------------------------------ estimates
     def _estimate(self) -> tuple[Array, Array, Array]:
@@ -290,15 +299,16 @@ class DiscreteFlatnessController:
             # levitation off: no currents; the observer is driven by gravity alone
             law = law._replace(coil=np.zeros(N_COILS), D_phi=0.0, saturated=False, both_on=0,
                                nu=self.model.bearing_accelerations(q[0], np.zeros(5)))
-        return self._commit(t, law)
+        return self._commit(t, law, (q, v, beta))
 
-    def _commit(self, t: float, law: LawResult) -> ControllerOutput:
+    def _commit(self, t: float, law: LawResult,
+                estimate: tuple[Array, Array, Array] | None = None) -> ControllerOutput:
         """Make ``law`` the pending input and count saturation and both-coils-on events."""
         if law.saturated:
             self.n_saturated += 1
         self.n_both_on += law.both_on
         self._U, self._D, self._nu = law.coil, law.D_phi, law.nu
-        q, v, beta = self._estimate()
+        q, v, beta = estimate if estimate is not None else self._estimate()
         return self._output(t, q, v, beta, law.ref, law.requested, law.saturated)
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:

@@ -107,6 +107,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         self._h = settings.Ta / (len(self.taus) - 1)
         self._psi_next = np.zeros(N_COILS)      # predicted flux at the start of the coming period
         self._q_grid: Array | None = None        # predicted positions on the period of _U
+        self._AB_grid: tuple[Array, Array] | None = None   # flux map over those positions
         self.wanted_currents = np.zeros(N_COILS)
 
     # ------------------------------------------------------------------ flux prediction
@@ -157,7 +158,6 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     def _voltage_law(self, t: float) -> LawResult:
         """Voltages for the period starting at ``t`` (= ``t_{k+1}``) from the estimate at ``t``."""
         model = self.model
-        Ta = self.settings.Ta
         q_hat, v_hat, beta = self._estimate()
         r, q, v, a = self.predict(t, q_hat, v_hat)          # sub-samples t + tau_i, tau_{n-1} = Ta
         if self.settings.beta_feedback:
@@ -171,7 +171,8 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             # from the error-dynamics prediction: evaluate the law (6) at t + Ta from the state
             # the model predicts under this voltage, and solve for the voltage once more
             q2, v2 = self._end_state_by_model(nu)
-            r2, rd2, rdd2 = self.reference.evaluate(t + Ta)
+            r_all, rd_all, rdd_all = self._last_reference          # tau_{n-1} = Ta: t + Ta
+            r2, rd2, rdd2 = r_all[-1], rd_all[-1], rdd_all[-1]
             a2 = rdd2 - self.k1 * (v2 - rd2) - self.k0 * (q2 - r2)                        # (6)
             if self.settings.beta_feedback:
                 a2[:5] -= beta
@@ -185,6 +186,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             nu = self._mean_accelerations(A * self._psi_next, q)
         self.wanted_currents = wanted
         self._q_grid = q
+        self._AB_grid = (A, B)
         saturated = bool(np.any(np.abs(requested) > self.voltage.u_max))
         both_on = int(np.count_nonzero(np.minimum(wanted[0::2], wanted[1::2]) > 0.0))
         return LawResult(V, float(D.mean()), nu, requested, saturated, r[0], both_on)
@@ -210,8 +212,10 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         model = self.model
         q_hat, _, _ = self._estimate()
         q_grid = self._q_grid
+        AB = self._AB_grid
         if q_grid is None:
             q_grid = np.broadcast_to(q_hat, (len(self.taus), 6))
+            AB = self._flux_map(q_grid)
         currents = np.asarray(y.currents, dtype=float)
         radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
         if all(math.isfinite(v) for v in radial) and math.isfinite(y.X):
@@ -222,7 +226,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         psi_k = model.flux_from_current(currents, model.checked_air_gaps(q_meas))        # (32)
         # a failed current measurement: keep the predicted flux of that coil
         psi_k = np.where(np.isfinite(psi_k), psi_k, self._psi_next)
-        A, B = self._flux_map(q_grid)
+        A, B = AB                                   # flux map of the period of _U (from the law)
         psi_grid = A * psi_k + B * self._U                                           # (33)
         nu = self._mean_accelerations(psi_grid, q_grid)                             # (30)
         self._psi_next = psi_grid[-1]

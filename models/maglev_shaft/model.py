@@ -63,6 +63,7 @@ class ShaftModel:
             S[2 * j + 1, :5] = [-r for r in rows[pair]]
         object.__setattr__(self, "S", S)
         object.__setattr__(self, "k", np.array(p.k))
+        object.__setattr__(self, "inv_sqrt_k", 1.0 / np.sqrt(np.array(p.k)))
         object.__setattr__(self, "sigma", np.array(p.sigma))
         object.__setattr__(self, "R", np.array(p.R))
         # Pair force = F_p - F_n: P @ F_coil.
@@ -102,8 +103,7 @@ class ShaftModel:
         C0[3, 2], C0[3, 3] = 1.0 - p.l_fv / L, -1.0 / L
         C1[1, 1], C1[2, 1] = 1.0 / L, -1.0 / L
         C1[4, 2], C1[3, 2] = -1.0 / L, 1.0 / L
-        object.__setattr__(self, "C0T", np.ascontiguousarray(C0.T))
-        object.__setattr__(self, "C1T", np.ascontiguousarray(C1.T))
+        object.__setattr__(self, "C01T", np.ascontiguousarray(np.hstack([C0.T, C1.T])))
         # pair forces -> accelerations: ((B0 + X B1)^T) diag(1/inertia), split in X
         inv = np.array([1.0 / p.m] * 3 + [1.0 / p.Theta2] * 2)
         object.__setattr__(self, "W01", np.ascontiguousarray(np.hstack([B0.T * inv, B1.T * inv])))
@@ -111,6 +111,7 @@ class ShaftModel:
     # Attributes created in __post_init__ (declared for type checkers).
     S: Array = None  # type: ignore[assignment]
     k: Array = None  # type: ignore[assignment]
+    inv_sqrt_k: Array = None  # type: ignore[assignment]
     sigma: Array = None  # type: ignore[assignment]
     R: Array = None  # type: ignore[assignment]
     P: Array = None  # type: ignore[assignment]
@@ -120,8 +121,7 @@ class ShaftModel:
     gravity: Array = None  # type: ignore[assignment]
     ST: Array = None  # type: ignore[assignment]
     inertia: Array = None  # type: ignore[assignment]
-    C0T: Array = None  # type: ignore[assignment]
-    C1T: Array = None  # type: ignore[assignment]
+    C01T: Array = None  # type: ignore[assignment]
     W01: Array = None  # type: ignore[assignment]
 
     # ------------------------------------------------------------------ geometry (3)
@@ -151,8 +151,8 @@ class ShaftModel:
         AirGapClosedError
             If any gap is <= 0 (the force law (2) would be singular).
         """
-        gaps = self.air_gaps(q)
-        if gaps.min() <= 0.0 or gaps.min() != gaps.min():
+        gaps = self.sigma - np.asarray(q) @ self.ST
+        if not gaps.min() > 0.0:                        # also catches NaN
             flat = np.atleast_2d(gaps)
             c = int(np.argmin(flat.min(axis=0)))
             raise AirGapClosedError(
@@ -247,7 +247,10 @@ class ShaftModel:
         Eq. (5) without the gyroscopic terms, i.e. (14)-(16): ``a_p = a_y + j a_z`` includes
         gravity, ``a_chi = a_psi + j a_theta`` of (16) excludes the gyroscopic coupling.
         """
-        return self.generalized_forces(X, pair_forces) * self.inertia_inv + self.gravity
+        r = np.asarray(pair_forces) @ self.W01          # (B0 + X B1) F / inertia, split in X
+        if r.ndim == 1:
+            return r[:5] + X * r[5:] + self.gravity
+        return r[..., :5] + np.asarray(X)[..., None] * r[..., 5:] + self.gravity
 
     def accelerations(self, q: Array, v: Array, pair_forces: Array, D_phi: float,
                       F_dist: Array | None = None) -> Array:
@@ -345,10 +348,11 @@ class ShaftModel:
         w[..., 3] -= p.Theta2 * gyro_psi
         w[..., 4] -= p.Theta2 * gyro_theta
         # w = (B0 + X B1) F  =>  F = (C0 + X C1) w, the inverse being linear in X as well
-        if w.ndim == 1:
-            F = w @ self.C0T + X * (w @ self.C1T)
+        r = w @ self.C01T
+        if r.ndim == 1:
+            F = r[:5] + X * r[5:]
         else:
-            F = w @ self.C0T + np.asarray(X)[..., None] * (w @ self.C1T)
+            F = r[..., :5] + np.asarray(X)[..., None] * r[..., 5:]
         return F, p.Theta1 * a[..., 5]
 
     def currents_for_pair_forces(self, pair_forces: Array, gaps: Array) -> Array:
@@ -364,11 +368,11 @@ class ShaftModel:
             Air gaps from :meth:`air_gaps` at the position where the force is wanted.
         """
         F = np.asarray(pair_forces)
-        i = np.zeros(F.shape[:-1] + (N_COILS,))
-        pos = np.maximum(F, 0.0)
-        neg = np.maximum(-F, 0.0)
-        i[..., 0::2] = np.sqrt(pos / self.k[0::2]) * gaps[..., 0::2]
-        i[..., 1::2] = np.sqrt(neg / self.k[1::2]) * gaps[..., 1::2]
+        i = np.empty(F.shape[:-1] + (N_COILS,))
+        root = np.sqrt(np.abs(F))                      # sqrt|F|, then to the pulling coil
+        rp = root * (F > 0.0)
+        i[..., 0::2] = rp * self.inv_sqrt_k[0::2] * gaps[..., 0::2]
+        i[..., 1::2] = (root - rp) * self.inv_sqrt_k[1::2] * gaps[..., 1::2]
         return i
 
     def smooth_coil_forces(self, pair_forces: Array, bias_current: float) -> Array:

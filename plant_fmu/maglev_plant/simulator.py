@@ -166,6 +166,10 @@ class ShaftSimulator:
         self._cmd: Array | None = None   # limited current commands during a step
         self._ki2: Array | None = None   # k i^2 of the held commands (no amplifier lag)
         self._has_dist = True            # any external force this step
+        self._tableau_h = -1.0
+        self._hA: list[Array] = []
+        self._hB: Array = _RK_B
+        self._hC: list[float] = []
         p = params
         # highest contact frequency (translation plus tilt at the farther bearing plane)
         omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
@@ -273,16 +277,23 @@ class ShaftSimulator:
         """
         n = max(1, math.ceil(dt / h_max - 1e-9))
         h = dt / n
+        if h != self._tableau_h:            # the tableau scaled by h, kept for the next steps
+            self._tableau_h = h
+            self._hA = [a * h for a in _RK_A]
+            self._hB = _RK_B * h
+            self._hC = [c * h for c in _RK_C]
+        hA, hB, hC = self._hA, self._hB, self._hC
         rhs = self.rhs
         touched = False
         K = np.empty((_RK_STAGES, x.size))
         for j in range(n):
             t0 = j * h
-            for s in range(_RK_STAGES):
-                xs = x + h * (_RK_A[s] @ K[:s]) if s else x
-                K[s], t = rhs(xs, inputs, t0 + _RK_C[s] * h)
+            K[0], touched0 = rhs(x, inputs, t0)
+            touched = touched or touched0
+            for s in range(1, _RK_STAGES):
+                K[s], t = rhs(x + hA[s] @ K[:s], inputs, t0 + hC[s])
                 touched = touched or t
-            x = x + h * (_RK_B @ K)
+            x = x + hB @ K
         self.steps += _RK_STAGES * n
         return x, touched
 
