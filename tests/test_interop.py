@@ -448,3 +448,23 @@ def test_compliance_checks_catch_a_broken_fmu(fmu_paths: dict[str, Path], tmp_pa
     problems, done = _check_both(bad)
     assert problems and any("nonsense" in p for p in problems)
     assert done.returncode != 0 and "unknown causality 'nonsense'" in done.stdout + done.stderr
+
+
+def test_mapping_transforms_compose_and_identity_is_free() -> None:
+    from orchestrator.mapping import VariableMap, connection_transform, fmu_value
+
+    gap = VariableMap("Y_mv", "gap_um", "m", "um", sign=-1.0, offset=250.0, scale=-1e6)
+    coil = VariableMap("i_vy_p", "coil_mA", "A", "mA", scale=1e3)
+    rename = VariableMap("omega", "speed", "rad/s", "rad/s")
+    assert rename.is_identity and connection_transform(rename, None) is None
+    assert connection_transform(None, rename) is None and connection_transform(None, None) is None
+    assert gap.from_fmu(gap.to_fmu(-1.25e-4)) == pytest.approx(-1.25e-4, rel=1e-15)
+    assert gap.to_fmu(-1e-4) == pytest.approx(350.0)        # 100 um below the centre, axis down
+    a, b = connection_transform(gap, None)                   # vendor output -> our input
+    assert a * 350.0 + b == pytest.approx(-1e-4, abs=1e-18)
+    a, b = connection_transform(None, coil)                  # our output -> vendor input
+    assert (a, b) == (1e3, 0.0)
+    a, b = connection_transform(gap, coil)                   # vendor -> vendor, composed
+    assert a * gap.to_fmu(2.0) + b == pytest.approx(coil.to_fmu(2.0))
+    assert fmu_value({"Y_mv": gap}, "Y_mv", -1e-4) == pytest.approx(350.0)
+    assert fmu_value({"Y_mv": gap}, "other", 7) == 7 and fmu_value({"omega": rename}, "omega", 3.0) == 3.0
