@@ -298,11 +298,17 @@ def mismatch_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str
     if True in stats and False in stats:
         on, off = stats[True], stats[False]
         settled_on = [r for r in on["good"] if _num(r, _HOLD) < 1e-6]
+        ringing = sorted({round(_gain(r), 2) for r in on["good"] if _num(r, _HOLD) >= 1e-6})
+        off_mis = [r for r in off["good"] if abs(_gain(r) - 1.0) > 1e-9]
+        off_offset = [r for r in off_mis if _num(r, _HOLD) >= 1e-6]
         out.append(
-            f"- Without beta feedback every mismatch leaves a steady offset (gravity is compensated "
-            f"with the wrong gain): up to {_um(_num(off['worst'], _HOLD)) if off['worst'] else 'n/a'} um; "
-            f"with beta feedback {len(settled_on)} of {len(on['good'])} runs that hold settle below "
-            f"1 um: the disturbance estimate absorbs the mismatch.")
+            f"- Without beta feedback {len(off_offset)} of the {len(off_mis)} runs that hold with a loop "
+            "gain other than 1 keep a steady offset above 1 um (gravity is compensated with the "
+            f"wrong gain), up to {_um(_num(off['worst'], _HOLD)) if off['worst'] else 'n/a'} um.  "
+            f"With beta feedback {len(settled_on)} of the {len(on['good'])} runs that hold settle "
+            "below 1 um: the disturbance estimate absorbs the mismatch"
+            + (f"; the others (gains {', '.join(f'{g:.2f}' for g in ringing)}) still ring at 120 ms."
+               if ringing else "."))
         gains_on = sorted({round(_gain(r), 2) for r in on["bad"]})
         gains_off = sorted({round(_gain(r), 2) for r in off["bad"]})
         out.append(
