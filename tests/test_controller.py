@@ -322,3 +322,16 @@ def test_beta_feedback_removes_steady_error_under_model_mismatch():
     # without beta feedback a static error of several um remains (the gravity mismatch alone
     # asks for -k0 e = -g/6, i.e. e = g/(6 s0^2) = 6.5 um)
     assert e_without > 5e-6
+
+
+def test_prediction_beyond_a_magnet_gives_bounded_currents_not_an_error():
+    """An unstable loop can predict the shaft beyond a magnet (the real one rests on the backup
+    bearing): the law stays defined, the currents stay finite and within the limit."""
+    ctl = DiscreteFlatnessController(M, Reference({}), ControllerSettings())
+    q = np.array([0.0, 0.7e-3, 0.0, 0.0, 0.0, 0.0])            # 0.2 mm past the vy_p/hy_p magnets
+    v = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0])
+    law = ctl.control(0.0, q, v, np.zeros(5))
+    assert np.all(np.isfinite(law.coil)) and np.all(np.isfinite(law.nu))
+    assert law.coil.max() <= 8.0 and law.saturated
+    with pytest.raises(Exception):
+        M.checked_air_gaps(q)                                 # the plant's check still refuses it

@@ -231,7 +231,7 @@ class DiscreteFlatnessController:
             a[:, :5] -= beta_hat
         F, D = model.pair_forces_for_accelerations(a, q[:, 0], v[:, 5], v[:, 3], v[:, 4])  # (5)
         if gaps is None:
-            gaps = model.checked_air_gaps(q)
+            gaps = model.bounded_air_gaps(q)
         return model.currents_for_pair_forces(F, gaps), D, gaps                        # (8)
 
     def control(self, t: float, q_hat: Array, v_hat: Array, beta_hat: Array,
@@ -260,7 +260,7 @@ class DiscreteFlatnessController:
         model = self.model
         mode = self.discretization if discretization is None else discretization
         r, q, v, a = self.predict(t, q_hat, v_hat)
-        gaps = model.checked_air_gaps(q)
+        gaps = model.bounded_air_gaps(q)
         if mode == MEAN_VALUE:
             I, D, _ = self.subsample_currents(q, v, a, beta_hat, gaps)
             requested = self._mean_weights @ I                                          # (11)

@@ -113,7 +113,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     # ------------------------------------------------------------------ flux prediction
     def _flux_map(self, q_grid: Array) -> tuple[Array, Array]:
         """``(A, B)`` with ``Psi(t_0 + tau_i) = A_i Psi(t_0) + B_i V`` over the predicted gaps."""
-        A, B = self.model.flux_transition(self.model.checked_air_gaps(q_grid), self._h)   # (33)
+        A, B = self.model.flux_transition(self.model.bounded_air_gaps(q_grid), self._h)   # (33)
         if self.voltage.flux_prediction == FLUX_PAPER:
             B = np.broadcast_to(self.taus[:, None], A.shape)    # eq. (34): voltage term V tau
         return A, B
@@ -126,7 +126,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     def _wanted_flux(self, q_end: Array, pair_forces: Array) -> tuple[Array, Array]:
         """Wanted currents and flux linkages (32) for the pair forces at the end position."""
         model = self.model
-        gaps_end = model.checked_air_gaps(q_end)
+        gaps_end = model.bounded_air_gaps(q_end)
         coil_forces = model.smooth_coil_forces(pair_forces, self.voltage.bias_current)
         wanted = model.currents_for_coil_forces(coil_forces, gaps_end)
         return wanted, model.flux_from_current(wanted, gaps_end)
@@ -223,7 +223,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             q_meas = np.array([y.X, Y, Z, psi, theta, 0.0])
         else:
             q_meas = q_grid[0]                       # failed position sensor: predicted position
-        psi_k = model.flux_from_current(currents, model.checked_air_gaps(q_meas))        # (32)
+        psi_k = model.flux_from_current(currents, model.bounded_air_gaps(q_meas))        # (32)
         # a failed current measurement: keep the predicted flux of that coil
         psi_k = np.where(np.isfinite(psi_k), psi_k, self._psi_next)
         A, B = AB                                   # flux map of the period of _U (from the law)

@@ -159,6 +159,21 @@ class ShaftModel:
                 f"air gap of coil {COILS[c]} closed (sigma - s = {flat[:, c].min():.3e} m)")
         return gaps
 
+    def bounded_air_gaps(self, q: Array, floor: float = 0.05) -> Array:
+        """Air gaps for a *predicted* position, kept at least ``floor * sigma``.
+
+        A controller's prediction (e.g. of an unstable loop, or after a touchdown) can place the
+        shaft beyond a magnet, where (2) has no meaning; the real shaft is held back by the
+        backup bearings.  Bounding the gap keeps the law defined (its currents are then limited
+        by the current limit) instead of failing.  The plant always uses :meth:`checked_air_gaps`.
+        """
+        gaps = self.sigma - np.asarray(q) @ self.ST
+        if not gaps.min() > floor * self.sigma.min():
+            if not np.all(np.isfinite(gaps)):
+                raise AirGapClosedError("non-finite predicted position")
+            gaps = np.maximum(gaps, floor * self.sigma)
+        return gaps
+
     # ------------------------------------------------------------------ magnetics (2), (31)-(33)
     def coil_forces(self, i: Array, gaps: Array) -> Array:
         """Attractive coil forces ``F_c = k_c i_c^2 / (sigma_c - s_c)^2`` [N], eq. (2)."""
