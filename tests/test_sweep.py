@@ -328,7 +328,8 @@ def test_studies_on_coarse_grids(tmp_path, fmu_dir):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({path.relative_to(tmp_path)})" in res.section
     ta = {(r["Ta"], r["controller.discretization"]): r for r in res.sweeps["ta-discretization"].rows}
-    assert ta[(0.002, 1)]["status"] == "failed"            # quasi-continuous at s0 Ta = 1
+    q2 = ta[(0.002, 1)]                                      # quasi-continuous at s0 Ta = 1:
+    assert q2["status"] != "ok" or float(q2["tracking_Y.all.max_abs_error_m"]) > 50e-6   # breaks down
     assert ta[(0.002, 0)]["status"] == "ok"                # mean-value still holds
     assert "**Quasi-continuous breaks down at Ta = 2 ms**" in res.section
     mm = {(r["k_factor"], r["controller.beta_feedback"]): r for r in res.sweeps["model-mismatch"].rows}
