@@ -36,7 +36,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import expm
 
-from maglev_shaft import N_COILS, ParameterError, ShaftModel
+from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
+from maglev_shaft.kernels import pack_model
+from maglev_shaft.model import GAP_FLOOR
+
+from .kernels import LAW_OK, discrete_law
 
 from .observer import SubsystemObserver
 from .trajectory import Reference
@@ -149,10 +153,19 @@ class DiscreteFlatnessController:
     reference : Reference
         Reference trajectory of the flat output.
     settings : ControllerSettings
+    compiled : bool
+        Evaluate the law with the compiled kernel :func:`~maglev_control.kernels.discrete_law`
+        (default); ``False`` uses the numpy composition of :meth:`predict` and
+        :meth:`subsample_currents` (the reference the tests compare the kernel with).
     """
 
-    def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings) -> None:
+    def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings,
+                 compiled: bool = True) -> None:
         settings.validate()
+        self.compiled = bool(compiled)
+        self._geo, self._consts = pack_model(model)
+        self._floor_gaps = GAP_FLOOR * model.sigma
+        self._floor_min = GAP_FLOOR * float(model.sigma.min())
         self.model = model
         self.reference = reference
         self.settings = settings
@@ -165,7 +178,8 @@ class DiscreteFlatnessController:
         E = np.array([expm(A_e * tau) for tau in self.taus])   # (12), computed once
         self._E = E
         # third row: e'' = -k0 e - k1 e' of the error dynamics (7)
-        self._E3 = np.concatenate((E, -(self.k0 * E[:, :1] + self.k1 * E[:, 1:2])), axis=1)
+        self._E3 = np.ascontiguousarray(
+            np.concatenate((E, -(self.k0 * E[:, :1] + self.k1 * E[:, 1:2])), axis=1))
         self._mean_weights = np.full(len(self.taus), 1.0 / len(self.taus))
         z = math.exp(-settings.s_obs * Ta)
         poles = (z, z, z)
@@ -259,6 +273,16 @@ class DiscreteFlatnessController:
         """
         model = self.model
         mode = self.discretization if discretization is None else discretization
+        if self.compiled:
+            r, rd, rdd = self.reference.evaluate_grid(t + self.taus)
+            self._last_reference = (r, rd, rdd)
+            requested, currents, D_phi, nu, saturated, both_on, status = discrete_law(
+                self._E3, r, rd, rdd, q_hat, v_hat, beta_hat, self.settings.beta_feedback,
+                mode != MEAN_VALUE, self._mean_weights, self.settings.i_max, self._floor_gaps,
+                self._floor_min, self._geo, self._consts)
+            if status != LAW_OK:
+                raise AirGapClosedError("non-finite predicted position")
+            return LawResult(currents, float(D_phi), nu, requested, bool(saturated), r[0], int(both_on))
         r, q, v, a = self.predict(t, q_hat, v_hat)
         gaps = model.bounded_air_gaps(q)
         if mode == MEAN_VALUE:

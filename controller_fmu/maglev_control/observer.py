@@ -13,9 +13,12 @@ with ``phi = 0`` for ``X`` and ``p``, and ``phi(t) = j omega(t) Theta1/Theta2`` 
     x_{k+1} = exp(A Ta) x_k + b_d nu_k + l_d (y_k - y_hat_k)
 
 driven by the mean accelerations ``nu_k`` of (30), with ``exp(A Ta)`` and
-``b_d = int_0^Ta exp(A (Ta - tau)) b dtau`` in closed form and the gain ``l_d`` placed by
-Ackermann's formula in complex arithmetic (``scipy.signal.place_poles`` refuses complex
-systems).  The matrices of ``chi`` are recomputed whenever the measured ``omega`` changes.
+``b_d = int_0^Ta exp(A (Ta - tau)) b dtau`` in closed form and the gain ``l_d`` that places
+the eigenvalues of ``Phi - l_d C``, also in closed form (:func:`observer_gain`, checked
+against Ackermann's formula :func:`ackermann_observer_gain` in complex arithmetic;
+``scipy.signal.place_poles`` refuses complex systems).  The matrices of ``chi`` are
+recomputed whenever the measured ``omega`` changes (a few microseconds of scalar complex
+arithmetic).
 
 Also here, for the erratum of (28): the continuous-time gains that make the error dynamics
 (27) time-invariant, as corrected in DESIGN.md section 7, and the gains as printed.
@@ -35,6 +38,7 @@ __all__ = [
     "continuous_error_matrix",
     "continuous_observer_gains",
     "discrete_matrices",
+    "observer_gain",
     "printed_observer_gains_28",
 ]
 
@@ -70,6 +74,34 @@ def discrete_matrices(phi: complex, Ta: float) -> tuple[CArray, CArray]:
     e, g1, g2 = _g1_g2(complex(phi) * Ta, Ta)
     Phi = np.array([[1.0, g1, g2], [0.0, e, g1], [0.0, 0.0, 1.0]], dtype=complex)
     return Phi, np.array([g2, g1, 0.0], dtype=complex)
+
+
+def observer_gain(e: complex, g1: complex, g2: complex, coeffs: Sequence[complex]
+                  ) -> tuple[complex, complex, complex]:
+    """Gain ``l_d`` with ``det(z I - (Phi - l_d C)) = z^3 + a2 z^2 + a1 z + a0``, closed form.
+
+    For ``Phi = [[1, g1, g2], [0, e, g1], [0, 0, 1]]`` of :func:`discrete_matrices` and
+    ``C = (1, 0, 0)`` the characteristic polynomial of ``Phi - l C`` is
+    ``z^3 + (l0 - 2 - e) z^2 + (e - (l0 - 1)(1 + e) + g1 l1 + g2 l2) z
+    + (l0 - 1) e - g1 l1 + (g1^2 - g2 e) l2``; matching the coefficients gives::
+
+        l0 = a2 + 2 + e,
+        c1 = a1 - e + (l0 - 1)(1 + e),   c0 = a0 - (l0 - 1) e,
+        l2 = (c0 + c1) / (g1^2 - g2 (e - 1)),   l1 = (c1 - g2 l2) / g1.
+
+    Parameters
+    ----------
+    e, g1, g2 : complex
+        Entries of ``Phi`` (``g1 != 0`` for ``Ta > 0``: the subsystem is observable).
+    coeffs : sequence of complex
+        ``(1, a2, a1, a0)``, e.g. ``numpy.poly(poles)``.
+    """
+    _, a2, a1, a0 = (complex(c) for c in coeffs)
+    l0 = a2 + 2.0 + e
+    c1 = a1 - e + (l0 - 1.0) * (1.0 + e)
+    c0 = a0 - (l0 - 1.0) * e
+    l2 = (c0 + c1) / (g1 * g1 - g2 * (e - 1.0))
+    return l0, (c1 - g2 * l2) / g1, l2
 
 
 def ackermann_observer_gain(Phi: CArray, poles: Sequence[complex]) -> CArray:
@@ -147,6 +179,7 @@ class SubsystemObserver:
     def __post_init__(self) -> None:
         self.x: list[complex] = [0j, 0j, 0j]
         self._omega: float | None = None
+        self._coeffs = tuple(complex(c) for c in np.poly(np.asarray(self.poles, dtype=complex)))
         self._set_omega(0.0)
 
     def set_omega(self, omega: float) -> None:
@@ -157,17 +190,28 @@ class SubsystemObserver:
     def _set_omega(self, omega: float) -> None:
         if omega == self._omega:
             return
-        phi = 1j * omega * self.ratio
-        Phi, bd = discrete_matrices(phi, self.Ta)
-        L = ackermann_observer_gain(Phi, self.poles)
-        self.Phi = Phi
-        self.bd = bd
-        self.L = L
-        # scalar copies for the hot path (pure-Python complex arithmetic)
-        self._p = (complex(Phi[0, 1]), complex(Phi[0, 2]), complex(Phi[1, 1]), complex(Phi[1, 2]))
-        self._b = (complex(bd[0]), complex(bd[1]))
-        self._l = (complex(L[0]), complex(L[1]), complex(L[2]))
+        # scalars of discrete_matrices and observer_gain (pure-Python complex arithmetic)
+        e, g1, g2 = _g1_g2(1j * omega * self.ratio * self.Ta, self.Ta)
+        self._p = (g1, g2, e, g1)
+        self._b = (g2, g1)
+        self._l = observer_gain(e, g1, g2, self._coeffs)
         self._omega = omega
+
+    @property
+    def Phi(self) -> CArray:
+        """``Phi = exp(A(phi) Ta)`` at the current ``omega`` (:func:`discrete_matrices`)."""
+        g1, g2, e, _ = self._p
+        return np.array([[1.0, g1, g2], [0.0, e, g1], [0.0, 0.0, 1.0]], dtype=complex)
+
+    @property
+    def bd(self) -> CArray:
+        """``b_d`` at the current ``omega`` (:func:`discrete_matrices`)."""
+        return np.array([self._b[0], self._b[1], 0.0], dtype=complex)
+
+    @property
+    def L(self) -> CArray:
+        """Observer gain ``l_d`` at the current ``omega`` (:func:`observer_gain`)."""
+        return np.array(self._l, dtype=complex)
 
     def reset(self, position: complex, velocity: complex = 0j, beta: complex = 0j) -> None:
         """Set the estimate ``(x, x', beta)``."""

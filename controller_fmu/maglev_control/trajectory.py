@@ -55,13 +55,28 @@ def polynomial_p(tau: Array) -> tuple[Array, Array, Array]:
 
     ``p = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]``, 0 before and 1 after.
     """
-    t = np.clip(tau, 0.0, 1.0)
     # both derivatives vanish at t = 0 and t = 1, so clipping gives them outside too
+    return polynomial_p_clipped(np.clip(tau, 0.0, 1.0))
+
+
+def polynomial_p_clipped(t: Array | float) -> tuple[Array, Array, Array]:
+    """:func:`polynomial_p` for ``0 <= t <= 1`` (arrays or floats; compiled by the kernels)."""
     t1 = 1.0 - t
     p = t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
     dp = 30.0 * (t * t1) ** 2
     ddp = 60.0 * t * t1 * (t1 - t)
     return p, dp, ddp
+
+
+def ellipse_terms(p: Array | float, dp: Array | float, ddp: Array | float, c: Array | float,
+                  s: Array | float, r_y: float, r_z: float, Omega: float) -> tuple[Any, ...]:
+    """The elliptic orbit of (9), ``Y = r_y p cos(Omega t)``, ``Z = r_z p sin(Omega t)``, with the
+    exact product rule: ``(Y, Y', Y'', Z, Z', Z'')`` from the ramp ``p`` and its time derivatives
+    and ``c, s = cos, sin(Omega t)`` (arrays or floats; compiled by the kernels)."""
+    return (r_y * p * c, r_y * (dp * c - p * Omega * s),
+            r_y * (ddp * c - 2.0 * dp * Omega * s - p * Omega ** 2 * c),
+            r_z * p * s, r_z * (dp * s + p * Omega * c),
+            r_z * (ddp * s + 2.0 * dp * Omega * c - p * Omega ** 2 * s))
 
 
 @dataclass(frozen=True)
@@ -175,6 +190,20 @@ class Reference:
         self.omega0 = _number(s, "omega0", "spin", default=0.0)
         self.phi0 = _number(s, "phi0", "spin", default=0.0)
         self.initial[5] = self.phi0
+        # the same trajectory as tables for the compiled evaluation (evaluate_grid)
+        rows = [(axis, mv.start, mv.duration, self._levels[axis][j], mv.to)
+                for axis, moves in self.moves.items() for j, mv in enumerate(moves)]
+        self._move_table = np.array(rows, dtype=float).reshape(-1, 5)
+        e6 = (1.0,) + self.ellipse if self.ellipse is not None else (0.0,) * 6
+        self._ellipse_table = np.array(e6 + (self.omega0, self.phi0))
+
+    def evaluate_grid(self, t: Array) -> tuple[Array, Array, Array]:
+        """:meth:`evaluate` for a 1-D array of times by the compiled kernel (the controller's
+        hot path; equal to :meth:`evaluate` up to rounding, checked by the tests)."""
+        from .kernels import reference_grid
+
+        return reference_grid(np.asarray(t, dtype=float), self.initial, self._move_table,
+                              self._ellipse_table)
 
     def evaluate(self, t: float | Array) -> tuple[Array, Array, Array]:
         """Reference, first and second derivative at the time(s) ``t``.
@@ -210,14 +239,13 @@ class Reference:
             p, dp, ddp = polynomial_p((t - start) / t_star)
             dp = dp / t_star
             ddp = ddp / t_star ** 2
-            c, s = np.cos(Om * t), np.sin(Om * t)
-            # Y = r_y p cos(Om t), Z = r_z p sin(Om t): product rule
-            r[..., 1] += ry * p * c
-            rd[..., 1] += ry * (dp * c - p * Om * s)
-            rdd[..., 1] += ry * (ddp * c - 2.0 * dp * Om * s - p * Om ** 2 * c)
-            r[..., 2] += rz * p * s
-            rd[..., 2] += rz * (dp * s + p * Om * c)
-            rdd[..., 2] += rz * (ddp * s + 2.0 * dp * Om * c - p * Om ** 2 * s)
+            y, yd, ydd, z, zd, zdd = ellipse_terms(p, dp, ddp, np.cos(Om * t), np.sin(Om * t), ry, rz, Om)
+            r[..., 1] += y
+            rd[..., 1] += yd
+            rdd[..., 1] += ydd
+            r[..., 2] += z
+            rd[..., 2] += zd
+            rdd[..., 2] += zdd
         r[..., 5] = self.omega0 * t + self.phi0
         rd[..., 5] = self.omega0
         return r, rd, rdd

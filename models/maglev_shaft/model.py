@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from .parameters import COILS, PAIRS, ShaftParameters
 
-__all__ = ["AirGapClosedError", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
+__all__ = ["AirGapClosedError", "GAP_FLOOR", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
 
 Array = NDArray[np.float64]
 
@@ -29,6 +29,8 @@ Q_INDEX = {"X": 0, "Y": 1, "Z": 2, "psi": 3, "theta": 4, "phi": 5}
 N_Q = 6
 N_COILS = len(COILS)
 N_PAIRS = len(PAIRS)
+#: Default ``floor`` of :meth:`ShaftModel.bounded_air_gaps` (fraction of ``sigma``).
+GAP_FLOOR = 0.05
 
 
 class AirGapClosedError(RuntimeError):
@@ -159,7 +161,7 @@ class ShaftModel:
                 f"air gap of coil {COILS[c]} closed (sigma - s = {flat[:, c].min():.3e} m)")
         return gaps
 
-    def bounded_air_gaps(self, q: Array, floor: float = 0.05) -> Array:
+    def bounded_air_gaps(self, q: Array, floor: float = GAP_FLOOR) -> Array:
         """Air gaps for a *predicted* position, kept at least ``floor * sigma``.
 
         A controller's prediction (e.g. of an unstable loop, or after a touchdown) can place the

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from scipy.integrate import DOP853
 
 from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftModel, ShaftParameters
+from maglev_shaft.kernels import FREE, pack_plant, rk_free_flight
 
 # Butcher tableau of the Dormand-Prince 8(5,3) pair (the propagating 8th-order solution),
 # used here with fixed steps.  Coefficients from scipy's DOP853 (Hairer, Norsett, Wanner).
@@ -35,6 +36,7 @@ _RK_STAGES: int = DOP853.n_stages
 _RK_A: list[Array] = [np.ascontiguousarray(DOP853.A[s, :s]) for s in range(_RK_STAGES)]
 _RK_B: Array = np.ascontiguousarray(DOP853.B)
 _RK_C: list[float] = [float(c) for c in DOP853.C[:_RK_STAGES]]
+_RK_A_FULL: Array = np.ascontiguousarray(DOP853.A[:_RK_STAGES, :_RK_STAGES])
 
 __all__ = ["InitialState", "PlantEffects", "PlantInputs", "ShaftSimulator", "SimulationError"]
 
@@ -116,6 +118,10 @@ class ShaftSimulator:
         Sub-step refinement factor near or in backup-bearing contact.
     effects : PlantEffects, optional
         Unbalance and amplifier dynamics (off by default).
+    compiled : bool
+        Integrate free flight with the compiled kernel :func:`maglev_shaft.kernels.rk_free_flight`
+        (default); ``False`` uses the numpy form of the model throughout (the reference the
+        tests compare the kernel with).  Contact steps and amplifier lag always use numpy.
 
     Raises
     ------
@@ -126,7 +132,7 @@ class ShaftSimulator:
     def __init__(self, params: ShaftParameters, bearings: BackupBearings | None = None,
                  mode: Mode = "current", initial: InitialState | None = None,
                  h_max: float = 1.0e-3, contact_refinement: int = 10,
-                 effects: PlantEffects | None = None) -> None:
+                 effects: PlantEffects | None = None, compiled: bool = True) -> None:
         from maglev_shaft import ParameterError
 
         if mode not in ("current", "voltage"):
@@ -170,11 +176,18 @@ class ShaftSimulator:
         self._hA: list[Array] = []
         self._hB: Array = _RK_B
         self._hC: list[float] = []
+        self._hA_full: Array = _RK_A_FULL
+        self.compiled = bool(compiled)
+        self._zero3 = np.zeros(3)
         p = params
         # highest contact frequency (translation plus tilt at the farther bearing plane)
         omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
         #: sub-step used while in contact: at most h_max/contact_refinement and 0.3/omega_c
         self.h_contact = min(self.h_max / self.contact_refinement, 0.3 / omega_c)
+        self._geo, self._consts = pack_plant(self.model, self.bearings.clearance_axial,
+                                             self.bearings.clearance_radial, self.effects.unbalance_e,
+                                             self.effects.unbalance_angle)
+        self._end_contact: bool | None = None   # compiled step: new state beyond a clearance
 
     # ------------------------------------------------------------------ derived outputs
     @property
@@ -270,10 +283,13 @@ class ShaftSimulator:
             return np.concatenate((v, acc, model.flux_rate(x[2 * N_Q:], inputs.coil, gaps))), touching
         return np.concatenate((v, acc)), touching
 
-    def _integrate(self, x: Array, dt: float, h_max: float, inputs: PlantInputs) -> tuple[Array, bool]:
+    def _integrate(self, x: Array, dt: float, h_max: float, inputs: PlantInputs,
+                   compiled: bool = False) -> tuple[Array, bool]:
         """Explicit 8th-order Runge-Kutta over ``dt`` in ``ceil(dt/h_max)`` equal sub-steps.
 
-        Returns the new state and whether any stage met a backup-bearing contact.
+        Returns the new state and whether any stage met a backup-bearing contact.  With
+        ``compiled`` free flight goes to the compiled kernel, which stops at a contact (the
+        state is then not advanced and the caller must integrate the step again).
         """
         n = max(1, math.ceil(dt / h_max - 1e-9))
         h = dt / n
@@ -282,6 +298,9 @@ class ShaftSimulator:
             self._hA = [a * h for a in _RK_A]
             self._hB = _RK_B * h
             self._hC = [c * h for c in _RK_C]
+            self._hA_full = _RK_A_FULL * h
+        if compiled and (self.mode == "voltage" or self._ki2 is not None):
+            return self._integrate_compiled(x, n, inputs)
         hA, hB, hC = self._hA, self._hB, self._hC
         rhs = self.rhs
         touched = False
@@ -297,6 +316,16 @@ class ShaftSimulator:
         self.steps += _RK_STAGES * n
         return x, touched
 
+    def _integrate_compiled(self, x: Array, n: int, inputs: PlantInputs) -> tuple[Array, bool]:
+        """:meth:`_integrate` of free flight by the compiled kernel; ``(x, True)`` on a contact."""
+        coil = np.asarray(inputs.coil, dtype=float) if self.mode == "voltage" else self._ki2
+        F_dist = np.asarray(inputs.F_dist, dtype=float) if self._has_dist else self._zero3
+        x_new, status, self._end_contact = rk_free_flight(
+            x, n, self._hA_full, self._hB, self.mode == "voltage", coil, float(inputs.D_phi), F_dist,
+            self._geo, self._consts)
+        self.steps += _RK_STAGES * n
+        return x_new, status != FREE
+
     def step(self, dt: float, inputs: PlantInputs) -> None:
         """Advance the state by ``dt`` with the inputs held constant.
 
@@ -310,25 +339,27 @@ class ShaftSimulator:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"communication step {dt!r} must be finite and > 0")
         coil = np.asarray(inputs.coil, dtype=float)
-        if not (np.all(np.isfinite(coil)) and math.isfinite(inputs.D_phi)
-                and np.all(np.isfinite(inputs.F_dist))):
+        F_dist = np.asarray(inputs.F_dist, dtype=float)
+        if not (np.isfinite(coil).all() and math.isfinite(inputs.D_phi) and np.isfinite(F_dist).all()):
             raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
         self._cmd = self.commanded_currents(coil) if self.mode == "current" else None
         if self._cmd is not None and self.effects.amp_tau == 0.0:
             self._ki2 = self.model.k * (self._cmd * self._cmd)
-        self._has_dist = bool(np.any(np.asarray(inputs.F_dist) != 0.0))
+        self._has_dist = bool(F_dist.any())
+        self._end_contact = None
         try:
             try:
-                x, touched = self._integrate(self.x, dt, self.h_max, inputs)
+                x, touched = self._integrate(self.x, dt, self.h_max, inputs, self.compiled)
             except AirGapClosedError:
                 touched = True      # a coarse step through a contact can overshoot the stop
             if touched:
                 # contact met somewhere in the step: redo it with the contact sub-step
+                self._end_contact = None
                 try:
                     x, touched = self._integrate(self.x, dt, self.h_contact, inputs)
                 except AirGapClosedError as exc:
                     raise SimulationError(str(exc)) from exc
-            if not np.all(np.isfinite(x)):
+            if not np.isfinite(x).all():
                 raise SimulationError("integration produced a non-finite state")
             if self.mode == "current" and self.effects.amp_tau > 0.0:
                 self.i_amp = self._currents_at(inputs, dt)
@@ -337,7 +368,10 @@ class ShaftSimulator:
             self._ki2 = None
             self._has_dist = True
         self.x = x
-        self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
+        if self._end_contact is not None:       # the compiled step tested the new state
+            self.touchdown = touched or self._end_contact
+        else:
+            self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
 
     # ------------------------------------------------------------------ state save/restore
     def get_state(self) -> dict[str, object]:
