@@ -178,11 +178,19 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
 
 
 def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
-                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Run every benchmark; returns a JSON-ready dict."""
+                   progress: Callable[[str], None] | None = None, loop_seconds: float = 1.0
+                   ) -> dict[str, Any]:
+    """Run every benchmark; returns a JSON-ready dict.
+
+    ``samples`` controller/plant steps per measurement; closed loops over ``loop_seconds`` of
+    simulated time, best of ``repeats``.
+    """
     say = progress or (lambda s: None)
+    from maglev_shaft._jit import JIT_ENABLED
+
     res: dict[str, Any] = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                                       "processor": platform.processor()}}
+                                       "processor": platform.processor()},
+                           "compiled_kernels": JIT_ENABLED}
     res["controller"] = []
     for name, mode in (("fig2-mean", "current"), ("fig4", "voltage")):
         for n_sub in (1, 11):
@@ -193,7 +201,9 @@ def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
     say("plant")
     res["plant"] = _plant_bench(fmu_dir, samples)
     res["closed_loop"] = []
-    for name, mode, stop in (("fig2-mean", "current", None), ("fig4", "voltage", None)):
+    # 1 s of simulated time (the scenarios' own 0.1 s / 15 ms are too short to time reliably;
+    # after the moves the loop keeps hovering under the same controller)
+    for name, mode, stop in (("fig2-mean", "current", loop_seconds), ("fig4", "voltage", loop_seconds)):
         say(f"closed loop {name}")
         res["closed_loop"].append(_loop_bench(fmu_dir, name, mode, stop, repeats))
     return res
@@ -201,7 +211,8 @@ def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
 
 def format_table(res: Mapping[str, Any]) -> str:
     """The benchmark as a plain-text table."""
-    L = [f"machine: {res['machine']['platform']}, Python {res['machine']['python']}", ""]
+    L = [f"machine: {res['machine']['platform']}, Python {res['machine']['python']}, "
+         f"compiled kernels: {'on' if res.get('compiled_kernels') else 'off (MAGLEV_JIT=0 or no numba)'}", ""]
     L.append("controller at a sample            compute median/p99/max [us]   FMU doStep median/p99/max [us]   p99/Ta")
     for c in res["controller"]:
         a, b = c["compute"], c["fmu_doStep"]

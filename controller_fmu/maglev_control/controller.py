@@ -213,7 +213,8 @@ class DiscreteFlatnessController:
         -------
         r, q, v, a : ndarray, shape (n, 6)
         """
-        r, rd, rdd = self.reference.evaluate(t + self.taus)
+        evaluate = self.reference.evaluate_grid if self.compiled else self.reference.evaluate
+        r, rd, rdd = evaluate(t + self.taus)
         self._last_reference = (r, rd, rdd)      # reused by the voltage law (tau_{n-1} = Ta)
         # (e, e', e'') at every tau_i in one product: rows of E3 are exp(A_e tau) and (-k0, -k1) of it
         eee = self._E3 @ np.stack((q_hat - r[0], v_hat - rd[0]))

@@ -15,11 +15,12 @@ from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
 from maglev_shaft.kernels import (air_gaps_into, bearing_accelerations_into, currents_for_pair_forces_into,
-                                  pair_forces_for_accelerations_into, pair_forces_from_currents_into)
+                                  pair_forces_for_accelerations_into, pair_forces_from_currents_into,
+                                  pair_forces_from_flux_into)
 
 from .trajectory import ellipse_terms, polynomial_p_clipped
 
-__all__ = ["LAW_OK", "LAW_NONFINITE", "discrete_law", "reference_grid"]
+__all__ = ["LAW_OK", "LAW_NONFINITE", "discrete_law", "mean_flux_accelerations", "reference_grid"]
 
 _poly = njit(polynomial_p_clipped)
 _ellipse = njit(ellipse_terms)
@@ -188,3 +189,18 @@ def reference_grid(t: Array, initial: Array, moves: Array, ellipse: Array
         r[i, 5] = ellipse[6] * ti + ellipse[7]
         rd[i, 5] = ellipse[6]
     return r, rd, rdd
+
+
+@njit
+def mean_flux_accelerations(psi_grid: Array, q_grid: Array, weights: Array, geo: Array) -> Array:
+    """Mean accelerations (30) of the flux linkages ``psi_grid`` (n x 10) at the positions
+    ``q_grid`` (n x 6): forces ``Psi^2/(4k)`` (2), (32), accelerations (1), weighted mean."""
+    nu = np.zeros(5)
+    F = np.empty(5)
+    acc = np.empty(5)
+    for i in range(psi_grid.shape[0]):
+        pair_forces_from_flux_into(psi_grid[i], geo, F)
+        bearing_accelerations_into(F, q_grid[i, 0], geo, acc)
+        for j in range(5):
+            nu[j] += weights[i] * acc[j]
+    return nu

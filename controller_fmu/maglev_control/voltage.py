@@ -39,6 +39,7 @@ from maglev_shaft import N_COILS, ParameterError, ShaftModel
 
 from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, LawResult,
                          Measurement)
+from .kernels import mean_flux_accelerations
 from .trajectory import Reference
 
 __all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
@@ -98,10 +99,10 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     """
 
     def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings,
-                 voltage: VoltageSettings | None = None) -> None:
+                 voltage: VoltageSettings | None = None, compiled: bool = True) -> None:
         if int(settings.n_sub) < 2:
             raise ParameterError("the voltage controller needs n_sub >= 2 (flux sub-grid)")
-        super().__init__(model, reference, settings)
+        super().__init__(model, reference, settings, compiled=compiled)
         self.voltage = voltage or VoltageSettings()
         self.voltage.validate()
         self._h = settings.Ta / (len(self.taus) - 1)
@@ -119,8 +120,12 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         return A, B
 
     def _mean_accelerations(self, psi_grid: Array, q_grid: Array) -> Array:
+        """Mean accelerations (30) of the flux linkages on the grid at the predicted positions."""
+        if self.compiled:
+            return mean_flux_accelerations(np.ascontiguousarray(psi_grid), np.ascontiguousarray(q_grid),
+                                           self._mean_weights, self._geo)
         forces = self.model.pair_forces(self.model.coil_forces_from_flux(psi_grid))
-        return self.model.bearing_accelerations(q_grid[:, 0], forces).mean(axis=0)
+        return self._mean_weights @ self.model.bearing_accelerations(q_grid[:, 0], forces)
 
     # ------------------------------------------------------------------ law
     def _wanted_flux(self, q_end: Array, pair_forces: Array) -> tuple[Array, Array]:

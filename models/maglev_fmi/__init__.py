@@ -223,6 +223,38 @@ class ModelSlave(Fmi2Slave):
             return False
         return True
 
+    # ------------------------------------------------------------------ bulk access
+    def _real_accessors(self) -> tuple[dict[int, Callable[[], Any]], dict[int, Callable[[Any], None]]]:
+        """``{value reference: getter}`` and ``{value reference: setter}`` of the Real variables
+        (built once, after all variables are registered)."""
+        tables = self.__dict__.get("_real_tables")
+        if tables is None or len(tables[2]) != len(self.vars):
+            getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
+            setters = {vr: v.setter for vr, v in self.vars.items()
+                       if isinstance(v, Real) and v.setter is not None}
+            tables = (getters, setters, dict(self.vars))
+            self.__dict__["_real_tables"] = tables
+        return tables[0], tables[1]
+
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """PythonFMU's ``get_real`` with the type checks done once (one call per step)."""
+        getters, _ = self._real_accessors()
+        try:
+            return [float(getters[vr]()) for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)     # raises PythonFMU's TypeError for the bad reference
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """PythonFMU's ``set_real`` with the type checks done once (one call per step)."""
+        _, setters = self._real_accessors()
+        try:
+            fns = [setters[vr] for vr in vrs]
+        except KeyError:
+            super().set_real(vrs, values)    # raises PythonFMU's TypeError for the bad reference
+            return
+        for fn, value in zip(fns, values):
+            fn(value)
+
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
         state = super()._get_fmu_state()

@@ -122,6 +122,60 @@ def pair_forces_from_currents_into(currents: Array, gaps: Array, geo: Array, out
 
 
 @njit
+def pair_forces_from_flux_into(psi: Array, geo: Array, out: Array) -> None:
+    """Pair forces ``F_p - F_n`` with ``F_c = Psi_c^2/(4 k_c)``, eqs. (2) and (32)
+    (``ShaftModel.pair_forces(ShaftModel.coil_forces_from_flux(psi))``)."""
+    for j in range(5):
+        out[j] = psi[2 * j] ** 2 / (4.0 * geo[_K, 2 * j]) - psi[2 * j + 1] ** 2 / (4.0 * geo[_K, 2 * j + 1])
+
+
+@njit
+def smooth_split(F: Array, f0: Array, out: Array) -> None:
+    """The differentiable split of the pair forces ``F`` (rows of 5) into coil forces ``out``
+    (rows of 10) of ``ShaftModel.smooth_coil_forces`` (its only implementation):
+    ``x = F/f0``; ``F_n = f0 (2 - x)^2/8`` for ``|x| < 2``, ``0`` for ``x >= 2``, ``-F`` for
+    ``x <= -2``; ``F_p = F + F_n`` (``0`` for ``x <= -2``).  ``f0 = 0`` gives the split of (8).
+    """
+    for i in range(F.shape[0]):
+        for j in range(5):
+            f = F[i, j]
+            if not f0[j] > 0.0:
+                fp, fn = max(f, 0.0), max(-f, 0.0)
+            else:
+                x = f / f0[j]
+                if x <= -2.0:
+                    fp, fn = 0.0, -f
+                elif x >= 2.0:
+                    fp, fn = f, 0.0
+                else:
+                    fn = f0[j] * (2.0 - x) ** 2 / 8.0
+                    fp = f + fn
+            out[i, 2 * j] = fp
+            out[i, 2 * j + 1] = fn
+
+
+@njit
+def flux_transition_grid(rho: Array, h: float, A: Array, B: Array) -> None:
+    """``A``, ``B`` of ``ShaftModel.flux_transition`` (its only implementation) from the decay
+    rates ``rho`` (n x 10) on a grid of spacing ``h``: on each interval the mean of the end
+    rates, ``d = rho_mid h``, ``A_i = exp(-sum d)``, ``B_i = A_i sum(exp(sum d)(1 - exp(-d))/rho_mid)``.
+    """
+    n = rho.shape[0]
+    for c in range(rho.shape[1]):
+        A[0, c] = 1.0
+        B[0, c] = 0.0
+        lam = 0.0
+        acc = 0.0
+        for i in range(1, n):
+            rho_mid = 0.5 * (rho[i, c] + rho[i - 1, c])
+            d = rho_mid * h
+            lam += d
+            acc += math.exp(lam) * (-math.expm1(-d)) / rho_mid
+            A[i, c] = math.exp(-lam)
+            B[i, c] = acc * A[i, c]
+
+
+@njit
 def currents_for_pair_forces_into(pair_forces: Array, gaps: Array, geo: Array, out: Array) -> None:
     """Eq. (8), one coil per pair: ``i = sqrt(|F|/k) (sigma - s)`` on the coil pulling in the
     direction of ``F``, 0 on the other (``ShaftModel.currents_for_pair_forces``)."""
@@ -160,14 +214,12 @@ def shaft_rhs_free(x: Array, dx: Array, voltage: bool, coil: Array, D_phi: float
     if _beyond_clearance(x, geo, consts):
         return CONTACT
     fpair = work[10:15]
-    for j in range(5):
-        if voltage:
-            fp = x[12 + 2 * j] ** 2 / (4.0 * k[2 * j])
-            fn = x[13 + 2 * j] ** 2 / (4.0 * k[2 * j + 1])
-        else:
-            fp = coil[2 * j] / (gaps[2 * j] * gaps[2 * j])
-            fn = coil[2 * j + 1] / (gaps[2 * j + 1] * gaps[2 * j + 1])
-        fpair[j] = fp - fn
+    if voltage:
+        pair_forces_from_flux_into(x[12:22], geo, fpair)
+    else:
+        for j in range(5):
+            fpair[j] = (coil[2 * j] / (gaps[2 * j] * gaps[2 * j])
+                        - coil[2 * j + 1] / (gaps[2 * j + 1] * gaps[2 * j + 1]))
     for i in range(6):
         dx[i] = x[6 + i]
     bearing_accelerations_into(fpair, x[0], geo, dx[6:11])

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .kernels import flux_transition_grid, smooth_split
 from .parameters import COILS, PAIRS, ShaftParameters
 
 __all__ = ["AirGapClosedError", "GAP_FLOOR", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
@@ -35,6 +36,12 @@ GAP_FLOOR = 0.05
 
 class AirGapClosedError(RuntimeError):
     """A coil air gap ``sigma - s`` reached zero: the force law (2) is not defined there."""
+
+
+def _sensor_equations(p: ShaftParameters, Y: Array | float, Z: Array | float, psi: Array | float,
+                      theta: Array | float) -> list[Array | float]:
+    """``(Y_mv, Y_mh, Z_mv, Z_mh)`` of eq. (4) (floats or arrays)."""
+    return [Y + p.l_mv * theta, Y - p.l_mh * theta, Z - p.l_mv * psi, Z + p.l_mh * psi]
 
 
 @dataclass(frozen=True)
@@ -222,17 +229,10 @@ class ShaftModel:
         A, B : ndarray, shape (n, 10)
             ``A_0 = 1``, ``B_0 = 0``.
         """
-        rho = self.flux_decay_rate(np.asarray(gaps))
-        n = rho.shape[0]
-        A = np.ones_like(rho)
-        B = np.zeros_like(rho)
-        if n > 1:
-            rho_mid = 0.5 * (rho[1:] + rho[:-1])
-            d = rho_mid * h
-            lam = np.cumsum(d, axis=0)
-            A[1:] = np.exp(-lam)
-            c = np.exp(lam) * (-np.expm1(-d)) / rho_mid
-            B[1:] = np.cumsum(c, axis=0) * A[1:]
+        rho = np.ascontiguousarray(self.flux_decay_rate(np.asarray(gaps)), dtype=float)
+        A = np.empty_like(rho)
+        B = np.empty_like(rho)
+        flux_transition_grid(rho, float(h), A, B)        # compiled (maglev_shaft.kernels)
         return A, B
 
     def pair_forces(self, coil_forces: Array) -> Array:
@@ -420,19 +420,12 @@ class ShaftModel:
         ndarray, shape (..., 10)
             Coil forces ``F_c >= 0``.
         """
-        F = np.asarray(pair_forces)
-        out = np.empty(F.shape[:-1] + (N_COILS,))
+        F = np.asarray(pair_forces, dtype=float)
         f0 = 2.0 * self.k[0::2] * (bias_current / self.sigma[0::2]) ** 2
-        if not np.all(f0 > 0.0):          # no (or a vanishing) bias: the split of (8)
-            out[..., 0::2] = np.maximum(F, 0.0)
-            out[..., 1::2] = np.maximum(-F, 0.0)
-            return out
-        x = F / f0
-        xc = np.clip(x, -2.0, 2.0)
-        Fn = np.where(x <= -2.0, -F, f0 * (2.0 - xc) ** 2 / 8.0)    # exactly 0 for x >= 2
-        out[..., 1::2] = Fn
-        out[..., 0::2] = np.where(x <= -2.0, 0.0, np.where(x >= 2.0, F, F + Fn))
-        return out
+        rows = np.ascontiguousarray(F.reshape(-1, N_PAIRS))
+        out = np.empty((rows.shape[0], N_COILS))
+        smooth_split(rows, f0, out)                         # compiled (maglev_shaft.kernels)
+        return out.reshape(F.shape[:-1] + (N_COILS,))
 
     def currents_for_coil_forces(self, coil_forces: Array, gaps: Array) -> Array:
         """Invert the force law (2): ``i_c = sqrt(F_c / k_c) (sigma_c - s_c)`` for ``F_c >= 0``."""
@@ -443,9 +436,10 @@ class ShaftModel:
         """Radial sensor signals ``(Y_mv, Y_mh, Z_mv, Z_mh)`` [m], eq. (4); shape (..., 4)."""
         p = self.params
         q = np.asarray(q)
-        Y, Z, psi, theta = q[..., 1], q[..., 2], q[..., 3], q[..., 4]
-        return np.stack([Y + p.l_mv * theta, Y - p.l_mh * theta,
-                         Z - p.l_mv * psi, Z + p.l_mh * psi], axis=-1)
+        if q.ndim == 1:                  # one state (the plant's hot path): scalar arithmetic
+            Y, Z, psi, theta = q[1:5].tolist()
+            return np.array(_sensor_equations(p, Y, Z, psi, theta))
+        return np.stack(_sensor_equations(p, q[..., 1], q[..., 2], q[..., 3], q[..., 4]), axis=-1)
 
     def coordinates_from_sensors(self, Y_mv: float, Y_mh: float, Z_mv: float, Z_mh: float
                                  ) -> tuple[float, float, float, float]:

@@ -97,11 +97,13 @@ class ShaftPlantBase(ModelSlave):
         sim = self.sim
         assert sim is not None
         q = sim.q
-        self.X, self.Y, self.Z, self.psi, self.theta, self.phi = (float(v) for v in q)
-        self.omega = float(sim.v[5])
-        raw = np.concatenate(([q[0]], sim.model.sensor_outputs(q)))
-        self.X, self.Y_mv, self.Y_mh, self.Z_mv, self.Z_mh = (
-            float(v) for v in self.sensors.measure(raw, int(self.sensor_dropout)))
+        self.X, self.Y, self.Z, self.psi, self.theta, self.phi = q.tolist()
+        self.omega = float(sim.x[11])
+        raw = np.empty(5)
+        raw[0] = q[0]
+        raw[1:] = sim.model.sensor_outputs(q)
+        self.X, self.Y_mv, self.Y_mh, self.Z_mv, self.Z_mh = self.sensors.measure(
+            raw, int(self.sensor_dropout)).tolist()
         self.touchdown = 1.0 if sim.touchdown else 0.0
         self.P_loss = sim.model.joule_power(sim.coil_currents(self._inputs))
         self._update_extra_outputs()
