@@ -172,6 +172,41 @@ def _fmi2_callbacks() -> Any:
 
 
 # ----------------------------------------------------------------------------- PythonFMU quirk
+def _share_installed_packages(resources: Path) -> None:
+    """Import installed copies of the Python packages an FMU bundles, where byte-identical.
+
+    PythonFMU imports an FMU's packages from its extracted ``resources`` folder, a new
+    temporary folder per run, so numba's on-disk cache of the compiled kernels (kept next to
+    the sources) would never be found there and every process would compile them again
+    (seconds).  A bundled package whose ``*.py`` files are identical to those of an
+    importable installed package of the same name is imported from the installation
+    instead (the shared interpreter then uses it for the FMU, exactly the same code).
+    Anything else (a differing or missing installed package) is left to the FMU.
+    """
+    import importlib.util
+
+    for pkg_dir in sorted(resources.glob("maglev_*")):
+        name = pkg_dir.name
+        if name in sys.modules or not (pkg_dir / "__init__.py").is_file():
+            continue
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            continue
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        installed = Path(list(spec.submodule_search_locations)[0])
+        if installed.resolve() == pkg_dir.resolve():
+            continue
+        bundled = {f.name: f.read_bytes() for f in pkg_dir.glob("*.py")}
+        mine = {f.name: f.read_bytes() for f in installed.glob("*.py")}
+        if bundled == mine:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 - the FMU then imports its own copy
+                log.debug("import of installed %s failed", name, exc_info=True)
+
+
 def _pythonfmu_refcount_fix(unzipdir: Path, iface: FmuInterface) -> None:
     """Compensate a reference-count bug of PythonFMU 0.7 before instantiating its FMUs.
 
@@ -191,6 +226,7 @@ def _pythonfmu_refcount_fix(unzipdir: Path, iface: FmuInterface) -> None:
     name = marker.read_text(encoding="utf-8").strip().splitlines()[0].strip()
     module = sys.modules.get(name)
     if module is None:
+        _share_installed_packages(resources)
         entry = str(resources)
         sys.path.insert(0, entry)
         try:
