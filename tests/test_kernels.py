@@ -146,10 +146,15 @@ def test_closed_form_observer_gain_equals_ackermann(omega: float) -> None:
     assert np.allclose(np.poly(obs.error_matrix()), np.poly(np.array(poles)), atol=1e-12)
 
 
-def _voltage_loop(compiled: bool, steps: int = 40) -> np.ndarray:
+def _voltage_loop(compiled: bool, steps: int = 40, end_state: int = 0, flux_prediction: int = 0,
+                  beta: bool = True) -> np.ndarray:
+    from maglev_control.voltage import VoltageSettings
+
     traj = {"X": {"initial": 0.0, "moves": [{"start": 0.002, "duration": 0.005, "to": 1e-4}]}}
-    settings = ControllerSettings(Ta=5e-4, n_sub=11)
-    ctl = VoltageFlatnessController(M, Reference(traj), settings, compiled=compiled)
+    settings = ControllerSettings(Ta=5e-4, n_sub=11, beta_feedback=beta)
+    ctl = VoltageFlatnessController(M, Reference(traj), settings, compiled=compiled,
+                                    voltage=VoltageSettings(end_state=end_state,
+                                                            flux_prediction=flux_prediction))
     sim = ShaftSimulator(P, mode="voltage")
     out = ctl.initialize(0.0)
     U = out.coil
@@ -165,8 +170,11 @@ def _voltage_loop(compiled: bool, steps: int = 40) -> np.ndarray:
     return np.array(rows)
 
 
-def test_voltage_controller_compiled_equals_numpy() -> None:
-    a, b = _voltage_loop(False), _voltage_loop(True)
+@pytest.mark.parametrize("end_state,flux_prediction,beta", [(0, 0, True), (1, 0, True), (0, 1, True),
+                                                            (0, 0, False)])
+def test_voltage_controller_compiled_equals_numpy(end_state: int, flux_prediction: int, beta: bool) -> None:
+    a = _voltage_loop(False, end_state=end_state, flux_prediction=flux_prediction, beta=beta)
+    b = _voltage_loop(True, end_state=end_state, flux_prediction=flux_prediction, beta=beta)
     assert np.abs(a[-1, 0]) > 1e-5                    # the axial move happened
     scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
     assert np.max(np.abs(a - b) / scale) < 1e-9

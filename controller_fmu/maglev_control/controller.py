@@ -360,11 +360,15 @@ class DiscreteFlatnessController:
         """
         Ta = self.settings.Ta
         radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
-        x_ok = math.isfinite(y.X)
-        r_ok = all(math.isfinite(v) for v in radial)
-        w_ok = math.isfinite(y.omega) and math.isfinite(y.phi)
-        self.missing = tuple(n for n, v in zip(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"),
-                                               (y.X, *radial, y.omega, y.phi)) if not math.isfinite(v))
+        if math.isfinite(y.X + y.Y_mv + y.Y_mh + y.Z_mv + y.Z_mh + y.omega + y.phi):
+            x_ok = r_ok = w_ok = True          # a finite sum: every sample finite (the usual case)
+            self.missing = ()
+        else:
+            x_ok = math.isfinite(y.X)
+            r_ok = all(math.isfinite(v) for v in radial)
+            w_ok = math.isfinite(y.omega) and math.isfinite(y.phi)
+            self.missing = tuple(n for n, v in zip(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"),
+                                                   (y.X, *radial, y.omega, y.phi)) if not math.isfinite(v))
         if self.missing:
             self.n_missing += 1
         omega = y.omega if w_ok else self._omega_hat

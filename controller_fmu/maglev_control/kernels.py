@@ -14,13 +14,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
-from maglev_shaft.kernels import (air_gaps_into, bearing_accelerations_into, currents_for_pair_forces_into,
+from maglev_shaft.kernels import (CONST_THETA1, ROW_K, ROW_R, bearing_accelerations_into, bounded_air_gaps_rows, currents_for_pair_forces_into,
+                                  flux_of_coil_forces_into, flux_transition_grid, smooth_split,
                                   pair_forces_for_accelerations_into, pair_forces_from_currents_into,
                                   pair_forces_from_flux_into)
 
 from .trajectory import ellipse_terms, polynomial_p_clipped
 
-__all__ = ["LAW_OK", "LAW_NONFINITE", "discrete_law", "mean_flux_accelerations", "reference_grid"]
+__all__ = ["LAW_OK", "LAW_NONFINITE", "discrete_law", "mean_flux_accelerations", "predict_grid",
+           "reference_grid", "voltage_law_end", "voltage_law_first", "voltage_measure"]
 
 _poly = njit(polynomial_p_clipped)
 _ellipse = njit(ellipse_terms)
@@ -30,6 +32,26 @@ Array = NDArray[np.float64]
 LAW_OK = 0
 #: a predicted position is not finite (``ShaftModel.bounded_air_gaps`` raises)
 LAW_NONFINITE = 1
+
+
+@njit
+def predict_grid(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat: Array
+                 ) -> tuple[Array, Array, Array]:
+    """Predicted positions, rates and auxiliary accelerations on the sub-samples
+    (``DiscreteFlatnessController.predict``): the error ``e = q_hat - r(t)`` propagated by
+    (12), ``q = r + e``, ``v = r' + e'``, ``a = r'' + e''`` = (6)."""
+    n = r.shape[0]
+    q = np.empty((n, 6))
+    v = np.empty((n, 6))
+    a = np.empty((n, 6))
+    for j in range(6):
+        e = q_hat[j] - r[0, j]
+        ed = v_hat[j] - rd[0, j]
+        for i in range(n):
+            q[i, j] = r[i, j] + (E3[i, 0, 0] * e + E3[i, 0, 1] * ed)
+            v[i, j] = rd[i, j] + (E3[i, 1, 0] * e + E3[i, 1, 1] * ed)
+            a[i, j] = rdd[i, j] + (E3[i, 2, 0] * e + E3[i, 2, 1] * ed)
+    return q, v, a
 
 
 @njit
@@ -78,37 +100,11 @@ def discrete_law(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
         :data:`LAW_OK` or :data:`LAW_NONFINITE` (the other results are then meaningless).
     """
     n = r.shape[0]
-    q = np.empty((n, 6))
-    v = np.empty((n, 6))
-    a = np.empty((n, 6))
-    e = np.empty(6)
-    ed = np.empty(6)
-    for j in range(6):
-        e[j] = q_hat[j] - r[0, j]
-        ed[j] = v_hat[j] - rd[0, j]
-    # (12): error at tau_i, positions q = r + e, rates, accelerations a = r'' + e'' (6)
-    for i in range(n):
-        for j in range(6):
-            q[i, j] = r[i, j] + (E3[i, 0, 0] * e[j] + E3[i, 0, 1] * ed[j])
-            v[i, j] = rd[i, j] + (E3[i, 1, 0] * e[j] + E3[i, 1, 1] * ed[j])
-            a[i, j] = rdd[i, j] + (E3[i, 2, 0] * e[j] + E3[i, 2, 1] * ed[j])
+    q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
     # air gaps at the predicted positions, bounded as ShaftModel.bounded_air_gaps
     gaps = np.empty((n, 10))
-    gmin = np.inf
-    for i in range(n):
-        air_gaps_into(q[i], geo, gaps[i])
-        for c in range(10):
-            g = gaps[i, c]
-            if not g >= gmin:       # also catches NaN
-                gmin = g
-    if not gmin > floor_min:
-        for i in range(n):
-            for c in range(10):
-                if not math.isfinite(gaps[i, c]):
-                    return (np.zeros(10), np.zeros(10), 0.0, np.zeros(5), False, 0, LAW_NONFINITE)
-        for i in range(n):
-            for c in range(10):
-                gaps[i, c] = max(gaps[i, c], floor_gaps[c])
+    if not bounded_air_gaps_rows(q, floor_gaps, floor_min, geo, gaps):
+        return (np.zeros(10), np.zeros(10), 0.0, np.zeros(5), False, 0, LAW_NONFINITE)
     # (5) and (8) at the sub-samples used, their mean (11)
     m = 1 if quasi else n
     requested = np.zeros(10)
@@ -204,3 +200,113 @@ def mean_flux_accelerations(psi_grid: Array, q_grid: Array, weights: Array, geo:
         for j in range(5):
             nu[j] += weights[i] * acc[j]
     return nu
+
+
+@njit
+def _voltage_for_end_state(q_end: Array, F_end: Array, A: Array, B: Array, q_grid: Array,
+                           psi_next: Array, f0: Array, u_max: float, weights: Array,
+                           floor_gaps: Array, floor_min: float, geo: Array
+                           ) -> tuple[Array, Array, Array, Array, bool]:
+    """Section 6, steps 3-4: wanted flux (smooth allocation, (2), (32)) for the pair forces at
+    the end position, the constant voltage reaching it over the flux map ``A``, ``B`` (33),
+    its clipped value and the mean accelerations (30) it produces
+    (``VoltageFlatnessController._wanted_flux`` and ``_solve_voltage``)."""
+    n = A.shape[0]
+    gaps = np.empty((1, 10))
+    ok = bounded_air_gaps_rows(q_end.reshape((1, 6)), floor_gaps, floor_min, geo, gaps)
+    cf = np.empty((1, 10))
+    smooth_split(F_end.reshape((1, 5)), f0, cf)
+    wanted = np.empty(10)
+    psi_w = np.empty(10)
+    flux_of_coil_forces_into(cf[0], gaps[0], geo, wanted, psi_w)
+    requested = np.empty(10)
+    V = np.empty(10)
+    for c in range(10):
+        requested[c] = (psi_w[c] - A[n - 1, c] * psi_next[c]) / B[n - 1, c]      # (35)
+        V[c] = min(max(requested[c], -u_max), u_max)
+    psi_grid = np.empty((n, 10))
+    for i in range(n):
+        for c in range(10):
+            psi_grid[i, c] = A[i, c] * psi_next[c] + B[i, c] * V[c]
+    return wanted, V, requested, mean_flux_accelerations(psi_grid, q_grid, weights, geo), ok
+
+
+@njit
+def voltage_law_first(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat: Array,
+                      beta: Array, use_beta: bool, h: float, taus: Array, paper_flux: bool,
+                      psi_next: Array, f0: Array, u_max: float, weights: Array, floor_gaps: Array,
+                      floor_min: float, geo: Array, consts: Array):
+    """First pass of the voltage law (``VoltageFlatnessController._voltage_law``).
+
+    Prediction (12)/(6) on the sub-samples, the pair forces (5) at the period's end, the flux
+    map (33) over the predicted gaps (``paper_flux``: ``B = tau``, eq. 34) and
+    :func:`_voltage_for_end_state`.  Returns ``q_grid, A, B, D_mean, wanted, V, requested,
+    nu, ok``.
+    """
+    n = r.shape[0]
+    q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
+    D_sum = 0.0
+    for i in range(n):
+        D_sum += consts[CONST_THETA1] * a[i, 5]                     # Theta1 alpha_phi, (5)
+    if use_beta:
+        for j in range(5):
+            a[n - 1, j] -= beta[j]
+    F_end = np.empty(5)
+    pair_forces_for_accelerations_into(a[n - 1], q[n - 1, 0], v[n - 1, 5], v[n - 1, 3], v[n - 1, 4],
+                                       geo, consts, F_end)
+    gaps = np.empty((n, 10))
+    ok = bounded_air_gaps_rows(q, floor_gaps, floor_min, geo, gaps)
+    rho = np.empty((n, 10))
+    for i in range(n):
+        for c in range(10):
+            rho[i, c] = geo[ROW_R, c] * gaps[i, c] / (2.0 * geo[ROW_K, c])      # R (sigma - s)/(2k), (33)
+    A = np.empty((n, 10))
+    B = np.empty((n, 10))
+    flux_transition_grid(rho, h, A, B)
+    if paper_flux:
+        for i in range(n):
+            for c in range(10):
+                B[i, c] = taus[i]
+    wanted, V, requested, nu, ok2 = _voltage_for_end_state(q[n - 1], F_end, A, B, q, psi_next, f0, u_max,
+                                                           weights, floor_gaps, floor_min, geo)
+    return q, A, B, D_sum / n, wanted, V, requested, nu, ok and ok2
+
+
+@njit
+def voltage_law_end(q2: Array, v2: Array, r2: Array, rd2: Array, rdd2: Array, k0: float, k1: float,
+                    beta: Array, use_beta: bool, A: Array, B: Array, q_grid: Array, psi_next: Array,
+                    f0: Array, u_max: float, weights: Array, floor_gaps: Array, floor_min: float,
+                    geo: Array, consts: Array) -> tuple[Array, Array, Array, Array, bool]:
+    """Second pass (``end_state = 0``): the law (6) at the period's end from the model-predicted
+    state ``q2, v2``, the pair forces (5) and :func:`_voltage_for_end_state`."""
+    a2 = np.empty(6)
+    for j in range(6):
+        a2[j] = rdd2[j] - k1 * (v2[j] - rd2[j]) - k0 * (q2[j] - r2[j])
+    if use_beta:
+        for j in range(5):
+            a2[j] -= beta[j]
+    F2 = np.empty(5)
+    pair_forces_for_accelerations_into(a2, q2[0], v2[5], v2[3], v2[4], geo, consts, F2)
+    return _voltage_for_end_state(q2, F2, A, B, q_grid, psi_next, f0, u_max, weights, floor_gaps,
+                                  floor_min, geo)
+
+
+@njit
+def voltage_measure(currents: Array, q_meas: Array, A: Array, B: Array, U: Array, psi_next: Array,
+                    q_grid: Array, weights: Array, floor_gaps: Array, floor_min: float, geo: Array
+                    ) -> tuple[Array, Array, bool]:
+    """Section 6, steps 1-2 (``VoltageFlatnessController.step``): flux linkages (32) from the
+    measured currents (a non-finite one keeps its prediction), the flux over the period (33)
+    under the applied voltage ``U`` and its mean accelerations (30).  Returns the flux at the
+    period's end, ``nu`` and whether the measured position was finite."""
+    n = A.shape[0]
+    gaps = np.empty((1, 10))
+    ok = bounded_air_gaps_rows(q_meas.reshape((1, 6)), floor_gaps, floor_min, geo, gaps)
+    psi_grid = np.empty((n, 10))
+    for c in range(10):
+        psi_k = 2.0 * geo[ROW_K, c] * currents[c] / gaps[0, c]
+        if not math.isfinite(psi_k):
+            psi_k = psi_next[c]
+        for i in range(n):
+            psi_grid[i, c] = A[i, c] * psi_k + B[i, c] * U[c]
+    return psi_grid[n - 1].copy(), mean_flux_accelerations(psi_grid, q_grid, weights, geo), ok

@@ -35,11 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from maglev_shaft import N_COILS, ParameterError, ShaftModel
+from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
 
 from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, LawResult,
                          Measurement)
-from .kernels import mean_flux_accelerations
+from .kernels import mean_flux_accelerations, voltage_law_end, voltage_law_first, voltage_measure
 from .trajectory import Reference
 
 __all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
@@ -110,6 +110,9 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         self._q_grid: Array | None = None        # predicted positions on the period of _U
         self._AB_grid: tuple[Array, Array] | None = None   # flux map over those positions
         self.wanted_currents = np.zeros(N_COILS)
+        self._law_estimate: tuple[Array, Array, Array] | None = None   # estimate the law used
+        #: f0 of the smooth allocation (ShaftModel.smooth_coil_forces) for the kernels
+        self._f0 = 2.0 * model.k[0::2] * (self.voltage.bias_current / model.sigma[0::2]) ** 2
 
     # ------------------------------------------------------------------ flux prediction
     def _flux_map(self, q_grid: Array) -> tuple[Array, Array]:
@@ -162,6 +165,8 @@ class VoltageFlatnessController(DiscreteFlatnessController):
 
     def _voltage_law(self, t: float) -> LawResult:
         """Voltages for the period starting at ``t`` (= ``t_{k+1}``) from the estimate at ``t``."""
+        if self.compiled:
+            return self._voltage_law_compiled(t)
         model = self.model
         q_hat, v_hat, beta = self._estimate()
         r, q, v, a = self.predict(t, q_hat, v_hat)          # sub-samples t + tau_i, tau_{n-1} = Ta
@@ -196,8 +201,39 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         both_on = int(np.count_nonzero(np.minimum(wanted[0::2], wanted[1::2]) > 0.0))
         return LawResult(V, float(D.mean()), nu, requested, saturated, r[0], both_on)
 
+    def _voltage_law_compiled(self, t: float) -> LawResult:
+        """:meth:`_voltage_law` by the kernels of :mod:`maglev_control.kernels` (same steps)."""
+        q_hat, v_hat, beta = self._law_estimate = self._estimate()
+        r, rd, rdd = self.reference.evaluate_grid(t + self.taus)
+        self._last_reference = (r, rd, rdd)
+        vs, st = self.voltage, self.settings
+        common = (self._psi_next, self._f0, vs.u_max, self._mean_weights, self._floor_gaps,
+                  self._floor_min, self._geo)
+        q, A, B, D_phi, wanted, V, requested, nu, ok = voltage_law_first(
+            self._E3, r, rd, rdd, q_hat, v_hat, beta, st.beta_feedback, self._h, self.taus,
+            vs.flux_prediction == FLUX_PAPER, *common, self._consts)
+        if ok and vs.end_state == END_BY_MODEL:
+            q2, v2 = self._end_state_by_model(nu)
+            wanted, V, requested, nu, ok = voltage_law_end(
+                q2, v2, r[-1], rd[-1], rdd[-1], self.k0, self.k1, beta, st.beta_feedback, A, B, q,
+                *common, self._consts)
+        if not ok:
+            raise AirGapClosedError("non-finite predicted position")
+        if not self.enabled:
+            V = np.zeros(N_COILS)
+            requested = V
+            nu = self._mean_accelerations(A * self._psi_next, q)
+        self.wanted_currents = wanted
+        self._q_grid = q
+        self._AB_grid = (A, B)
+        saturated = bool(np.abs(requested).max() > vs.u_max)
+        both_on = int((np.minimum(wanted[0::2], wanted[1::2]) > 0.0).sum())
+        return LawResult(V, float(D_phi), nu, requested, saturated, r[0], both_on)
+
     def _apply(self, t: float) -> ControllerOutput:
-        return self._commit(t, self._voltage_law(t))
+        self._law_estimate = None
+        law = self._voltage_law(t)
+        return self._commit(t, law, self._law_estimate)
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:
         """Initial estimate = reference at ``t0``; initial flux linkages assumed zero."""
@@ -215,12 +251,12 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         if y.currents is None:
             raise ValueError("the voltage controller needs the measured coil currents")
         model = self.model
-        q_hat, _, _ = self._estimate()
         q_grid = self._q_grid
         AB = self._AB_grid
         if q_grid is None:
-            q_grid = np.broadcast_to(q_hat, (len(self.taus), 6))
-            AB = self._flux_map(q_grid)
+            q_hat, _, _ = self._estimate()
+            q_grid = np.ascontiguousarray(np.broadcast_to(q_hat, (len(self.taus), 6)))
+            AB = tuple(np.ascontiguousarray(m) for m in self._flux_map(q_grid))
         currents = np.asarray(y.currents, dtype=float)
         radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
         if all(math.isfinite(v) for v in radial) and math.isfinite(y.X):
@@ -228,12 +264,17 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             q_meas = np.array([y.X, Y, Z, psi, theta, 0.0])
         else:
             q_meas = q_grid[0]                       # failed position sensor: predicted position
-        psi_k = model.flux_from_current(currents, model.bounded_air_gaps(q_meas))        # (32)
-        # a failed current measurement: keep the predicted flux of that coil
-        psi_k = np.where(np.isfinite(psi_k), psi_k, self._psi_next)
         A, B = AB                                   # flux map of the period of _U (from the law)
-        psi_grid = A * psi_k + B * self._U                                           # (33)
-        nu = self._mean_accelerations(psi_grid, q_grid)                             # (30)
-        self._psi_next = psi_grid[-1]
+        if self.compiled:                           # (A, B, q_grid: contiguous, from the kernels)
+            self._psi_next, nu, _ = voltage_measure(
+                currents, np.ascontiguousarray(q_meas, dtype=float), A, B, self._U, self._psi_next,
+                q_grid, self._mean_weights, self._floor_gaps, self._floor_min, self._geo)
+        else:
+            psi_k = model.flux_from_current(currents, model.bounded_air_gaps(q_meas))    # (32)
+            # a failed current measurement: keep the predicted flux of that coil
+            psi_k = np.where(np.isfinite(psi_k), psi_k, self._psi_next)
+            psi_grid = A * psi_k + B * self._U                                       # (33)
+            nu = self._mean_accelerations(psi_grid, q_grid)                         # (30)
+            self._psi_next = psi_grid[-1]
         self._observe(t_k, y, nu)
         return self._apply(t_k + self.settings.Ta)

@@ -35,6 +35,8 @@ CONTACT = 1
 _ST, _SIGMA, _K, _R, _W01, _GRAVITY, _INERTIA, _INV_SQRT_K, _C01T = 0, 6, 7, 8, 9, 14, 15, 16, 17
 #: entries of the packed constants (:func:`pack_model`, then :func:`pack_plant`)
 _M, _THETA1, _THETA2, _CLEAR_AX, _CLEAR_R2, _UNB_E, _UNB_ANGLE = range(7)
+#: public names of the rows/entries other kernel modules read
+ROW_K, ROW_R, CONST_THETA1 = _K, _R, _THETA1
 
 
 def pack_model(model) -> tuple[Array, Array]:
@@ -74,6 +76,42 @@ def air_gaps_into(q: Array, geo: Array, out: Array) -> None:
         for j in range(6):
             s += q[j] * geo[_ST + j, c]
         out[c] = geo[_SIGMA, c] - s
+
+
+@njit
+def bounded_air_gaps_rows(q: Array, floor_gaps: Array, floor_min: float, geo: Array, out: Array) -> bool:
+    """``ShaftModel.bounded_air_gaps`` of the rows of ``q`` (m x 6) into ``out`` (m x 10).
+
+    If any gap is below ``floor_min`` (= ``floor * min(sigma)``) all gaps are raised to at
+    least ``floor_gaps`` (= ``floor * sigma``).  Returns False for a non-finite position.
+    """
+    m = q.shape[0]
+    gmin = np.inf
+    for i in range(m):
+        air_gaps_into(q[i], geo, out[i])
+        for c in range(10):
+            if not out[i, c] >= gmin:          # also catches NaN
+                gmin = out[i, c]
+    if not gmin > floor_min:
+        for i in range(m):
+            for c in range(10):
+                if not math.isfinite(out[i, c]):
+                    return False
+        for i in range(m):
+            for c in range(10):
+                out[i, c] = max(out[i, c], floor_gaps[c])
+    return True
+
+
+@njit
+def flux_of_coil_forces_into(coil_forces: Array, gaps: Array, geo: Array, currents: Array,
+                             flux: Array) -> None:
+    """Currents ``i = sqrt(F/k) (sigma - s)`` of the force law (2) and their flux linkages
+    ``Psi = 2 k i/(sigma - s)`` (32) (``ShaftModel.currents_for_coil_forces``,
+    ``ShaftModel.flux_from_current``)."""
+    for c in range(10):
+        currents[c] = math.sqrt(coil_forces[c] / geo[_K, c]) * gaps[c]
+        flux[c] = 2.0 * geo[_K, c] * currents[c] / gaps[c]
 
 
 @njit
