@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
 import sys
 import traceback
 from dataclasses import dataclass
@@ -126,6 +127,7 @@ class ModelSlave(Fmi2Slave):
         pin_slave_module(type(self).__module__)
         self.variable_info: dict[str, VariableInfo] = {}
         self._input_names: list[str] = []
+        self._plain_attributes: set[str] = set()   # variables held in plain attributes
         self._initialized = False
         self._failed_message: Optional[str] = None
 
@@ -155,6 +157,8 @@ class ModelSlave(Fmi2Slave):
         if name in self.variable_info:
             raise ValueError(f"variable {name} declared twice")
         setattr(self, name, start)
+        if getter is None and setter is None:
+            self._plain_attributes.add(name)
         caus = _CAUSALITY[causality]
         if variability is None:
             variability = "fixed" if causality == "parameter" else (
@@ -224,36 +228,54 @@ class ModelSlave(Fmi2Slave):
         return True
 
     # ------------------------------------------------------------------ bulk access
-    def _real_accessors(self) -> tuple[dict[int, Callable[[], Any]], dict[int, Callable[[Any], None]]]:
-        """``{value reference: getter}`` and ``{value reference: setter}`` of the Real variables
-        (built once, after all variables are registered)."""
-        tables = self.__dict__.get("_real_tables")
-        if tables is None or len(tables[2]) != len(self.vars):
-            getters = {vr: v.getter for vr, v in self.vars.items() if isinstance(v, Real)}
-            setters = {vr: v.setter for vr, v in self.vars.items()
-                       if isinstance(v, Real) and v.setter is not None}
-            tables = (getters, setters, dict(self.vars))
-            self.__dict__["_real_tables"] = tables
-        return tables[0], tables[1]
+    # PythonFMU's get_real/set_real look every variable up, check its type and call a getter
+    # or setter lambda per value.  A master asks for the same value references every step, so
+    # for each list of references the work is planned once: attribute-backed Real variables
+    # (declared without getter/setter) are read with one operator.attrgetter and written with
+    # one __dict__.update; anything else goes through the variables' own getters/setters, and
+    # a reference that is not a Real gets PythonFMU's TypeError.
+    def _real_plan(self, vrs: list[int], setting: bool) -> Callable[..., Any]:
+        # plans take the instance as an argument: no reference cycle through the instance
+        cache = self.__dict__.setdefault("_real_plans", {})
+        key = (setting, tuple(vrs))
+        plan = cache.get(key)
+        if plan is not None:
+            return plan
+        variables = [self.vars.get(vr) for vr in vrs]
+        if not all(isinstance(v, Real) for v in variables):
+            # not cached: PythonFMU's own method raises its TypeError
+            return (lambda obj, refs, values: Fmi2Slave.set_real(obj, refs, values)) if setting else (
+                lambda obj, refs: Fmi2Slave.get_real(obj, refs))
+        names = tuple(v.name for v in variables)
+        plain = all(n in self._plain_attributes and "." not in n and n in self.__dict__
+                    and not hasattr(type(self), n) for n in names)
+        if setting:
+            plain = plain and all(v.setter is not None for v in variables)   # not constants
+        if setting and plain:
+            def plan(obj: Any, _vrs: list[int], values: list[float]) -> None:
+                obj.__dict__.update(zip(names, values))
+        elif setting:
+            def plan(obj: Any, vrs_: list[int], values: list[float]) -> None:
+                for vr, value in zip(vrs_, values):
+                    obj.vars[vr].setter(value)
+        elif plain and len(names) > 1:
+            get = operator.attrgetter(*names)
+
+            def plan(obj: Any, _vrs: list[int]) -> list[float]:
+                return list(map(float, get(obj)))
+        else:
+            def plan(obj: Any, vrs_: list[int]) -> list[float]:
+                return [float(obj.vars[vr].getter()) for vr in vrs_]
+        cache[key] = plan
+        return plan
 
     def get_real(self, vrs: list[int]) -> list[float]:
-        """PythonFMU's ``get_real`` with the type checks done once (one call per step)."""
-        getters, _ = self._real_accessors()
-        try:
-            return [float(getters[vr]()) for vr in vrs]
-        except KeyError:
-            return super().get_real(vrs)     # raises PythonFMU's TypeError for the bad reference
+        """PythonFMU's ``get_real``, planned once per list of value references."""
+        return self._real_plan(vrs, False)(self, vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        """PythonFMU's ``set_real`` with the type checks done once (one call per step)."""
-        _, setters = self._real_accessors()
-        try:
-            fns = [setters[vr] for vr in vrs]
-        except KeyError:
-            super().set_real(vrs, values)    # raises PythonFMU's TypeError for the bad reference
-            return
-        for fn, value in zip(fns, values):
-            fn(value)
+        """PythonFMU's ``set_real``, planned once per list of value references."""
+        self._real_plan(vrs, True)(self, vrs, values)
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:
