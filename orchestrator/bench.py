@@ -1,6 +1,7 @@
 """``orchestrate bench``: what the FMUs and the master cost, measured in one run on this machine.
 
-A benchmark, not a test: it reports numbers, it asserts nothing.  Measured:
+A benchmark, not a test: it reports numbers, it asserts nothing.  The first WARMUP samples of
+every timed series are left out (they load the compiled kernels).  Measured:
 
 * controller ``doStep`` at a sample (through FMI, every step a sample) and the pure compute
   time of :meth:`DiscreteFlatnessController.step` (median, p99, max over >= 2000 samples),
@@ -27,9 +28,13 @@ __all__ = ["run_benchmarks", "format_table"]
 
 _clock = time.perf_counter
 
+#: samples left out at the start of every timed series: the first calls load the compiled
+#: kernels (numba's cache, or a compilation) and are not the steady cost
+WARMUP = 20
+
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
-    a = np.asarray(samples_s) * 1e6
+    a = np.asarray(samples_s[WARMUP:] if len(samples_s) > 2 * WARMUP else samples_s) * 1e6
     return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
             "max_us": float(a.max()), "n": int(a.size)}
 
@@ -88,7 +93,7 @@ def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: 
 
     sc, plant, ctl = _scenario_parts(name, fmu_dir, {"controller.n_sub": str(n_sub)})
     Ta = float(ctl.get("Ta", 1e-3))
-    stop = samples * Ta
+    stop = (samples + WARMUP) * Ta
     compute: list[float] = []
     in_process_loop(plant, ctl, mode, stop, compute.append)
     # through FMI: the master with step Ta, so every controller doStep is a sample
@@ -115,7 +120,7 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
     from .scenario import load_scenario
 
     sc = load_scenario("fig2-mean", fmu_dir, {"scenario.step_size": "0.001",
-                                              "scenario.stop_time": repr(samples * 1e-3)})
+                                              "scenario.stop_time": repr((samples + WARMUP) * 1e-3)})
     master = Master(sc, None, timing=True, step_samples=True)
     master.run()
     # accuracy: the fig2-mean loop with our integrator vs. one with a tight adaptive reference

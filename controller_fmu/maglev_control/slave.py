@@ -74,6 +74,11 @@ class ControllerSlaveBase(ModelSlave):
                      "measurement, bridged by the observer's prediction", 0.0)
         self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
                      "(0 for the allocation (8) without bias currents)", 0.0)
+        #: the outputs _show writes, in its order
+        self._shown_names = (self._coil_outputs + ["D_phi"] + [f"{ax}_ref" for ax in _AXES + ("phi",)]
+                             + [f"{ax}_hat" for ax in _AXES] + [f"{ax}_dot_hat" for ax in _AXES]
+                             + [f"beta_{ax}_hat" for ax in _AXES] + [f"nu_{ax}" for ax in _AXES]
+                             + ["n_saturated", "n_both_on", "n_missing"])
         self._declare_extra_outputs()
         self.declare_fingerprint(MODEL_SHA256)
 
@@ -131,20 +136,11 @@ class ControllerSlaveBase(ModelSlave):
             self._show_reference(current_time + step_size)
 
     def _show(self, out: ControllerOutput) -> None:
-        for name, value in zip(self._coil_outputs, out.coil.tolist()):
-            setattr(self, name, value)
-        self.D_phi = out.D_phi
-        self._set_reference(out.ref.tolist())
-        self.X_hat, self.Y_hat, self.Z_hat, self.psi_hat, self.theta_hat = out.q_hat.tolist()
-        (self.X_dot_hat, self.Y_dot_hat, self.Z_dot_hat, self.psi_dot_hat,
-         self.theta_dot_hat) = out.v_hat.tolist()
-        (self.beta_X_hat, self.beta_Y_hat, self.beta_Z_hat, self.beta_psi_hat,
-         self.beta_theta_hat) = out.beta_hat.tolist()
-        self.nu_X, self.nu_Y, self.nu_Z, self.nu_psi, self.nu_theta = out.nu.tolist()
         assert self.ctl is not None
-        self.n_saturated = float(self.ctl.n_saturated)
-        self.n_both_on = float(self.ctl.n_both_on)
-        self.n_missing = float(self.ctl.n_missing)
+        values = (out.coil.tolist() + [out.D_phi] + out.ref.tolist() + out.q_hat.tolist()
+                  + out.v_hat.tolist() + out.beta_hat.tolist() + out.nu.tolist()
+                  + [float(self.ctl.n_saturated), float(self.ctl.n_both_on), float(self.ctl.n_missing)])
+        self.__dict__.update(zip(self._shown_names, values))
 
     def _show_reference(self, t: float) -> None:
         """References at every communication point (the law itself uses them at ``t_k``)."""

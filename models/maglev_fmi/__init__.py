@@ -210,7 +210,9 @@ class ModelSlave(Fmi2Slave):
             self.log(self._failed_message or "doStep called before a successful initialization",
                      Fmi2Status.error)
             return False
-        bad = [n for n in self._input_names if not math.isfinite(getattr(self, n))]
+        values = [getattr(self, n) for n in self._input_names]
+        bad = [] if math.isfinite(math.fsum(values)) else [
+            n for n, v in zip(self._input_names, values) if not math.isfinite(v)]
         if bad:
             self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
                      f"non-finite input(s) {', '.join(f'{n} = {getattr(self, n)!r}' for n in bad)}; "

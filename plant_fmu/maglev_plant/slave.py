@@ -36,6 +36,11 @@ _TRUTH_OUTPUTS = (
 )
 
 
+#: the outputs _update_outputs writes, in its order
+_OUTPUT_ORDER = ("Y", "Z", "psi", "theta", "phi", "omega", "X", "Y_mv", "Y_mh", "Z_mv", "Z_mh",
+                 "touchdown", "P_loss")
+
+
 class ShaftPlantBase(ModelSlave):
     """Common FMI interface of both plant FMUs (DESIGN.md section 6)."""
 
@@ -97,15 +102,12 @@ class ShaftPlantBase(ModelSlave):
         sim = self.sim
         assert sim is not None
         q = sim.q
-        self.X, self.Y, self.Z, self.psi, self.theta, self.phi = q.tolist()
-        self.omega = float(sim.x[11])
         raw = np.empty(5)
         raw[0] = q[0]
         raw[1:] = sim.model.sensor_outputs(q)
-        self.X, self.Y_mv, self.Y_mh, self.Z_mv, self.Z_mh = self.sensors.measure(
-            raw, int(self.sensor_dropout)).tolist()
-        self.touchdown = 1.0 if sim.touchdown else 0.0
-        self.P_loss = sim.model.joule_power(sim.coil_currents(self._inputs))
+        measured = self.sensors.measure(raw, int(self.sensor_dropout)).tolist()
+        self.__dict__.update(zip(_OUTPUT_ORDER, q[1:6].tolist() + [float(sim.x[11])] + measured + [
+            1.0 if sim.touchdown else 0.0, sim.model.joule_power(sim.coil_currents(self._inputs))]))
         self._update_extra_outputs()
 
     def _internal_state(self) -> dict[str, Any]:

@@ -1,0 +1,27 @@
+"""``orchestrate bench`` runs and reports what issue 8 asks for (no timing is asserted)."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from orchestrator.bench import format_table, run_benchmarks, write_json
+
+
+def test_bench_reports_every_measurement(fmu_dir: Path, tmp_path: Path) -> None:
+    res = run_benchmarks(fmu_dir, samples=50, repeats=1, loop_seconds=0.05)
+    assert {(c["mode"], c["n_sub"]) for c in res["controller"]} == {
+        ("current", 1), ("current", 11), ("voltage", 2), ("voltage", 11)}
+    for c in res["controller"]:
+        for key in ("compute", "fmu_doStep"):
+            st = c[key]
+            assert st["n"] >= 50 and 0.0 < st["median_us"] <= st["p99_us"] <= st["max_us"]
+    assert res["plant"]["position_error_vs_reference_m"] < 1e-9          # issue 8: below 1 nm
+    for loop in res["closed_loop"]:
+        assert loop["simulated_s"] >= 0.05
+        assert abs(sum(loop["share"].values()) - 1.0) < 1e-9
+        assert loop["fmi_over_in_process"] > 0.0 and loop["real_time_factor"] > 0.0
+    table = format_table(res)
+    assert "fig2-mean" in table and "fig4" in table and "compiled kernels: on" in table
+    out = write_json(res, tmp_path / "bench.json")
+    assert json.loads(out.read_text())["plant"]["position_error_vs_reference_m"] == \
+        res["plant"]["position_error_vs_reference_m"]
