@@ -1,7 +1,8 @@
 """The one mathematical model of the electromagnetically levitated rotating shaft.
 
 Paper: J. von Loewis, J. Rudolph, F. Woittennek, "Discrete-time flatness-based control of
-an electromagnetically levitated rotating shaft".  Pure numpy; no FMI, no I/O.  Bundled into
+an electromagnetically levitated rotating shaft".  numpy, with the hot paths as compiled kernels
+(:mod:`maglev_shaft.kernels`, numba when available); no FMI, no I/O.  Bundled into
 every FMU of the project; :data:`MODEL_SHA256` fingerprints the bundled sources so that a
 co-simulation master can refuse FMUs built from different physics.
 """

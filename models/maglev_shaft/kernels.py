@@ -1,17 +1,23 @@
-"""Compiled single-sample kernels of the plant's hot path (eqs. 1-3, 31-33).
+"""Compiled single-sample kernels of the model's hot paths (eqs. 1-3, 5, 8, 31-33).
 
 :class:`~maglev_shaft.model.ShaftModel` is the vectorized numpy form of the equations and
-the reference; the kernels here evaluate the same equations for one state at a time with
+the reference; the kernels here evaluate the same equations for one sample at a time with
 scalar loops, which numba compiles (:mod:`maglev_shaft._jit`), so that one fixed-step
-Runge-Kutta step costs a few microseconds instead of a dozen numpy calls per stage.  They take
-the model's precomputed matrices (``ShaftModel.ST``, ``W01``, ``sigma``, ``k``, ``R``,
-``gravity``) as arguments, so geometry and parameters are defined once, in ``ShaftModel``.
-The tests check every kernel against the numpy form (to rounding) and run them uncompiled
-(``kernel.py_func``) as well.
+Runge-Kutta step or one control law costs microseconds instead of dozens of numpy calls.
+They take the model's precomputed matrices packed by :func:`pack_model` (``ShaftModel.ST``,
+``W01``, ``C01T``, ``sigma``, ``k``, ``R``, ...), so geometry and parameters are defined once,
+in ``ShaftModel``.  The tests check every kernel against the numpy form (to rounding) and run
+them uncompiled as well.  Two equations exist only here: the smooth allocation
+(:func:`smooth_split`) and the flux transition (:func:`flux_transition_grid`), which the
+``ShaftModel`` methods call.
 
-Scope: free flight (no backup-bearing contact), held inputs, ideal current amplifiers or
-voltage inputs, external force and static unbalance.  Whatever leaves that scope (a contact,
-an amplifier lag) is reported by the status code and integrated by the numpy path.
+* building blocks (used by the plant and by :mod:`maglev_control.kernels`): gaps (3), bounded
+  gaps, bearing accelerations (1), the inverse (5), the allocation (8), pair forces from
+  currents (2) and from flux (32), currents and flux of coil forces;
+* the plant: :func:`rk_free_flight`, free flight (no backup-bearing contact) with held inputs,
+  ideal current amplifiers or voltage inputs, external force and static unbalance.  Whatever
+  leaves that scope (a contact, an amplifier lag) is reported by the status code and
+  integrated by the numpy path.
 """
 from __future__ import annotations
 

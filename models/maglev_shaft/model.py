@@ -1,7 +1,10 @@
 """Equations of the electromagnetically levitated rotating shaft (paper eqs. 1-8, 14-16, 31-33).
 
-Everything here is pure numpy: no FMI, no I/O, no state.  Plant and controller both call
-these functions, so each equation of the paper is written exactly once.
+Everything here is numpy (the smooth allocation and the flux transition delegate to their
+compiled kernels in :mod:`maglev_shaft.kernels`): no FMI, no I/O, no state.  Plant and
+controller both call these functions.  The single-sample kernels of the hot paths
+(:mod:`maglev_shaft.kernels`) evaluate the same equations with scalar loops from this class's
+matrices and are tested against these methods.
 
 Conventions
 -----------
