@@ -245,3 +245,21 @@ def test_planned_bulk_access_equals_pythonfmu() -> None:
         s.get_real([reals[0], other])
     with pytest.raises(TypeError):
         s.set_real([other], [1.0])
+
+
+def test_plant_step_kernel_limits_currents_like_numpy() -> None:
+    """Current limit of the amplifiers in the compiled step equals the numpy path."""
+    sims = _pair("current", PlantEffects(amp_i_max=1.5), np.zeros(6))
+    coil = M.hover_currents() * 1.3                       # the upper coils exceed 1.5 A
+    assert coil.max() > 1.5
+    for _ in range(5):
+        for s in sims:
+            s.step(1e-3, PlantInputs(coil=coil))
+    ref, fast = sims
+    assert np.abs(fast.x - ref.x).max() <= 1e-12 * max(np.abs(ref.x).max(), 1e-9)
+    free = ShaftSimulator(P)
+    for _ in range(5):
+        free.step(1e-3, PlantInputs(coil=coil))
+    assert np.abs(free.x - fast.x).max() > 1e-8             # the limit changed the motion
+    with pytest.raises(ValueError, match="non-finite"):
+        fast.step(1e-3, PlantInputs(coil=np.full(10, np.nan)))

@@ -28,13 +28,16 @@ from numpy.typing import NDArray
 
 from ._jit import njit
 
-__all__ = ["CONTACT", "FREE", "pack_plant", "rk_free_flight", "shaft_rhs_free"]
+__all__ = ["CONTACT", "FREE", "NONFINITE_INPUT", "NONFINITE_STATE", "pack_model", "pack_plant",
+           "plant_step", "rk_free_flight", "shaft_rhs_free"]
 
 Array = NDArray[np.float64]
 
 #: status codes of the kernels
 FREE = 0
 CONTACT = 1
+NONFINITE_INPUT = 2
+NONFINITE_STATE = 3
 
 
 #: rows of the packed geometry of :func:`pack_model` (10 columns, one per coil or pair/axis)
@@ -334,3 +337,38 @@ def rk_free_flight(x0: Array, n_steps: int, hA: Array, hB: Array, voltage: bool,
                 acc += hB[s] * K[s, c]
             x[c] += acc
     return x, FREE, _beyond_clearance(x, geo, consts)
+
+
+@njit
+def plant_step(x0: Array, n_steps: int, hA: Array, hB: Array, voltage: bool, coil: Array,
+               i_max: float, D_phi: float, F_dist: Array, geo: Array, consts: Array
+               ) -> tuple[Array, int, bool]:
+    """One communication step of the plant with ideal amplifiers (``ShaftSimulator.step``).
+
+    Checks the inputs, limits current commands to ``+-i_max`` (``i_max > 0``), forms
+    ``k i^2`` and runs :func:`rk_free_flight`.  Returns the new state, a status
+    (:data:`FREE`, :data:`CONTACT` - integrate the step with the contact model -,
+    :data:`NONFINITE_INPUT`, :data:`NONFINITE_STATE`; the state is ``x0`` unless FREE) and
+    whether the new state is beyond a backup-bearing clearance.
+    """
+    ok = math.isfinite(D_phi)
+    for c in range(coil.size):
+        ok = ok and math.isfinite(coil[c])
+    for c in range(F_dist.size):
+        ok = ok and math.isfinite(F_dist[c])
+    if not ok:
+        return x0, NONFINITE_INPUT, False
+    if voltage:
+        u = coil
+    else:
+        u = np.empty(coil.size)
+        for c in range(coil.size):
+            i = min(max(coil[c], -i_max), i_max) if i_max > 0.0 else coil[c]
+            u[c] = geo[_K, c] * (i * i)
+    x, status, end_contact = rk_free_flight(x0, n_steps, hA, hB, voltage, u, D_phi, F_dist, geo, consts)
+    if status != FREE:
+        return x0, status, True
+    for c in range(x.size):
+        if not math.isfinite(x[c]):
+            return x0, NONFINITE_STATE, False
+    return x, FREE, end_contact

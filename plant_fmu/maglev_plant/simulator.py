@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from scipy.integrate import DOP853
 
 from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftModel, ShaftParameters
-from maglev_shaft.kernels import FREE, pack_plant, rk_free_flight
+from maglev_shaft.kernels import FREE, NONFINITE_INPUT, NONFINITE_STATE, pack_plant, plant_step, rk_free_flight
 
 # Butcher tableau of the Dormand-Prince 8(5,3) pair (the propagating 8th-order solution),
 # used here with fixed steps.  Coefficients from scipy's DOP853 (Hairer, Norsett, Wanner).
@@ -291,14 +291,8 @@ class ShaftSimulator:
         ``compiled`` free flight goes to the compiled kernel, which stops at a contact (the
         state is then not advanced and the caller must integrate the step again).
         """
-        n = max(1, math.ceil(dt / h_max - 1e-9))
+        n = self._scale_tableau(dt, h_max)
         h = dt / n
-        if h != self._tableau_h:            # the tableau scaled by h, kept for the next steps
-            self._tableau_h = h
-            self._hA = [a * h for a in _RK_A]
-            self._hB = _RK_B * h
-            self._hC = [c * h for c in _RK_C]
-            self._hA_full = _RK_A_FULL * h
         if compiled and (self.mode == "voltage" or self._ki2 is not None):
             return self._integrate_compiled(x, n, inputs)
         hA, hB, hC = self._hA, self._hB, self._hC
@@ -315,6 +309,18 @@ class ShaftSimulator:
             x = x + hB @ K
         self.steps += _RK_STAGES * n
         return x, touched
+
+    def _scale_tableau(self, dt: float, h_max: float) -> int:
+        """Number of sub-steps ``ceil(dt/h_max)``; the tableau scaled by the sub-step is kept."""
+        n = max(1, math.ceil(dt / h_max - 1e-9))
+        h = dt / n
+        if h != self._tableau_h:
+            self._tableau_h = h
+            self._hA = [a * h for a in _RK_A]
+            self._hB = _RK_B * h
+            self._hC = [c * h for c in _RK_C]
+            self._hA_full = _RK_A_FULL * h
+        return n
 
     def _integrate_compiled(self, x: Array, n: int, inputs: PlantInputs) -> tuple[Array, bool]:
         """:meth:`_integrate` of free flight by the compiled kernel; ``(x, True)`` on a contact."""
@@ -338,6 +344,29 @@ class ShaftSimulator:
         """
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"communication step {dt!r} must be finite and > 0")
+        if self.compiled and self.effects.amp_tau == 0.0:
+            # the usual step in one compiled call; a contact falls through to the general path
+            n = self._scale_tableau(dt, self.h_max)
+            x, status, end_contact = plant_step(
+                self.x, n, self._hA_full, self._hB, self.mode == "voltage",
+                np.asarray(inputs.coil, dtype=float), self.effects.amp_i_max, float(inputs.D_phi),
+                np.asarray(inputs.F_dist, dtype=float), self._geo, self._consts)
+            if status == FREE:
+                self.steps += _RK_STAGES * n
+                self.x = x
+                self.touchdown = end_contact
+                return
+            if status == NONFINITE_INPUT:
+                raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
+            if status == NONFINITE_STATE:
+                raise SimulationError("integration produced a non-finite state")
+            self._step_general(dt, inputs, contact_known=True)   # status CONTACT
+            return
+        self._step_general(dt, inputs)
+
+    def _step_general(self, dt: float, inputs: PlantInputs, contact_known: bool = False) -> None:
+        """:meth:`step` through the numpy path (contacts, amplifier lag, ``compiled=False``);
+        with ``contact_known`` the step goes straight to the contact sub-step."""
         coil = np.asarray(inputs.coil, dtype=float)
         F_dist = np.asarray(inputs.F_dist, dtype=float)
         if not (np.isfinite(coil).all() and math.isfinite(inputs.D_phi) and np.isfinite(F_dist).all()):
@@ -348,10 +377,13 @@ class ShaftSimulator:
         self._has_dist = bool(F_dist.any())
         self._end_contact = None
         try:
-            try:
-                x, touched = self._integrate(self.x, dt, self.h_max, inputs, self.compiled)
-            except AirGapClosedError:
-                touched = True      # a coarse step through a contact can overshoot the stop
+            if contact_known:
+                touched = True
+            else:
+                try:
+                    x, touched = self._integrate(self.x, dt, self.h_max, inputs, self.compiled)
+                except AirGapClosedError:
+                    touched = True      # a coarse step through a contact can overshoot the stop
             if touched:
                 # contact met somewhere in the step: redo it with the contact sub-step
                 self._end_contact = None
