@@ -275,15 +275,14 @@ class DiscreteFlatnessController:
         model = self.model
         mode = self.discretization if discretization is None else discretization
         if self.compiled:
-            r, rd, rdd = self.reference.evaluate_grid(t + self.taus)
-            self._last_reference = (r, rd, rdd)
-            requested, currents, D_phi, nu, saturated, both_on, status = discrete_law(
-                self._E3, r, rd, rdd, q_hat, v_hat, beta_hat, self.settings.beta_feedback,
-                mode != MEAN_VALUE, self._mean_weights, self.settings.i_max, self._floor_gaps,
-                self._floor_min, self._geo, self._consts)
+            ref = self.reference
+            requested, currents, D_phi, nu, saturated, both_on, status, r0 = discrete_law(
+                t, self.taus, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat,
+                beta_hat, self.settings.beta_feedback, mode != MEAN_VALUE, self._mean_weights,
+                self.settings.i_max, self._floor_gaps, self._floor_min, self._geo, self._consts)
             if status != LAW_OK:
                 raise AirGapClosedError("non-finite predicted position")
-            return LawResult(currents, float(D_phi), nu, requested, bool(saturated), r[0], int(both_on))
+            return LawResult(currents, float(D_phi), nu, requested, bool(saturated), r0, int(both_on))
         r, q, v, a = self.predict(t, q_hat, v_hat)
         gaps = model.bounded_air_gaps(q)
         if mode == MEAN_VALUE:

@@ -55,19 +55,25 @@ def predict_grid(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
 
 
 @njit
-def discrete_law(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat: Array,
+def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
+                 E3: Array, q_hat: Array, v_hat: Array,
                  beta: Array, use_beta: bool, quasi: bool, weights: Array, i_max: float,
                  floor_gaps: Array, floor_min: float, geo: Array, consts: Array
-                 ) -> tuple[Array, Array, float, Array, bool, int, int]:
+                 ) -> tuple[Array, Array, float, Array, bool, int, int, Array]:
     """Constant coil currents of one period by the mean-value (10)-(12) or quasi-continuous law.
 
     Parameters
     ----------
+    t : float
+        Start of the period.
+    taus : array, shape (n,)
+        Sub-sample offsets ``tau_i``.
+    ref_initial, ref_moves, ref_ellipse : arrays
+        The reference trajectory's tables (``Reference``; evaluated by :func:`reference_grid`
+        at ``t + tau_i``).
     E3 : array, shape (n, 3, 2)
         ``exp(A_e tau_i)`` of the error dynamics (7), (12) and the row ``(-k0, -k1)`` of it
         (``e'' = -k0 e - k1 e'``).
-    r, rd, rdd : array, shape (n, 6)
-        Reference and derivatives at ``t + tau_i``.
     q_hat, v_hat : array, shape (6,)
         Estimated state at ``t``.
     beta : array, shape (5,)
@@ -98,13 +104,16 @@ def discrete_law(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
         Sub-samples x pairs with both coils on (0 by construction of (8)).
     status : int
         :data:`LAW_OK` or :data:`LAW_NONFINITE` (the other results are then meaningless).
+    r0 : ndarray, shape (6,)
+        The reference at ``t``.
     """
+    r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
     q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
     # air gaps at the predicted positions, bounded as ShaftModel.bounded_air_gaps
     gaps = np.empty((n, 10))
     if not bounded_air_gaps_rows(q, floor_gaps, floor_min, geo, gaps):
-        return (np.zeros(10), np.zeros(10), 0.0, np.zeros(5), False, 0, LAW_NONFINITE)
+        return (np.zeros(10), np.zeros(10), 0.0, np.zeros(5), False, 0, LAW_NONFINITE, r[0].copy())
     # (5) and (8) at the sub-samples used, their mean (11)
     m = 1 if quasi else n
     requested = np.zeros(10)
@@ -141,7 +150,7 @@ def discrete_law(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
         bearing_accelerations_into(F, q[i, 0], geo, acc)
         for j in range(5):
             nu[j] += weights[i] * acc[j]
-    return requested, currents, D_phi, nu, saturated, both_on, LAW_OK
+    return requested, currents, D_phi, nu, saturated, both_on, LAW_OK, r[0].copy()
 
 
 @njit

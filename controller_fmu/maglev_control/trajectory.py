@@ -46,6 +46,9 @@ FLAT_OUTPUTS: tuple[str, ...] = ("X", "Y", "Z", "psi", "theta", "phi")
 _MOVABLE = FLAT_OUTPUTS[:5]
 
 
+_reference_grid: Any = None     # maglev_control.kernels.reference_grid, bound at first use
+
+
 class TrajectoryError(ValueError):
     """The trajectory specification is malformed or inconsistent."""
 
@@ -200,9 +203,10 @@ class Reference:
     def evaluate_grid(self, t: Array) -> tuple[Array, Array, Array]:
         """:meth:`evaluate` for a 1-D array of times by the compiled kernel (the controller's
         hot path; equal to :meth:`evaluate` up to rounding, checked by the tests)."""
-        from .kernels import reference_grid
-
-        return reference_grid(np.asarray(t, dtype=float), self.initial, self._move_table,
+        global _reference_grid
+        if _reference_grid is None:         # maglev_control.kernels imports this module
+            from .kernels import reference_grid as _reference_grid
+        return _reference_grid(np.asarray(t, dtype=float), self.initial, self._move_table,
                               self._ellipse_table)
 
     def evaluate(self, t: float | Array) -> tuple[Array, Array, Array]:
