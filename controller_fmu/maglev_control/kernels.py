@@ -241,17 +241,19 @@ def _voltage_for_end_state(q_end: Array, F_end: Array, A: Array, B: Array, q_gri
 
 
 @njit
-def voltage_law_first(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat: Array,
+def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
+                      E3: Array, q_hat: Array, v_hat: Array,
                       beta: Array, use_beta: bool, h: float, taus: Array, paper_flux: bool,
                       psi_next: Array, f0: Array, u_max: float, weights: Array, floor_gaps: Array,
                       floor_min: float, geo: Array, consts: Array):
     """First pass of the voltage law (``VoltageFlatnessController._voltage_law``).
 
-    Prediction (12)/(6) on the sub-samples, the pair forces (5) at the period's end, the flux
-    map (33) over the predicted gaps (``paper_flux``: ``B = tau``, eq. 34) and
-    :func:`_voltage_for_end_state`.  Returns ``q_grid, A, B, D_mean, wanted, V, requested,
-    nu, ok``.
+    The reference (9) at ``t + tau_i`` (:func:`reference_grid`), the prediction (12)/(6) on
+    the sub-samples, the pair forces (5) at the period's end, the flux map (33) over the
+    predicted gaps (``paper_flux``: ``B = tau``, eq. 34) and :func:`_voltage_for_end_state`.
+    Returns ``q_grid, A, B, D_mean, wanted, V, requested, nu, ok, r, rd, rdd``.
     """
+    r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
     q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
     D_sum = 0.0
@@ -278,7 +280,7 @@ def voltage_law_first(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, 
                 B[i, c] = taus[i]
     wanted, V, requested, nu, ok2 = _voltage_for_end_state(q[n - 1], F_end, A, B, q, psi_next, f0, u_max,
                                                            weights, floor_gaps, floor_min, geo)
-    return q, A, B, D_sum / n, wanted, V, requested, nu, ok and ok2
+    return q, A, B, D_sum / n, wanted, V, requested, nu, ok and ok2, r, rd, rdd
 
 
 @njit

@@ -204,14 +204,14 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     def _voltage_law_compiled(self, t: float) -> LawResult:
         """:meth:`_voltage_law` by the kernels of :mod:`maglev_control.kernels` (same steps)."""
         q_hat, v_hat, beta = self._law_estimate = self._estimate()
-        r, rd, rdd = self.reference.evaluate_grid(t + self.taus)
-        self._last_reference = (r, rd, rdd)
-        vs, st = self.voltage, self.settings
+        vs, st, ref = self.voltage, self.settings, self.reference
         common = (self._psi_next, self._f0, vs.u_max, self._mean_weights, self._floor_gaps,
                   self._floor_min, self._geo)
-        q, A, B, D_phi, wanted, V, requested, nu, ok = voltage_law_first(
-            self._E3, r, rd, rdd, q_hat, v_hat, beta, st.beta_feedback, self._h, self.taus,
-            vs.flux_prediction == FLUX_PAPER, *common, self._consts)
+        q, A, B, D_phi, wanted, V, requested, nu, ok, r, rd, rdd = voltage_law_first(
+            t, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat, beta,
+            st.beta_feedback, self._h, self.taus, vs.flux_prediction == FLUX_PAPER, *common,
+            self._consts)
+        self._last_reference = (r, rd, rdd)
         if ok and vs.end_state == END_BY_MODEL:
             q2, v2 = self._end_state_by_model(nu)
             wanted, V, requested, nu, ok = voltage_law_end(
