@@ -206,12 +206,27 @@ class ModelSlave(Fmi2Slave):
         self._initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            return self._guarded_step(current_time, step_size)
+        except Exception as exc:  # noqa: BLE001 - no exception may reach PythonFMU (fmi2Fatal)
+            self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
+                     f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
+            return False
+
+    def _guarded_step(self, current_time: float, step_size: float) -> bool:
+        """Validation of :meth:`do_step`, then :meth:`_step_impl` (errors: see ``do_step``)."""
         if not self._initialized:
             self.log(self._failed_message or "doStep called before a successful initialization",
                      Fmi2Status.error)
             return False
-        values = [getattr(self, n) for n in self._input_names]
-        bad = [] if math.isfinite(math.fsum(values)) else [
+        getter = self.__dict__.get("_inputs_getter")
+        if getter is None:          # one C call for the values of the checked inputs
+            names = self._input_names
+            getter = (operator.attrgetter(*names) if len(names) > 1 else
+                      (lambda obj: (getattr(obj, names[0]),)) if names else (lambda obj: ()))
+            self.__dict__["_inputs_getter"] = getter
+        values = getter(self)
+        bad = [] if math.isfinite(sum(values)) else [       # sum: overflow only leads to the check
             n for n, v in zip(self._input_names, values) if not math.isfinite(v)]
         if bad:
             self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
@@ -221,12 +236,7 @@ class ModelSlave(Fmi2Slave):
         if not (math.isfinite(step_size) and step_size > 0.0):
             self.log(f"communication step size {step_size!r} must be > 0", Fmi2Status.error)
             return False
-        try:
-            self._step_impl(current_time, step_size)
-        except Exception as exc:  # noqa: BLE001
-            self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
-                     f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
-            return False
+        self._step_impl(current_time, step_size)
         return True
 
     # ------------------------------------------------------------------ bulk access

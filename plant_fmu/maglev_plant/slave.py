@@ -5,6 +5,7 @@ of the model (those live in :mod:`maglev_shaft`).
 """
 from __future__ import annotations
 
+import operator
 from typing import Any, ClassVar
 
 import numpy as np
@@ -68,6 +69,8 @@ class ShaftPlantBase(ModelSlave):
         for name, unit, desc in _TRUTH_OUTPUTS:
             self.declare(name, "output", unit, desc, 0.0)
         self.declare_fingerprint(MODEL_SHA256)
+        self._read_input_values = operator.attrgetter(*self._coil_inputs, "D_phi", "F_dist_x", "F_dist_y",
+                                                      "F_dist_z")
 
     # -- subclass extension points
     def _declare_extra_outputs(self) -> None:
@@ -88,9 +91,10 @@ class ShaftPlantBase(ModelSlave):
 
     def _read_inputs(self) -> None:
         inputs = self._inputs
-        inputs.coil = np.array([getattr(self, n) for n in self._coil_inputs], dtype=float)
-        inputs.D_phi = float(self.D_phi)
-        inputs.F_dist = np.array([self.F_dist_x, self.F_dist_y, self.F_dist_z], dtype=float)
+        values = self._read_input_values(self)
+        inputs.coil = np.array(values[:10], dtype=float)
+        inputs.D_phi = float(values[10])
+        inputs.F_dist = np.array(values[11:], dtype=float)
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         self._read_inputs()
