@@ -17,17 +17,23 @@ from maglev_shaft._jit import njit
 from maglev_shaft.kernels import (CONST_THETA1, ROW_K, ROW_R, bearing_accelerations_into, bounded_air_gaps_rows, currents_for_pair_forces_into,
                                   flux_of_coil_forces_into, flux_transition_grid, smooth_split,
                                   pair_forces_for_accelerations_into, pair_forces_from_currents_into,
-                                  pair_forces_from_flux_into)
+                                  pair_forces_from_flux_into, sensor_coordinates)
 
+from .observer import observer_correct
 from .trajectory import ellipse_terms, polynomial_p_clipped
 
-__all__ = ["LAW_OK", "LAW_NONFINITE", "discrete_law", "mean_flux_accelerations", "predict_grid",
-           "reference_grid", "voltage_law_end", "voltage_law_first", "voltage_measure"]
+__all__ = ["LAW_OK", "LAW_NONFINITE", "VS_BETA", "VS_NU", "VS_Q_HAT", "VS_R0", "VS_REQUESTED",
+           "VS_SIZE", "VS_V", "VS_V_HAT", "VS_WANTED", "discrete_law", "mean_flux_accelerations",
+           "mean_flux_accelerations_into", "predict_grid", "reference_grid", "voltage_law_end",
+           "voltage_law_first", "voltage_measure", "voltage_sample"]
 
 _poly = njit(polynomial_p_clipped)
 _ellipse = njit(ellipse_terms)
+_obs_correct = njit(observer_correct)
+_coordinates = njit(sensor_coordinates)
 
 Array = NDArray[np.float64]
+CArray = NDArray[np.complex128]
 
 LAW_OK = 0
 #: a predicted position is not finite (``ShaftModel.bounded_air_gaps`` raises)
@@ -197,10 +203,12 @@ def reference_grid(t: Array, initial: Array, moves: Array, ellipse: Array
 
 
 @njit
-def mean_flux_accelerations(psi_grid: Array, q_grid: Array, weights: Array, geo: Array) -> Array:
+def mean_flux_accelerations_into(psi_grid: Array, q_grid: Array, weights: Array, geo: Array,
+                                 nu: Array) -> None:
     """Mean accelerations (30) of the flux linkages ``psi_grid`` (n x 10) at the positions
-    ``q_grid`` (n x 6): forces ``Psi^2/(4k)`` (2), (32), accelerations (1), weighted mean."""
-    nu = np.zeros(5)
+    ``q_grid`` (n x 6) into ``nu``: forces ``Psi^2/(4k)`` (2), (32), accelerations (1), weighted
+    mean."""
+    nu[:] = 0.0
     F = np.empty(5)
     acc = np.empty(5)
     for i in range(psi_grid.shape[0]):
@@ -208,28 +216,33 @@ def mean_flux_accelerations(psi_grid: Array, q_grid: Array, weights: Array, geo:
         bearing_accelerations_into(F, q_grid[i, 0], geo, acc)
         for j in range(5):
             nu[j] += weights[i] * acc[j]
+
+
+@njit
+def mean_flux_accelerations(psi_grid: Array, q_grid: Array, weights: Array, geo: Array) -> Array:
+    """:func:`mean_flux_accelerations_into`, returning ``nu``."""
+    nu = np.empty(5)
+    mean_flux_accelerations_into(psi_grid, q_grid, weights, geo, nu)
     return nu
 
 
 @njit
 def _voltage_for_end_state(q_end: Array, F_end: Array, A: Array, B: Array, q_grid: Array,
                            psi_next: Array, f0: Array, u_max: float, weights: Array,
-                           floor_gaps: Array, floor_min: float, geo: Array
-                           ) -> tuple[Array, Array, Array, Array, bool]:
+                           floor_gaps: Array, floor_min: float, geo: Array,
+                           wanted: Array, V: Array, requested: Array, nu: Array) -> bool:
     """Section 6, steps 3-4: wanted flux (smooth allocation, (2), (32)) for the pair forces at
     the end position, the constant voltage reaching it over the flux map ``A``, ``B`` (33),
     its clipped value and the mean accelerations (30) it produces
-    (``VoltageFlatnessController._wanted_flux`` and ``_solve_voltage``)."""
+    (``VoltageFlatnessController._wanted_flux`` and ``_solve_voltage``); results written into
+    ``wanted, V, requested, nu``, returns whether the end position was finite."""
     n = A.shape[0]
     gaps = np.empty((1, 10))
     ok = bounded_air_gaps_rows(q_end.reshape((1, 6)), floor_gaps, floor_min, geo, gaps)
     cf = np.empty((1, 10))
     smooth_split(F_end.reshape((1, 5)), f0, cf)
-    wanted = np.empty(10)
     psi_w = np.empty(10)
     flux_of_coil_forces_into(cf[0], gaps[0], geo, wanted, psi_w)
-    requested = np.empty(10)
-    V = np.empty(10)
     for c in range(10):
         requested[c] = (psi_w[c] - A[n - 1, c] * psi_next[c]) / B[n - 1, c]      # (35)
         V[c] = min(max(requested[c], -u_max), u_max)
@@ -237,7 +250,8 @@ def _voltage_for_end_state(q_end: Array, F_end: Array, A: Array, B: Array, q_gri
     for i in range(n):
         for c in range(10):
             psi_grid[i, c] = A[i, c] * psi_next[c] + B[i, c] * V[c]
-    return wanted, V, requested, mean_flux_accelerations(psi_grid, q_grid, weights, geo), ok
+    mean_flux_accelerations_into(psi_grid, q_grid, weights, geo, nu)
+    return ok
 
 
 @njit
@@ -245,17 +259,28 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
                       E3: Array, q_hat: Array, v_hat: Array,
                       beta: Array, use_beta: bool, h: float, taus: Array, paper_flux: bool,
                       psi_next: Array, f0: Array, u_max: float, weights: Array, floor_gaps: Array,
-                      floor_min: float, geo: Array, consts: Array):
+                      floor_min: float, geo: Array, consts: Array,
+                      q: Array, A: Array, B: Array, wanted: Array, V: Array, requested: Array,
+                      nu: Array, r_end: Array, r0: Array) -> tuple[bool, float]:
     """First pass of the voltage law (``VoltageFlatnessController._voltage_law``).
 
     The reference (9) at ``t + tau_i`` (:func:`reference_grid`), the prediction (12)/(6) on
     the sub-samples, the pair forces (5) at the period's end, the flux map (33) over the
     predicted gaps (``paper_flux``: ``B = tau``, eq. 34) and :func:`_voltage_for_end_state`.
-    Returns ``q_grid, A, B, D_mean, wanted, V, requested, nu, ok, r, rd, rdd``.
+
+    Writes the predicted positions ``q`` (n x 6), the flux map ``A, B`` (n x 10), ``wanted,
+    V, requested, nu``, the reference, its rate and acceleration at ``t + Ta`` (``r_end``,
+    3 x 6) and the reference at ``t`` (``r0``); returns ``(ok, mean torque D_phi)``.
     """
     r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
-    q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
+    qq, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
+    q[:, :] = qq
+    for j in range(6):
+        r0[j] = r[0, j]
+        r_end[0, j] = r[n - 1, j]
+        r_end[1, j] = rd[n - 1, j]
+        r_end[2, j] = rdd[n - 1, j]
     D_sum = 0.0
     for i in range(n):
         D_sum += consts[CONST_THETA1] * a[i, 5]                     # Theta1 alpha_phi, (5)
@@ -271,45 +296,45 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
     for i in range(n):
         for c in range(10):
             rho[i, c] = geo[ROW_R, c] * gaps[i, c] / (2.0 * geo[ROW_K, c])      # R (sigma - s)/(2k), (33)
-    A = np.empty((n, 10))
-    B = np.empty((n, 10))
     flux_transition_grid(rho, h, A, B)
     if paper_flux:
         for i in range(n):
             for c in range(10):
                 B[i, c] = taus[i]
-    wanted, V, requested, nu, ok2 = _voltage_for_end_state(q[n - 1], F_end, A, B, q, psi_next, f0, u_max,
-                                                           weights, floor_gaps, floor_min, geo)
-    return q, A, B, D_sum / n, wanted, V, requested, nu, ok and ok2, r, rd, rdd
+    ok2 = _voltage_for_end_state(q[n - 1], F_end, A, B, q, psi_next, f0, u_max, weights, floor_gaps,
+                                 floor_min, geo, wanted, V, requested, nu)
+    return ok and ok2, D_sum / n
 
 
 @njit
-def voltage_law_end(q2: Array, v2: Array, r2: Array, rd2: Array, rdd2: Array, k0: float, k1: float,
+def voltage_law_end(q2: Array, v2: Array, r_end: Array, k0: float, k1: float,
                     beta: Array, use_beta: bool, A: Array, B: Array, q_grid: Array, psi_next: Array,
                     f0: Array, u_max: float, weights: Array, floor_gaps: Array, floor_min: float,
-                    geo: Array, consts: Array) -> tuple[Array, Array, Array, Array, bool]:
+                    geo: Array, consts: Array, wanted: Array, V: Array, requested: Array,
+                    nu: Array) -> bool:
     """Second pass (``end_state = 0``): the law (6) at the period's end from the model-predicted
-    state ``q2, v2``, the pair forces (5) and :func:`_voltage_for_end_state`."""
+    state ``q2, v2`` and the reference ``r_end`` there, the pair forces (5) and
+    :func:`_voltage_for_end_state` (results into ``wanted, V, requested, nu``)."""
     a2 = np.empty(6)
     for j in range(6):
-        a2[j] = rdd2[j] - k1 * (v2[j] - rd2[j]) - k0 * (q2[j] - r2[j])
+        a2[j] = r_end[2, j] - k1 * (v2[j] - r_end[1, j]) - k0 * (q2[j] - r_end[0, j])
     if use_beta:
         for j in range(5):
             a2[j] -= beta[j]
     F2 = np.empty(5)
     pair_forces_for_accelerations_into(a2, q2[0], v2[5], v2[3], v2[4], geo, consts, F2)
     return _voltage_for_end_state(q2, F2, A, B, q_grid, psi_next, f0, u_max, weights, floor_gaps,
-                                  floor_min, geo)
+                                  floor_min, geo, wanted, V, requested, nu)
 
 
 @njit
 def voltage_measure(currents: Array, q_meas: Array, A: Array, B: Array, U: Array, psi_next: Array,
-                    q_grid: Array, weights: Array, floor_gaps: Array, floor_min: float, geo: Array
-                    ) -> tuple[Array, Array, bool]:
+                    q_grid: Array, weights: Array, floor_gaps: Array, floor_min: float, geo: Array,
+                    nu: Array) -> bool:
     """Section 6, steps 1-2 (``VoltageFlatnessController.step``): flux linkages (32) from the
     measured currents (a non-finite one keeps its prediction), the flux over the period (33)
-    under the applied voltage ``U`` and its mean accelerations (30).  Returns the flux at the
-    period's end, ``nu`` and whether the measured position was finite."""
+    under the applied voltage ``U`` and its mean accelerations (30) into ``nu``.  ``psi_next``
+    becomes the flux at the period's end.  Returns whether the measured position was finite."""
     n = A.shape[0]
     gaps = np.empty((1, 10))
     ok = bounded_air_gaps_rows(q_meas.reshape((1, 6)), floor_gaps, floor_min, geo, gaps)
@@ -320,4 +345,110 @@ def voltage_measure(currents: Array, q_meas: Array, A: Array, B: Array, U: Array
             psi_k = psi_next[c]
         for i in range(n):
             psi_grid[i, c] = A[i, c] * psi_k + B[i, c] * U[c]
-    return psi_grid[n - 1].copy(), mean_flux_accelerations(psi_grid, q_grid, weights, geo), ok
+    mean_flux_accelerations_into(psi_grid, q_grid, weights, geo, nu)
+    for c in range(10):
+        psi_next[c] = psi_grid[n - 1, c]
+    return ok
+
+
+#: layout of the result row of :func:`voltage_sample` (offsets; each block as in LawResult)
+VS_V, VS_REQUESTED, VS_WANTED, VS_NU, VS_Q_HAT, VS_V_HAT, VS_BETA, VS_R0, VS_SIZE = (
+    0, 10, 20, 30, 35, 41, 47, 52, 58)
+
+
+@njit
+def _estimate_into(ox: CArray, op: CArray, oc: CArray, phi_hat: float, omega_hat: float,
+                   q: Array, v: Array, beta: Array) -> None:
+    """``DiscreteFlatnessController._estimate``: ``(q, v, beta)`` from the observers' packed rows."""
+    q[0], q[1], q[2], q[3], q[4], q[5] = ox[0].real, op[0].real, op[0].imag, oc[0].real, oc[0].imag, phi_hat
+    v[0], v[1], v[2], v[3], v[4], v[5] = ox[1].real, op[1].real, op[1].imag, oc[1].real, oc[1].imag, omega_hat
+    beta[0], beta[1], beta[2], beta[3], beta[4] = ox[2].real, op[2].real, op[2].imag, oc[2].real, oc[2].imag
+
+
+@njit
+def _correct(o: CArray, y: complex, nu: complex) -> None:
+    o[0], o[1], o[2] = _obs_correct(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10],
+                                    o[11], y, nu)
+
+
+@njit
+def _predict(o: CArray, nu: complex) -> tuple[complex, complex, complex]:
+    # observer_predict: the step with zero gain
+    return _obs_correct(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], 0j, 0j, 0j, o[0], nu)
+
+
+@njit
+def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_chi: CArray,
+                   D_applied: float, t_next: float, Ta: float, l_mv: float, l_mh: float,
+                   U: Array, psi_next: Array, q_grid: Array, A: Array, B: Array,
+                   ref_initial: Array, ref_moves: Array, ref_ellipse: Array, E3: Array,
+                   k0: float, k1: float, use_beta: bool, end_by_model: bool, h: float,
+                   taus: Array, paper_flux: bool, f0: Array, u_max: float, weights: Array,
+                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array
+                   ) -> tuple[int, float, float, float, bool, int]:
+    """One whole sample of the voltage controller (``VoltageFlatnessController.step``) when
+    every position, rate and angle sample is finite and it is not the first sample.
+
+    In this order: the coordinates (4) of the sensor signals; :func:`voltage_measure` over
+    the period of ``U`` (``q_grid, A, B`` in, ``psi_next`` updated); the three observer steps
+    of section 5.3 (:func:`~maglev_control.observer.observer_correct`; the rows ``obs_*`` are
+    :attr:`SubsystemObserver.packed`, updated in place, the tilt observer's matrices already
+    at the measured ``omega``); the spin prediction with the applied torque ``D_applied``;
+    :func:`voltage_law_first` at ``t_next`` (``q_grid, A, B`` overwritten with the coming
+    period); with ``end_by_model`` the end-state prediction
+    (``_end_state_by_model``) and :func:`voltage_law_end`.
+
+    ``y`` is ``(X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi)``.  The law's vectors and the estimate
+    go to ``out`` (offsets ``VS_*``).  Returns ``(status, D_phi, phi_hat, omega_hat,
+    saturated, both_on)``, status :data:`LAW_OK` or :data:`LAW_NONFINITE`.
+    """
+    Yc, Zc, psi, theta = _coordinates(y[1], y[2], y[3], y[4], l_mv, l_mh)
+    q_meas = np.empty(6)
+    q_meas[0], q_meas[1], q_meas[2], q_meas[3], q_meas[4], q_meas[5] = y[0], Yc, Zc, psi, theta, 0.0
+    nu_m = np.empty(5)
+    voltage_measure(currents, q_meas, A, B, U, psi_next, q_grid, weights, floor_gaps, floor_min, geo,
+                    nu_m)
+    # observers (section 5.3), spin predicted with the applied torque
+    _correct(obs_x, complex(y[0]), complex(nu_m[0]))
+    _correct(obs_p, complex(Yc, Zc), complex(nu_m[1], nu_m[2]))
+    _correct(obs_chi, complex(psi, theta), complex(nu_m[3], nu_m[4]))
+    omega = y[5]
+    alpha = D_applied / consts[CONST_THETA1]
+    phi_hat = y[6] + omega * Ta + 0.5 * alpha * Ta * Ta
+    omega_hat = omega + alpha * Ta
+    q_hat = out[VS_Q_HAT:VS_Q_HAT + 6]
+    v_hat = out[VS_V_HAT:VS_V_HAT + 6]
+    beta = out[VS_BETA:VS_BETA + 5]
+    _estimate_into(obs_x, obs_p, obs_chi, phi_hat, omega_hat, q_hat, v_hat, beta)
+    # the law for the period starting at t_next
+    V = out[VS_V:VS_V + 10]
+    requested = out[VS_REQUESTED:VS_REQUESTED + 10]
+    wanted = out[VS_WANTED:VS_WANTED + 10]
+    nu = out[VS_NU:VS_NU + 5]
+    r_end = np.empty((3, 6))
+    ok, D_phi = voltage_law_first(t_next, ref_initial, ref_moves, ref_ellipse, E3, q_hat, v_hat, beta,
+                                  use_beta, h, taus, paper_flux, psi_next, f0, u_max, weights,
+                                  floor_gaps, floor_min, geo, consts, q_grid, A, B, wanted, V,
+                                  requested, nu, r_end, out[VS_R0:VS_R0 + 6])
+    if ok and end_by_model:
+        # state at t_next + Ta predicted by the observer model under this voltage
+        xx = _predict(obs_x, complex(nu[0]))
+        xp = _predict(obs_p, complex(nu[1], nu[2]))
+        xc = _predict(obs_chi, complex(nu[3], nu[4]))
+        q2 = np.empty(6)
+        v2 = np.empty(6)
+        q2[0], q2[1], q2[2], q2[3], q2[4] = xx[0].real, xp[0].real, xp[0].imag, xc[0].real, xc[0].imag
+        q2[5] = phi_hat + omega_hat * Ta + 0.5 * alpha * Ta * Ta
+        v2[0], v2[1], v2[2], v2[3], v2[4] = xx[1].real, xp[1].real, xp[1].imag, xc[1].real, xc[1].imag
+        v2[5] = omega_hat + alpha * Ta
+        ok = voltage_law_end(q2, v2, r_end, k0, k1, beta, use_beta, A, B, q_grid, psi_next, f0, u_max,
+                             weights, floor_gaps, floor_min, geo, consts, wanted, V, requested, nu)
+    saturated = False
+    both_on = 0
+    for c in range(10):
+        if abs(requested[c]) > u_max:
+            saturated = True
+    for j in range(5):
+        if min(wanted[2 * j], wanted[2 * j + 1]) > 0.0:
+            both_on += 1
+    return (LAW_OK if ok else LAW_NONFINITE), D_phi, phi_hat, omega_hat, saturated, both_on

@@ -33,12 +33,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
+    "PACK_B",
+    "PACK_L",
+    "PACK_P",
+    "PACK_SIZE",
+    "PACK_X",
     "SubsystemObserver",
     "ackermann_observer_gain",
     "continuous_error_matrix",
     "continuous_observer_gains",
     "discrete_matrices",
+    "observer_correct",
     "observer_gain",
+    "observer_predict",
     "printed_observer_gains_28",
 ]
 
@@ -157,9 +164,43 @@ def continuous_error_matrix(l: Sequence[complex], phi: complex) -> CArray:
     return np.array([[-l1, 1.0, 0.0], [-l2, phi, 1.0], [-l3, 0.0, 0.0]], dtype=complex)
 
 
+#: columns of :attr:`SubsystemObserver.packed`: the estimate ``(x, x', beta)``, then the
+#: entries ``Phi[0,1], Phi[0,2], Phi[1,1], Phi[1,2]``, ``b_d[0], b_d[1]`` and the gain ``l_d``
+PACK_X, PACK_P, PACK_B, PACK_L, PACK_SIZE = 0, 3, 7, 9, 12
+
+
+def observer_correct(x0: complex, x1: complex, x2: complex, p01: complex, p02: complex,
+                     p11: complex, p12: complex, b0: complex, b1: complex, l0: complex,
+                     l1: complex, l2: complex, y: complex, nu: complex
+                     ) -> tuple[complex, complex, complex]:
+    """Observer step ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])`` of section 5.3
+    (``Phi[0] = (1, p01, p02)``, ``Phi[1] = (0, p11, p12)``, ``Phi[2] = (0, 0, 1)``,
+    ``b_d = (b0, b1, 0)``).
+
+    Scalar arithmetic only: the observer calls it as Python, the compiled voltage kernel
+    (:mod:`maglev_control.kernels`) as machine code.  With a zero gain it is the model
+    prediction ``Phi x + b_d nu`` (:func:`observer_predict`).
+    """
+    innov = y - x0
+    return (x0 + p01 * x1 + p02 * x2 + b0 * nu + l0 * innov,
+            p11 * x1 + p12 * x2 + b1 * nu + l1 * innov,
+            x2 + l2 * innov)
+
+
+def observer_predict(x0: complex, x1: complex, x2: complex, p01: complex, p02: complex,
+                     p11: complex, p12: complex, b0: complex, b1: complex, nu: complex
+                     ) -> tuple[complex, complex, complex]:
+    """Model prediction ``Phi x + b_d nu``: :func:`observer_correct` with zero gain."""
+    return observer_correct(x0, x1, x2, p01, p02, p11, p12, b0, b1, 0j, 0j, 0j, x0, nu)
+
+
 @dataclass
 class SubsystemObserver:
     """Discrete observer of one disturbance-extended subsystem ``(x, x', beta)``.
+
+    The estimate and the matrices at the current ``omega`` are kept in one complex row,
+    :attr:`packed` (columns :data:`PACK_X`, ...), which the compiled voltage kernel reads and
+    updates in place.
 
     Parameters
     ----------
@@ -177,10 +218,19 @@ class SubsystemObserver:
     ratio: float = 0.0
 
     def __post_init__(self) -> None:
-        self.x: list[complex] = [0j, 0j, 0j]
+        self.packed: CArray = np.zeros(PACK_SIZE, dtype=complex)
         self._omega: float | None = None
         self._coeffs = tuple(complex(c) for c in np.poly(np.asarray(self.poles, dtype=complex)))
         self._set_omega(0.0)
+
+    @property
+    def x(self) -> CArray:
+        """The estimate ``(x, x', beta)`` (a view: item assignment changes the estimate)."""
+        return self.packed[PACK_X:PACK_X + 3]
+
+    @x.setter
+    def x(self, value: Sequence[complex]) -> None:
+        self.packed[PACK_X:PACK_X + 3] = value
 
     def set_omega(self, omega: float) -> None:
         """Recompute ``Phi(omega)``, ``b_d`` and ``l_d`` if ``omega`` changed (tilt subsystem)."""
@@ -195,6 +245,7 @@ class SubsystemObserver:
         self._p = (g1, g2, e, g1)
         self._b = (g2, g1)
         self._l = observer_gain(e, g1, g2, self._coeffs)
+        self.packed[PACK_P:] = self._p + self._b + self._l
         self._omega = omega
 
     @property
@@ -215,10 +266,10 @@ class SubsystemObserver:
 
     def reset(self, position: complex, velocity: complex = 0j, beta: complex = 0j) -> None:
         """Set the estimate ``(x, x', beta)``."""
-        self.x = [complex(position), complex(velocity), complex(beta)]
+        self.x = (complex(position), complex(velocity), complex(beta))
 
     def update(self, y: complex, nu: complex, omega: float = 0.0) -> list[complex]:
-        """One observer step ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])``.
+        """One observer step (:func:`observer_correct`).
 
         Parameters
         ----------
@@ -236,22 +287,14 @@ class SubsystemObserver:
         """
         if self.ratio:
             self._set_omega(float(omega))
-        x0, x1, x2 = self.x
-        p01, p02, p11, p12 = self._p
-        b0, b1 = self._b
-        l0, l1, l2 = self._l
-        innov = y - x0
-        self.x = [x0 + p01 * x1 + p02 * x2 + b0 * nu + l0 * innov,
-                  p11 * x1 + p12 * x2 + b1 * nu + l1 * innov,
-                  x2 + l2 * innov]
-        return self.x
+        new = observer_correct(*self.packed[PACK_X:PACK_X + 3].tolist(), *self._p, *self._b, *self._l,
+                               y, nu)
+        self.packed[PACK_X:PACK_X + 3] = new
+        return list(new)
 
     def predict(self, nu: complex) -> list[complex]:
         """Model prediction one period ahead, ``Phi x + b_d nu``, without changing the estimate."""
-        x0, x1, x2 = self.x
-        p01, p02, p11, p12 = self._p
-        b0, b1 = self._b
-        return [x0 + p01 * x1 + p02 * x2 + b0 * nu, p11 * x1 + p12 * x2 + b1 * nu, x2]
+        return list(observer_predict(*self.packed[PACK_X:PACK_X + 3].tolist(), *self._p, *self._b, nu))
 
     def error_matrix(self) -> CArray:
         """``Phi - l_d C``: the observer error dynamics at the current ``omega``."""

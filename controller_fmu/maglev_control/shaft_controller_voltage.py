@@ -1,4 +1,5 @@
 """FMU slave ``ShaftControllerVoltage``: the discrete controller with flux prediction, voltages out."""
+import operator
 from typing import Any
 
 import numpy as np
@@ -23,21 +24,23 @@ class ShaftControllerVoltage(ControllerSlaveBase):
         self._current_inputs = [f"i_{c}" for c in COILS]
         for c in COILS:
             self.declare(f"i_{c}", "input", "A", f"measured current of coil {c}", 0.0)
+        self._read_currents = operator.attrgetter(*self._current_inputs)
 
     def _declare_extra_outputs(self) -> None:
-        for c in COILS:
-            self.declare(f"i_wanted_{c}", "output", "A", f"current of coil {c} wanted at the end of the current period", 0.0)
+        self._wanted_names = [f"i_wanted_{c}" for c in COILS]
+        for c, name in zip(COILS, self._wanted_names):
+            self.declare(name, "output", "A", f"current of coil {c} wanted at the end of the current period", 0.0)
 
     def _measurement(self) -> Measurement:
         y = super()._measurement()
-        y.currents = np.array([float(getattr(self, n)) for n in self._current_inputs])
+        y.currents = np.array(self._read_currents(self), dtype=float)
         return y
 
     def _show(self, out: Any) -> None:
         super()._show(out)
         assert self.ctl is not None
-        for c, i in zip(COILS, self.ctl.wanted_currents.tolist()):  # type: ignore[attr-defined]
-            setattr(self, f"i_wanted_{c}", i)
+        self.__dict__.update(zip(self._wanted_names,
+                                 self.ctl.wanted_currents.tolist()))  # type: ignore[attr-defined]
 
 
 pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

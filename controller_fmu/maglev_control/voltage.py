@@ -39,7 +39,9 @@ from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
 
 from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, LawResult,
                          Measurement)
-from .kernels import mean_flux_accelerations, voltage_law_end, voltage_law_first, voltage_measure
+from .kernels import (VS_BETA, VS_NU, VS_Q_HAT, VS_R0, VS_REQUESTED, VS_SIZE, VS_V, VS_V_HAT, VS_WANTED,
+                      mean_flux_accelerations, voltage_law_end, voltage_law_first, voltage_measure,
+                      voltage_sample)
 from .trajectory import Reference
 
 __all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
@@ -205,18 +207,20 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         """:meth:`_voltage_law` by the kernels of :mod:`maglev_control.kernels` (same steps)."""
         q_hat, v_hat, beta = self._law_estimate = self._estimate()
         vs, st, ref = self.voltage, self.settings, self.reference
+        n = len(self.taus)
+        q, A, B = np.empty((n, 6)), np.empty((n, 10)), np.empty((n, 10))
+        wanted, V, requested, nu = np.empty(10), np.empty(10), np.empty(10), np.empty(5)
+        r_end, r0 = np.empty((3, 6)), np.empty(6)
         common = (self._psi_next, self._f0, vs.u_max, self._mean_weights, self._floor_gaps,
-                  self._floor_min, self._geo)
-        q, A, B, D_phi, wanted, V, requested, nu, ok, r, rd, rdd = voltage_law_first(
+                  self._floor_min, self._geo, self._consts)
+        ok, D_phi = voltage_law_first(
             t, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat, beta,
             st.beta_feedback, self._h, self.taus, vs.flux_prediction == FLUX_PAPER, *common,
-            self._consts)
-        self._last_reference = (r, rd, rdd)
+            q, A, B, wanted, V, requested, nu, r_end, r0)
         if ok and vs.end_state == END_BY_MODEL:
             q2, v2 = self._end_state_by_model(nu)
-            wanted, V, requested, nu, ok = voltage_law_end(
-                q2, v2, r[-1], rd[-1], rdd[-1], self.k0, self.k1, beta, st.beta_feedback, A, B, q,
-                *common, self._consts)
+            ok = voltage_law_end(q2, v2, r_end, self.k0, self.k1, beta, st.beta_feedback, A, B, q,
+                                 *common, wanted, V, requested, nu)
         if not ok:
             raise AirGapClosedError("non-finite predicted position")
         if not self.enabled:
@@ -228,7 +232,33 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         self._AB_grid = (A, B)
         saturated = bool(np.abs(requested).max() > vs.u_max)
         both_on = int((np.minimum(wanted[0::2], wanted[1::2]) > 0.0).sum())
-        return LawResult(V, float(D_phi), nu, requested, saturated, r[0], both_on)
+        return LawResult(V, float(D_phi), nu, requested, saturated, r0, both_on)
+
+    def _sample_compiled(self, t_k: float, y: Measurement, currents: Array) -> ControllerOutput:
+        """:meth:`step` in one call of :func:`~maglev_control.kernels.voltage_sample`: every
+        sample finite, not the first sample, levitation on (the usual case)."""
+        vs, st, ref = self.voltage, self.settings, self.reference
+        q_grid = self._q_grid
+        A, B = self._AB_grid
+        self.obs_chi.set_omega(y.omega)
+        out = np.empty(VS_SIZE)
+        p = self.model.params
+        status, D_phi, self._phi_hat, self._omega_hat, saturated, both_on = voltage_sample(
+            np.array((y.X, y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh, y.omega, y.phi)), currents,
+            self.obs_x.packed, self.obs_p.packed, self.obs_chi.packed, self._D, t_k + st.Ta, st.Ta,
+            p.l_mv, p.l_mh, self._U, self._psi_next, q_grid, A, B, ref.initial, ref._move_table,
+            ref._ellipse_table, self._E3, self.k0, self.k1, st.beta_feedback,
+            vs.end_state == END_BY_MODEL, self._h, self.taus, vs.flux_prediction == FLUX_PAPER,
+            self._f0, vs.u_max, self._mean_weights, self._floor_gaps, self._floor_min, self._geo,
+            self._consts, out)
+        self.missing = ()
+        if status:
+            raise AirGapClosedError("non-finite predicted position")
+        self.wanted_currents = out[VS_WANTED:VS_WANTED + 10]
+        law = LawResult(out[VS_V:VS_V + 10], D_phi, out[VS_NU:VS_NU + 5],
+                        out[VS_REQUESTED:VS_REQUESTED + 10], saturated, out[VS_R0:VS_R0 + 6], both_on)
+        return self._commit(t_k + st.Ta, law, (out[VS_Q_HAT:VS_Q_HAT + 6], out[VS_V_HAT:VS_V_HAT + 6],
+                                               out[VS_BETA:VS_BETA + 5]))
 
     def _apply(self, t: float) -> ControllerOutput:
         self._law_estimate = None
@@ -250,6 +280,10 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         """
         if y.currents is None:
             raise ValueError("the voltage controller needs the measured coil currents")
+        currents = np.asarray(y.currents, dtype=float)
+        if (self.compiled and self.enabled and not self._first_sample and self._q_grid is not None
+                and math.isfinite(y.X + y.Y_mv + y.Y_mh + y.Z_mv + y.Z_mh + y.omega + y.phi)):
+            return self._sample_compiled(t_k, y, currents)
         model = self.model
         q_grid = self._q_grid
         AB = self._AB_grid
@@ -257,7 +291,6 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             q_hat, _, _ = self._estimate()
             q_grid = np.ascontiguousarray(np.broadcast_to(q_hat, (len(self.taus), 6)))
             AB = tuple(np.ascontiguousarray(m) for m in self._flux_map(q_grid))
-        currents = np.asarray(y.currents, dtype=float)
         radial = (y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
         if all(math.isfinite(v) for v in radial) and math.isfinite(y.X):
             Y, Z, psi, theta = model.coordinates_from_sensors(*radial)
@@ -266,9 +299,10 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             q_meas = q_grid[0]                       # failed position sensor: predicted position
         A, B = AB                                   # flux map of the period of _U (from the law)
         if self.compiled:                           # (A, B, q_grid: contiguous, from the kernels)
-            self._psi_next, nu, _ = voltage_measure(
-                currents, np.ascontiguousarray(q_meas, dtype=float), A, B, self._U, self._psi_next,
-                q_grid, self._mean_weights, self._floor_gaps, self._floor_min, self._geo)
+            nu = np.empty(5)
+            voltage_measure(currents, np.ascontiguousarray(q_meas, dtype=float), A, B, self._U,
+                            self._psi_next, q_grid, self._mean_weights, self._floor_gaps,
+                            self._floor_min, self._geo, nu)
         else:
             psi_k = model.flux_from_current(currents, model.bounded_air_gaps(q_meas))    # (32)
             # a failed current measurement: keep the predicted flux of that coil

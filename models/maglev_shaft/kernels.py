@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from ._jit import njit
 
 __all__ = ["CONTACT", "FREE", "NONFINITE_INPUT", "NONFINITE_STATE", "pack_model", "pack_plant",
-           "plant_step", "rk_free_flight", "shaft_rhs_free"]
+           "plant_step", "rk_free_flight", "sensor_coordinates", "shaft_rhs_free"]
 
 Array = NDArray[np.float64]
 
@@ -75,6 +75,18 @@ def pack_plant(model, clearance_axial: float, clearance_radial: float, unbalance
     geo, consts = pack_model(model)
     return geo, np.concatenate((consts, [clearance_axial, clearance_radial ** 2, unbalance_e,
                                          unbalance_angle]))
+
+
+def sensor_coordinates(Y_mv: float, Y_mh: float, Z_mv: float, Z_mh: float, l_mv: float,
+                       l_mh: float) -> tuple[float, float, float, float]:
+    """The sensor equations (4) solved for ``(Y, Z, psi, theta)`` (scalars; plain Python for
+    ``ShaftModel.coordinates_from_sensors``, compiled inside the voltage kernel)."""
+    L = l_mv + l_mh
+    theta = (Y_mv - Y_mh) / L
+    psi = (Z_mh - Z_mv) / L
+    Y = (l_mh * Y_mv + l_mv * Y_mh) / L
+    Z = (l_mh * Z_mv + l_mv * Z_mh) / L
+    return Y, Z, psi, theta
 
 
 @njit

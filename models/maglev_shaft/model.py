@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .kernels import flux_transition_grid, smooth_split
+from .kernels import flux_transition_grid, sensor_coordinates, smooth_split
 from .parameters import COILS, PAIRS, ShaftParameters
 
 __all__ = ["AirGapClosedError", "GAP_FLOOR", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
@@ -447,13 +447,7 @@ class ShaftModel:
     def coordinates_from_sensors(self, Y_mv: float, Y_mh: float, Z_mv: float, Z_mh: float
                                  ) -> tuple[float, float, float, float]:
         """Solve the sensor equations (4) for ``(Y, Z, psi, theta)``."""
-        p = self.params
-        L = p.l_mv + p.l_mh
-        theta = (Y_mv - Y_mh) / L
-        psi = (Z_mh - Z_mv) / L
-        Y = (p.l_mh * Y_mv + p.l_mv * Y_mh) / L
-        Z = (p.l_mh * Z_mv + p.l_mv * Z_mh) / L
-        return Y, Z, psi, theta
+        return sensor_coordinates(Y_mv, Y_mh, Z_mv, Z_mh, self.params.l_mv, self.params.l_mh)
 
     # ------------------------------------------------------------------ energy
     def joule_power(self, i: Array) -> float:
