@@ -116,6 +116,48 @@ def test_discrete_law_kernel_equals_numpy(traj: dict, disc: int, beta: bool) -> 
     assert 0 < n_sat < 60          # both branches of the current limit were exercised
 
 
+def _current_loop(compiled: bool, traj: dict, disc: int, steps: int = 60) -> tuple[np.ndarray, int]:
+    """Closed loop at Ta = 1 ms; sample 25 has a failed sensor (the Python path bridges it)."""
+    ctl = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(discretization=disc),
+                                     compiled=compiled)
+    spin = traj.get("spin", {}).get("omega0", 0.0)
+    sim = ShaftSimulator(P, initial=InitialState(v=np.array([0, 0, 0, 0, 0, spin], float)))
+    out = ctl.initialize(0.0)
+    U, D = out.coil, out.D_phi
+    rows, fast = [], 0
+    for k in range(steps):
+        q = sim.q
+        s = M.sensor_outputs(q).tolist()
+        if k == 25:
+            s[1] = float("nan")
+        before = ctl.n_missing
+        nxt = ctl.step(k * 1e-3, Measurement(float(q[0]), *s, omega=float(sim.v[5]), phi=float(q[5])))
+        fast += ctl.n_missing == before and k > 0
+        sim.step(1e-3, PlantInputs(coil=U, D_phi=D))
+        U, D = nxt.coil, nxt.D_phi
+        rows.append(np.concatenate((sim.x, U, [D], nxt.nu, nxt.q_hat, nxt.v_hat, nxt.beta_hat, nxt.ref,
+                                    nxt.requested, [ctl.n_saturated, ctl.n_missing])))
+    return np.array(rows), fast
+
+
+@pytest.mark.parametrize("traj", [FIG2, FIG3], ids=["moves", "ellipse"])
+@pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
+def test_current_sample_kernel_equals_numpy_loop(traj: dict, disc: int) -> None:
+    """The one-call sample (observers + law) equals the numpy controller in closed loop."""
+    a, _ = _current_loop(False, traj, disc)
+    b, fast = _current_loop(True, traj, disc)
+    assert fast >= 55                               # the fused path ran (all but 3 samples)
+    assert a[-1, -1] == b[-1, -1] == 1              # the failed sample was bridged
+    assert np.abs(a[:, 1]).max() > 2e-5             # the shaft moved
+    # signals below 1e-9 (SI) are rounding noise on both paths (the tilt of these
+    # trajectories: 1e-18 rad); the others agree to 1e-9 of their range
+    scale = np.abs(a).max(axis=0)
+    live = scale > 1e-9
+    assert live.sum() > 30
+    assert np.max(np.abs(a - b)[:, live] / scale[live]) < 1e-9
+    assert np.abs(b[:, ~live]).max() < 1e-9
+
+
 def test_discrete_law_kernel_refuses_non_finite_prediction() -> None:
     for ctl in _law_pair(FIG2):
         q = np.zeros(6)

@@ -40,7 +40,8 @@ from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
 from maglev_shaft.kernels import pack_model
 from maglev_shaft.model import GAP_FLOOR
 
-from .kernels import LAW_OK, discrete_law
+from .kernels import (CS_BETA, CS_CURRENTS, CS_NU, CS_Q_HAT, CS_R0, CS_REQUESTED, CS_SIZE, CS_V_HAT, LAW_OK,
+                      current_sample, discrete_law)
 
 from .observer import SubsystemObserver
 from .trajectory import Reference
@@ -276,10 +277,12 @@ class DiscreteFlatnessController:
         mode = self.discretization if discretization is None else discretization
         if self.compiled:
             ref = self.reference
-            requested, currents, D_phi, nu, saturated, both_on, status, r0 = discrete_law(
+            requested, currents, nu, r0 = np.empty(N_COILS), np.empty(N_COILS), np.empty(5), np.empty(6)
+            D_phi, saturated, both_on, status = discrete_law(
                 t, self.taus, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat,
                 beta_hat, self.settings.beta_feedback, mode != MEAN_VALUE, self._mean_weights,
-                self.settings.i_max, self._floor_gaps, self._floor_min, self._geo, self._consts)
+                self.settings.i_max, self._floor_gaps, self._floor_min, self._geo, self._consts,
+                requested, currents, nu, r0)
             if status != LAW_OK:
                 raise AirGapClosedError("non-finite predicted position")
             return LawResult(currents, float(D_phi), nu, requested, bool(saturated), r0, int(both_on))
@@ -405,5 +408,30 @@ class DiscreteFlatnessController:
         ControllerOutput
             ``U_{k+1}`` and the estimates for ``t_{k+1}``, to be shown from ``t_{k+1}`` on.
         """
+        if (self.compiled and self.enabled and not self._first_sample
+                and math.isfinite(y.X + y.Y_mv + y.Y_mh + y.Z_mv + y.Z_mh + y.omega + y.phi)):
+            return self._current_sample_compiled(t_k, y)
         self._observe(t_k, y, self._nu)
         return self._apply(t_k + self.settings.Ta)
+
+    def _current_sample_compiled(self, t_k: float, y: Measurement) -> ControllerOutput:
+        """:meth:`step` in one call of :func:`~maglev_control.kernels.current_sample`: every
+        sample finite, not the first sample, levitation on (the usual case)."""
+        st, ref = self.settings, self.reference
+        self.obs_chi.set_omega(y.omega)
+        out = np.empty(CS_SIZE)
+        p = self.model.params
+        D_phi, saturated, both_on, status, self._phi_hat, self._omega_hat = current_sample(
+            np.array((y.X, y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh, y.omega, y.phi)), self._nu,
+            self.obs_x.packed, self.obs_p.packed, self.obs_chi.packed, self._D, t_k + st.Ta, st.Ta,
+            p.l_mv, p.l_mh, self.taus, ref.initial, ref._move_table, ref._ellipse_table, self._E3,
+            st.beta_feedback, self.discretization != MEAN_VALUE, self._mean_weights, st.i_max,
+            self._floor_gaps, self._floor_min, self._geo, self._consts, out)
+        self.missing = ()
+        if status != LAW_OK:
+            raise AirGapClosedError("non-finite predicted position")
+        law = LawResult(out[CS_CURRENTS:CS_CURRENTS + N_COILS], D_phi, out[CS_NU:CS_NU + 5],
+                        out[CS_REQUESTED:CS_REQUESTED + N_COILS], saturated, out[CS_R0:CS_R0 + 6],
+                        both_on)
+        return self._commit(t_k + st.Ta, law, (out[CS_Q_HAT:CS_Q_HAT + 6], out[CS_V_HAT:CS_V_HAT + 6],
+                                               out[CS_BETA:CS_BETA + 5]))

@@ -1,6 +1,7 @@
 """Compiled kernel of the discrete current law (paper eqs. 5-8, 10-12, 30) for one period.
 
-:meth:`DiscreteFlatnessController.control` calls :func:`discrete_law`; the numpy composition
+:meth:`DiscreteFlatnessController.control` calls :func:`discrete_law` (and a usual sample,
+observers included, is one call of :func:`current_sample`); the numpy composition
 of :meth:`~DiscreteFlatnessController.predict` and
 :meth:`~DiscreteFlatnessController.subsample_currents` is the reference it is tested against
 (``compiled=False`` selects it).  The model equations come from
@@ -22,9 +23,10 @@ from maglev_shaft.kernels import (CONST_THETA1, ROW_K, ROW_R, bearing_accelerati
 from .observer import observer_correct
 from .trajectory import ellipse_terms, polynomial_p_clipped
 
-__all__ = ["LAW_OK", "LAW_NONFINITE", "VS_BETA", "VS_NU", "VS_Q_HAT", "VS_R0", "VS_REQUESTED",
+__all__ = ["CS_BETA", "CS_CURRENTS", "CS_NU", "CS_Q_HAT", "CS_R0", "CS_REQUESTED", "CS_SIZE", "CS_V_HAT",
+           "LAW_OK", "LAW_NONFINITE", "VS_BETA", "VS_NU", "VS_Q_HAT", "VS_R0", "VS_REQUESTED",
            "VS_SIZE", "VS_V", "VS_V_HAT", "VS_WANTED", "discrete_law", "mean_flux_accelerations",
-           "mean_flux_accelerations_into", "predict_grid", "reference_grid", "voltage_law_end",
+           "mean_flux_accelerations_into", "current_sample", "predict_grid", "reference_grid", "voltage_law_end",
            "voltage_law_first", "voltage_measure", "voltage_sample"]
 
 _poly = njit(polynomial_p_clipped)
@@ -64,8 +66,9 @@ def predict_grid(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
 def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
                  E3: Array, q_hat: Array, v_hat: Array,
                  beta: Array, use_beta: bool, quasi: bool, weights: Array, i_max: float,
-                 floor_gaps: Array, floor_min: float, geo: Array, consts: Array
-                 ) -> tuple[Array, Array, float, Array, bool, int, int, Array]:
+                 floor_gaps: Array, floor_min: float, geo: Array, consts: Array,
+                 requested: Array, currents: Array, nu: Array, r0: Array
+                 ) -> tuple[float, bool, int, int]:
     """Constant coil currents of one period by the mean-value (10)-(12) or quasi-continuous law.
 
     Parameters
@@ -96,33 +99,35 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
         ``floor * min(sigma)``: below it the gaps are bounded.
     geo, consts : arrays
         From :func:`maglev_shaft.kernels.pack_model`.
+    requested, currents : array, shape (10,)
+        Out: mean (11) or quasi-continuous currents, before and after clipping at ``i_max``.
+    nu : array, shape (5,)
+        Out: mean accelerations (30) of the clipped currents at the predicted positions.
+    r0 : array, shape (6,)
+        Out: the reference at ``t``.
 
     Returns
     -------
-    requested, currents : ndarray, shape (10,)
-        Mean (11) or quasi-continuous currents, before and after clipping at ``i_max``.
     D_phi : float
         Motor torque [N m].
-    nu : ndarray, shape (5,)
-        Mean accelerations (30) of the clipped currents at the predicted positions.
     saturated : bool
     both_on : int
         Sub-samples x pairs with both coils on (0 by construction of (8)).
     status : int
         :data:`LAW_OK` or :data:`LAW_NONFINITE` (the other results are then meaningless).
-    r0 : ndarray, shape (6,)
-        The reference at ``t``.
     """
     r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
+    for j in range(6):
+        r0[j] = r[0, j]
     q, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
     # air gaps at the predicted positions, bounded as ShaftModel.bounded_air_gaps
     gaps = np.empty((n, 10))
     if not bounded_air_gaps_rows(q, floor_gaps, floor_min, geo, gaps):
-        return (np.zeros(10), np.zeros(10), 0.0, np.zeros(5), False, 0, LAW_NONFINITE, r[0].copy())
+        return 0.0, False, 0, LAW_NONFINITE
     # (5) and (8) at the sub-samples used, their mean (11)
     m = 1 if quasi else n
-    requested = np.zeros(10)
+    requested[:] = 0.0
     D_phi = 0.0
     both_on = 0
     F = np.empty(5)
@@ -144,19 +149,17 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
     for c in range(10):
         if requested[c] > i_max:
             saturated = True
-    currents = requested.copy()
-    if saturated:
-        for c in range(10):
-            currents[c] = min(requested[c], i_max)
+    for c in range(10):
+        currents[c] = min(requested[c], i_max) if saturated else requested[c]
     # (30): mean accelerations of the applied currents at the predicted positions, force law (2)
-    nu = np.zeros(5)
+    nu[:] = 0.0
     acc = np.empty(5)
     for i in range(n):
         pair_forces_from_currents_into(currents, gaps[i], geo, F)
         bearing_accelerations_into(F, q[i, 0], geo, acc)
         for j in range(5):
             nu[j] += weights[i] * acc[j]
-    return requested, currents, D_phi, nu, saturated, both_on, LAW_OK, r[0].copy()
+    return D_phi, saturated, both_on, LAW_OK
 
 
 @njit
@@ -357,15 +360,6 @@ VS_V, VS_REQUESTED, VS_WANTED, VS_NU, VS_Q_HAT, VS_V_HAT, VS_BETA, VS_R0, VS_SIZ
 
 
 @njit
-def _estimate_into(ox: CArray, op: CArray, oc: CArray, phi_hat: float, omega_hat: float,
-                   q: Array, v: Array, beta: Array) -> None:
-    """``DiscreteFlatnessController._estimate``: ``(q, v, beta)`` from the observers' packed rows."""
-    q[0], q[1], q[2], q[3], q[4], q[5] = ox[0].real, op[0].real, op[0].imag, oc[0].real, oc[0].imag, phi_hat
-    v[0], v[1], v[2], v[3], v[4], v[5] = ox[1].real, op[1].real, op[1].imag, oc[1].real, oc[1].imag, omega_hat
-    beta[0], beta[1], beta[2], beta[3], beta[4] = ox[2].real, op[2].real, op[2].imag, oc[2].real, oc[2].imag
-
-
-@njit
 def _correct(o: CArray, y: complex, nu: complex) -> None:
     o[0], o[1], o[2] = _obs_correct(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], o[9], o[10],
                                     o[11], y, nu)
@@ -375,6 +369,73 @@ def _correct(o: CArray, y: complex, nu: complex) -> None:
 def _predict(o: CArray, nu: complex) -> tuple[complex, complex, complex]:
     # observer_predict: the step with zero gain
     return _obs_correct(o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], o[8], 0j, 0j, 0j, o[0], nu)
+
+
+@njit
+def _observe_finite(y: Array, q_meas: Array, nu: Array, obs_x: CArray, obs_p: CArray, obs_chi: CArray,
+                    D_applied: float, Ta: float, theta1: float, q_hat: Array, v_hat: Array,
+                    beta: Array) -> tuple[float, float]:
+    """``DiscreteFlatnessController._observe`` and ``_estimate`` for finite samples: the three
+    observer steps of section 5.3 (:func:`~maglev_control.observer.observer_correct`, rows
+    :attr:`SubsystemObserver.packed` updated in place) driven by ``nu`` and the measured
+    coordinates ``q_meas``, the spin predicted with the applied torque; writes the estimate
+    ``q_hat, v_hat, beta`` and returns ``(phi_hat, omega_hat)``."""
+    _correct(obs_x, complex(q_meas[0]), complex(nu[0]))
+    _correct(obs_p, complex(q_meas[1], q_meas[2]), complex(nu[1], nu[2]))
+    _correct(obs_chi, complex(q_meas[3], q_meas[4]), complex(nu[3], nu[4]))
+    omega = y[5]
+    alpha = D_applied / theta1
+    phi_hat = y[6] + omega * Ta + 0.5 * alpha * Ta * Ta
+    omega_hat = omega + alpha * Ta
+    ox, op, oc = obs_x, obs_p, obs_chi
+    q_hat[0], q_hat[1], q_hat[2], q_hat[3], q_hat[4] = ox[0].real, op[0].real, op[0].imag, oc[0].real, oc[0].imag
+    v_hat[0], v_hat[1], v_hat[2], v_hat[3], v_hat[4] = ox[1].real, op[1].real, op[1].imag, oc[1].real, oc[1].imag
+    beta[0], beta[1], beta[2], beta[3], beta[4] = ox[2].real, op[2].real, op[2].imag, oc[2].real, oc[2].imag
+    q_hat[5] = phi_hat
+    v_hat[5] = omega_hat
+    return phi_hat, omega_hat
+
+
+@njit
+def _measured_coordinates(y: Array, l_mv: float, l_mh: float) -> Array:
+    """``(X, Y, Z, psi, theta, 0)`` from ``y = (X, Y_mv, Y_mh, Z_mv, Z_mh, ...)`` by (4)."""
+    Yc, Zc, psi, theta = _coordinates(y[1], y[2], y[3], y[4], l_mv, l_mh)
+    q = np.empty(6)
+    q[0], q[1], q[2], q[3], q[4], q[5] = y[0], Yc, Zc, psi, theta, 0.0
+    return q
+
+
+#: layout of the result row of :func:`current_sample` (offsets)
+CS_CURRENTS, CS_REQUESTED, CS_NU, CS_Q_HAT, CS_V_HAT, CS_BETA, CS_R0, CS_SIZE = (
+    0, 10, 20, 25, 31, 37, 42, 48)
+
+
+@njit
+def current_sample(y: Array, nu_applied: Array, obs_x: CArray, obs_p: CArray, obs_chi: CArray,
+                   D_applied: float, t_next: float, Ta: float, l_mv: float, l_mh: float,
+                   taus: Array, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
+                   E3: Array, use_beta: bool, quasi: bool, weights: Array, i_max: float,
+                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array
+                   ) -> tuple[float, bool, int, int, float, float]:
+    """One whole sample of the current controller (``DiscreteFlatnessController.step``) when
+    every sample is finite and it is not the first: the coordinates (4), the observer steps
+    driven by the mean accelerations ``nu_applied`` of the input applied now
+    (:func:`_observe_finite`), then :func:`discrete_law` at ``t_next``.
+
+    ``y`` is ``(X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi)``; results go to ``out`` (offsets
+    ``CS_*``).  Returns ``(D_phi, saturated, both_on, status, phi_hat, omega_hat)``.
+    """
+    q_meas = _measured_coordinates(y, l_mv, l_mh)
+    q_hat = out[CS_Q_HAT:CS_Q_HAT + 6]
+    v_hat = out[CS_V_HAT:CS_V_HAT + 6]
+    beta = out[CS_BETA:CS_BETA + 5]
+    phi_hat, omega_hat = _observe_finite(y, q_meas, nu_applied, obs_x, obs_p, obs_chi, D_applied, Ta,
+                                         consts[CONST_THETA1], q_hat, v_hat, beta)
+    D_phi, saturated, both_on, status = discrete_law(
+        t_next, taus, ref_initial, ref_moves, ref_ellipse, E3, q_hat, v_hat, beta, use_beta, quasi,
+        weights, i_max, floor_gaps, floor_min, geo, consts, out[CS_REQUESTED:CS_REQUESTED + 10],
+        out[CS_CURRENTS:CS_CURRENTS + 10], out[CS_NU:CS_NU + 5], out[CS_R0:CS_R0 + 6])
+    return D_phi, saturated, both_on, status, phi_hat, omega_hat
 
 
 @njit
@@ -402,24 +463,16 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
     go to ``out`` (offsets ``VS_*``).  Returns ``(status, D_phi, phi_hat, omega_hat,
     saturated, both_on)``, status :data:`LAW_OK` or :data:`LAW_NONFINITE`.
     """
-    Yc, Zc, psi, theta = _coordinates(y[1], y[2], y[3], y[4], l_mv, l_mh)
-    q_meas = np.empty(6)
-    q_meas[0], q_meas[1], q_meas[2], q_meas[3], q_meas[4], q_meas[5] = y[0], Yc, Zc, psi, theta, 0.0
+    q_meas = _measured_coordinates(y, l_mv, l_mh)
     nu_m = np.empty(5)
     voltage_measure(currents, q_meas, A, B, U, psi_next, q_grid, weights, floor_gaps, floor_min, geo,
                     nu_m)
-    # observers (section 5.3), spin predicted with the applied torque
-    _correct(obs_x, complex(y[0]), complex(nu_m[0]))
-    _correct(obs_p, complex(Yc, Zc), complex(nu_m[1], nu_m[2]))
-    _correct(obs_chi, complex(psi, theta), complex(nu_m[3], nu_m[4]))
-    omega = y[5]
-    alpha = D_applied / consts[CONST_THETA1]
-    phi_hat = y[6] + omega * Ta + 0.5 * alpha * Ta * Ta
-    omega_hat = omega + alpha * Ta
     q_hat = out[VS_Q_HAT:VS_Q_HAT + 6]
     v_hat = out[VS_V_HAT:VS_V_HAT + 6]
     beta = out[VS_BETA:VS_BETA + 5]
-    _estimate_into(obs_x, obs_p, obs_chi, phi_hat, omega_hat, q_hat, v_hat, beta)
+    phi_hat, omega_hat = _observe_finite(y, q_meas, nu_m, obs_x, obs_p, obs_chi, D_applied, Ta,
+                                         consts[CONST_THETA1], q_hat, v_hat, beta)
+    alpha = D_applied / consts[CONST_THETA1]
     # the law for the period starting at t_next
     V = out[VS_V:VS_V + 10]
     requested = out[VS_REQUESTED:VS_REQUESTED + 10]

@@ -234,7 +234,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         both_on = int((np.minimum(wanted[0::2], wanted[1::2]) > 0.0).sum())
         return LawResult(V, float(D_phi), nu, requested, saturated, r0, both_on)
 
-    def _sample_compiled(self, t_k: float, y: Measurement, currents: Array) -> ControllerOutput:
+    def _voltage_sample_compiled(self, t_k: float, y: Measurement, currents: Array) -> ControllerOutput:
         """:meth:`step` in one call of :func:`~maglev_control.kernels.voltage_sample`: every
         sample finite, not the first sample, levitation on (the usual case)."""
         vs, st, ref = self.voltage, self.settings, self.reference
@@ -283,7 +283,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         currents = np.asarray(y.currents, dtype=float)
         if (self.compiled and self.enabled and not self._first_sample and self._q_grid is not None
                 and math.isfinite(y.X + y.Y_mv + y.Y_mh + y.Z_mv + y.Z_mh + y.omega + y.phi)):
-            return self._sample_compiled(t_k, y, currents)
+            return self._voltage_sample_compiled(t_k, y, currents)
         model = self.model
         q_grid = self._q_grid
         AB = self._AB_grid

@@ -1,4 +1,6 @@
 """FMU slave ``ShaftPlantVoltage``: the shaft driven by coil voltages (flux linkages as states)."""
+import numpy as np
+
 from maglev_shaft import COILS
 from maglev_plant.slave import ShaftPlantBase
 from maglev_fmi import pin_slave_module
@@ -13,13 +15,13 @@ class ShaftPlantVoltage(ShaftPlantBase):
     coil_input = ("u", "V", "voltage")
 
     def _declare_extra_outputs(self) -> None:
-        for c in COILS:
-            self.declare(f"i_{c}", "output", "A", f"measured current of coil {c}, from eq. (32)", 0.0)
+        self._current_names = [f"i_{c}" for c in COILS]
+        for c, name in zip(COILS, self._current_names):
+            self.declare(name, "output", "A", f"measured current of coil {c}, from eq. (32)", 0.0)
 
-    def _update_extra_outputs(self) -> None:
-        assert self.sim is not None
-        for c, i in zip(COILS, self.sim.measured_currents().tolist()):
-            setattr(self, f"i_{c}", i)
+    def _update_extra_outputs(self, currents: np.ndarray) -> None:
+        # the coil currents of eq. (32) (ShaftSimulator.coil_currents in voltage mode)
+        self.__dict__.update(zip(self._current_names, currents.tolist()))
 
 
 pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

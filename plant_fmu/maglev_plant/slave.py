@@ -76,8 +76,8 @@ class ShaftPlantBase(ModelSlave):
     def _declare_extra_outputs(self) -> None:
         pass
 
-    def _update_extra_outputs(self) -> None:
-        pass
+    def _update_extra_outputs(self, currents: np.ndarray) -> None:
+        """Outputs of a subclass; ``currents`` are the coil currents now [A]."""
 
     # -- ModelSlave hooks
     def _initialize(self) -> None:
@@ -110,9 +110,10 @@ class ShaftPlantBase(ModelSlave):
         raw[0] = q[0]
         raw[1:] = sim.model.sensor_outputs(q)
         measured = self.sensors.measure(raw, int(self.sensor_dropout)).tolist()
+        currents = sim.coil_currents(self._inputs)
         self.__dict__.update(zip(_OUTPUT_ORDER, q[1:6].tolist() + [float(sim.x[11])] + measured + [
-            1.0 if sim.touchdown else 0.0, sim.model.joule_power(sim.coil_currents(self._inputs))]))
-        self._update_extra_outputs()
+            1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)]))
+        self._update_extra_outputs(currents)
 
     def _internal_state(self) -> dict[str, Any]:
         if self.sim is None:
