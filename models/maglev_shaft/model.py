@@ -444,6 +444,10 @@ class ShaftModel:
             return np.array(_sensor_equations(p, Y, Z, psi, theta))
         return np.stack(_sensor_equations(p, q[..., 1], q[..., 2], q[..., 3], q[..., 4]), axis=-1)
 
+    def sensor_values(self, Y: float, Z: float, psi: float, theta: float) -> list[float]:
+        """:meth:`sensor_outputs` of one state as Python floats ``[Y_mv, Y_mh, Z_mv, Z_mh]``, eq. (4)."""
+        return _sensor_equations(self.params, Y, Z, psi, theta)  # type: ignore[return-value]
+
     def coordinates_from_sensors(self, Y_mv: float, Y_mh: float, Z_mv: float, Z_mh: float
                                  ) -> tuple[float, float, float, float]:
         """Solve the sensor equations (4) for ``(Y, Z, psi, theta)``."""

@@ -52,6 +52,11 @@ class SensorChain:
         self.quantization = float(quantization)
         self.rng = np.random.Generator(np.random.PCG64(int(seed)))
 
+    @property
+    def ideal(self) -> bool:
+        """No noise and no quantization: without dropout the chain passes the values unchanged."""
+        return self.noise_std == 0.0 and self.quantization == 0.0
+
     def measure(self, values: NDArray[np.float64], dropout: int = 0) -> NDArray[np.float64]:
         """Measured signals for the true ``values`` (shape (5,)); see the module docstring."""
         y = np.array(values, dtype=float)

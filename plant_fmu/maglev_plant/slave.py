@@ -105,13 +105,13 @@ class ShaftPlantBase(ModelSlave):
     def _update_outputs(self) -> None:
         sim = self.sim
         assert sim is not None
-        q = sim.q
-        raw = np.empty(5)
-        raw[0] = q[0]
-        raw[1:] = sim.model.sensor_outputs(q)
-        measured = self.sensors.measure(raw, int(self.sensor_dropout)).tolist()
+        X, Y, Z, psi, theta, phi = sim.x[:6].tolist()
+        true = [X] + sim.model.sensor_values(Y, Z, psi, theta)               # eq. (4)
+        dropout = int(self.sensor_dropout)
+        measured = true if dropout == 0 and self.sensors.ideal else (
+            self.sensors.measure(np.array(true), dropout).tolist())
         currents = sim.coil_currents(self._inputs)
-        self.__dict__.update(zip(_OUTPUT_ORDER, q[1:6].tolist() + [float(sim.x[11])] + measured + [
+        self.__dict__.update(zip(_OUTPUT_ORDER, [Y, Z, psi, theta, phi, float(sim.x[11])] + measured + [
             1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)]))
         self._update_extra_outputs(currents)
 
