@@ -240,7 +240,12 @@ def test_kernels_without_numba_give_the_compiled_results() -> None:
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["jit"] is False
     compiled = _voltage_loop(True, 12)[-1]
-    assert np.allclose(res["x"], compiled, rtol=1e-11, atol=1e-18)
+    uncompiled = np.asarray(res["x"])
+    # per quantity (positions, rates, flux linkages, voltages, nu): 1e-11 of the relative
+    # error and 1e-11 of the block's scale (numba's libm and Python's differ in the last bit)
+    for block in (slice(0, 6), slice(6, 12), slice(12, 22), slice(22, 32), slice(32, 37)):
+        a, b = uncompiled[block], compiled[block]
+        assert np.allclose(a, b, rtol=1e-11, atol=1e-11 * np.abs(b).max())
 
 
 @pytest.mark.parametrize("identical", [True, False])

@@ -217,21 +217,19 @@ def smooth_split(F: Array, f0: Array, out: Array) -> None:
 def flux_transition_grid(rho: Array, h: float, A: Array, B: Array) -> None:
     """``A``, ``B`` of ``ShaftModel.flux_transition`` (its only implementation) from the decay
     rates ``rho`` (n x 10) on a grid of spacing ``h``: on each interval the mean of the end
-    rates, ``d = rho_mid h``, ``A_i = exp(-sum d)``, ``B_i = A_i sum(exp(sum d)(1 - exp(-d))/rho_mid)``.
+    rates, ``d = rho_mid h``, ``A_i = exp(-sum d)``, ``B_i = A_i sum(exp(sum d)(1 - exp(-d))/rho_mid)``,
+    evaluated by the recurrence ``A_i = A_{i-1} e``, ``B_i = B_{i-1} e + (1 - e)/rho_mid`` with
+    ``e = exp(-d)`` (one ``expm1`` per interval).
     """
     n = rho.shape[0]
     for c in range(rho.shape[1]):
         A[0, c] = 1.0
         B[0, c] = 0.0
-        lam = 0.0
-        acc = 0.0
         for i in range(1, n):
             rho_mid = 0.5 * (rho[i, c] + rho[i - 1, c])
-            d = rho_mid * h
-            lam += d
-            acc += math.exp(lam) * (-math.expm1(-d)) / rho_mid
-            A[i, c] = math.exp(-lam)
-            B[i, c] = acc * A[i, c]
+            em = math.expm1(-rho_mid * h)           # e - 1
+            A[i, c] = A[i - 1, c] * (1.0 + em)
+            B[i, c] = B[i - 1, c] * (1.0 + em) - em / rho_mid
 
 
 @njit
