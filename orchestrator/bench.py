@@ -173,7 +173,13 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
     sim_time = sc.final_time
     fmu_share = {k.split(".", 1)[1]: v / loop for k, v in best.items() if k.startswith("doStep.")}
     in_proc = min(in_process_loop(plant, ctl, mode, sim_time)[0] for _ in range(repeats))
+    n_steps = sc.n_steps
+    master_s = loop * (1.0 - sum(fmu_share.values()))
     return {"scenario": name, "step_size_s": sc.step_size, "simulated_s": sim_time,
+            # per communication step: the FMI loop, its master part (getReal/setReal of every
+            # instance, connections, recording) and the in-process loop
+            "per_step_us": {"fmi_loop": loop / n_steps * 1e6, "master": master_s / n_steps * 1e6,
+                            "in_process": in_proc / n_steps * 1e6},
             "fmi_loop_wall_s": loop, "wall_per_simulated_s": loop / sim_time,
             "real_time_factor": sim_time / loop,
             "share": {**{f"doStep {k}": v for k, v in fmu_share.items()},
@@ -236,6 +242,12 @@ def format_table(res: Mapping[str, Any]) -> str:
         shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
         L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      {c['real_time_factor']:8.1f}x"
                  f"          {c['in_process_real_time_factor']:6.1f}x          {c['fmi_over_in_process']:5.2f}   {shares}")
+    for c in res["closed_loop"]:
+        ps = c.get("per_step_us")
+        if ps:
+            L.append(f"  {c['scenario']:<10} per step: FMI loop {ps['fmi_loop']:.0f} us, of which master "
+                     f"{ps['master']:.0f} us; in process {ps['in_process']:.0f} us (FMI/in-process <= 1.25 "
+                     f"leaves {0.25 * ps['in_process']:.0f} us for all FMI calls and adapters)")
     return "\n".join(L)
 
 

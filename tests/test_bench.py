@@ -20,8 +20,15 @@ def test_bench_reports_every_measurement(fmu_dir: Path, tmp_path: Path) -> None:
         assert loop["simulated_s"] >= 0.05
         assert abs(sum(loop["share"].values()) - 1.0) < 1e-9
         assert loop["fmi_over_in_process"] > 0.0 and loop["real_time_factor"] > 0.0
+        ps = loop["per_step_us"]
+        assert 0.0 < ps["master"] < ps["fmi_loop"]
+        # the per-step figures are the loop totals over the steps
+        steps = round(loop["simulated_s"] / loop["step_size_s"])
+        assert abs(ps["fmi_loop"] * steps * 1e-6 - loop["fmi_loop_wall_s"]) < 1e-9
+        assert abs(ps["in_process"] / ps["fmi_loop"] * loop["fmi_over_in_process"] - 1.0) < 1e-9
     table = format_table(res)
     assert "fig2-mean" in table and "fig4" in table and "compiled kernels: on" in table
+    assert "of which master" in table
     out = write_json(res, tmp_path / "bench.json")
     assert json.loads(out.read_text())["plant"]["position_error_vs_reference_m"] == \
         res["plant"]["position_error_vs_reference_m"]
