@@ -335,3 +335,13 @@ def test_prediction_beyond_a_magnet_gives_bounded_currents_not_an_error():
     assert law.coil.max() <= 8.0 and law.saturated
     with pytest.raises(Exception):
         M.checked_air_gaps(q)                                 # the plant's check still refuses it
+
+
+def test_error_transition_is_the_matrix_exponential() -> None:
+    """(12): the closed form of exp(A_e tau) equals scipy's expm for the double pole at -s0."""
+    from maglev_control.controller import error_transition
+
+    for s0 in (100.0, 500.0, 600.0):
+        A_e = np.array([[0.0, 1.0], [-s0 * s0, -2.0 * s0]])
+        for tau in (0.0, 1e-4, 5e-4, 1e-3, 2e-3):
+            np.testing.assert_allclose(error_transition(s0, tau), expm(A_e * tau), rtol=1e-13, atol=1e-15)

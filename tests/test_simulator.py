@@ -370,3 +370,19 @@ def test_result_independent_of_step_partition() -> None:
             b.step(TA / 4, inputs)
         assert not a.touchdown
         np.testing.assert_allclose(a.q[:5], b.q[:5], rtol=0, atol=1e-12)
+
+
+def test_dop853_tableau_equals_scipys() -> None:
+    """The tableau written out in maglev_plant.dop853_tableau is scipy's DOP853, bit for bit."""
+    from scipy.integrate import DOP853
+
+    from maglev_plant import dop853_tableau as t
+
+    assert t.N_STAGES == DOP853.n_stages
+    full = np.zeros((t.N_STAGES, t.N_STAGES))
+    for s, row in enumerate(t.A):
+        assert len(row) == s
+        full[s, :s] = row
+    assert np.array_equal(full, DOP853.A[:t.N_STAGES, :t.N_STAGES])
+    assert np.array_equal(np.array(t.B), DOP853.B)
+    assert np.array_equal(np.array(t.C), DOP853.C[:t.N_STAGES])

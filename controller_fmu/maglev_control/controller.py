@@ -34,7 +34,6 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import expm
 
 from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
 from maglev_shaft.kernels import pack_model
@@ -144,6 +143,31 @@ class LawResult(NamedTuple):
     both_on: int         #: sub-samples at which both coils of a pair carry current
 
 
+
+def error_transition(s0: float, tau: float) -> Array:
+    """Transition matrix ``exp(A_e tau)`` of the error dynamics (7) used in (12).
+
+    With ``k0 = s0**2`` and ``k1 = 2 s0`` (the double pole at ``-s0`` of the gains (7) here),
+    ``A_e = [[0, 1], [-k0, -k1]]`` has the single eigenvalue ``-s0`` twice, and
+    ``A_e + s0 I`` is nilpotent, so the exponential is exact in closed form:
+    ``exp(A_e tau) = exp(-s0 tau) [[1 + s0 tau, tau], [-s0**2 tau, 1 - s0 tau]]``.
+
+    Parameters
+    ----------
+    s0 : float
+        Pole of the error dynamics [rad/s].
+    tau : float
+        Time since the sample [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        The 2 x 2 matrix mapping ``(e, e')`` at the sample to ``(e, e')`` at ``tau``.
+    """
+    decay = math.exp(-s0 * tau)
+    return decay * np.array([[1.0 + s0 * tau, tau], [-s0 * s0 * tau, 1.0 - s0 * tau]])
+
+
 class DiscreteFlatnessController:
     """Discrete flatness-based controller + observer for the current-controlled shaft.
 
@@ -175,8 +199,7 @@ class DiscreteFlatnessController:
         self.k0, self.k1 = s0 * s0, 2.0 * s0
         Ta, n = settings.Ta, int(settings.n_sub)
         self.taus = np.array([0.0]) if n == 1 else np.arange(n) * (Ta / (n - 1))
-        A_e = np.array([[0.0, 1.0], [-self.k0, -self.k1]])
-        E = np.array([expm(A_e * tau) for tau in self.taus])   # (12), computed once
+        E = np.array([error_transition(s0, tau) for tau in self.taus])   # (12), computed once
         self._E = E
         # third row: e'' = -k0 e - k1 e' of the error dynamics (7)
         self._E3 = np.ascontiguousarray(

@@ -25,18 +25,20 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.integrate import DOP853
 
+from maglev_plant import dop853_tableau as _tableau
 from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftModel, ShaftParameters
 from maglev_shaft.kernels import FREE, NONFINITE_INPUT, NONFINITE_STATE, pack_plant, plant_step, rk_free_flight
 
 # Butcher tableau of the Dormand-Prince 8(5,3) pair (the propagating 8th-order solution),
-# used here with fixed steps.  Coefficients from scipy's DOP853 (Hairer, Norsett, Wanner).
-_RK_STAGES: int = DOP853.n_stages
-_RK_A: list[Array] = [np.ascontiguousarray(DOP853.A[s, :s]) for s in range(_RK_STAGES)]
-_RK_B: Array = np.ascontiguousarray(DOP853.B)
-_RK_C: list[float] = [float(c) for c in DOP853.C[:_RK_STAGES]]
-_RK_A_FULL: Array = np.ascontiguousarray(DOP853.A[:_RK_STAGES, :_RK_STAGES])
+# used here with fixed steps (maglev_plant.dop853_tableau: Hairer, Norsett, Wanner).
+_RK_STAGES: int = _tableau.N_STAGES
+_RK_A: list[Array] = [np.array(row, dtype=np.float64) for row in _tableau.A]
+_RK_B: Array = np.array(_tableau.B, dtype=np.float64)
+_RK_C: list[float] = list(_tableau.C)
+_RK_A_FULL: Array = np.zeros((_RK_STAGES, _RK_STAGES))
+for _s, _row in enumerate(_tableau.A):
+    _RK_A_FULL[_s, :_s] = _row
 
 __all__ = ["InitialState", "PlantEffects", "PlantInputs", "ShaftSimulator", "SimulationError"]
 
