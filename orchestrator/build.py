@@ -15,6 +15,7 @@ Python processes (a ``libpython`` entry in the Linux binary, an entry module in 
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import io
 import logging
 import shutil
@@ -28,10 +29,10 @@ from typing import Iterable, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-from .embedding import host_files, prepare_for_hosts
+from .embedding import RUNTIME_PACKAGES, host_files, prepare_for_hosts
 
 __all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir",
-           "stale_fmus"]
+           "portable_entries", "stale_fmus"]
 
 log = logging.getLogger(__name__)
 
@@ -119,11 +120,15 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
 
 
-def _rewrite(spec: FmuSpec, raw: Path, dest: Path) -> None:
+def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
+             build_site_packages: bool = False) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist() if not i.is_dir()}
     # loadable outside Python too: libpython entry, entry module (orchestrator.embedding)
-    entries = prepare_for_hosts(entries, spec.model_name, Path(spec.script).stem, spec.model_name)
+    entries = prepare_for_hosts(entries, spec.model_name, Path(spec.script).stem, spec.model_name,
+                                build_site_packages=build_site_packages)
+    if portable:
+        entries.update(portable_entries())
     md = entries.pop("modelDescription.xml")
     digest = hashlib.sha256()
     for name in sorted(entries):
@@ -141,8 +146,52 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path) -> None:
     dest.write_bytes(buf.getvalue())
 
 
-def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+def portable_entries(packages: Sequence[str] = RUNTIME_PACKAGES) -> dict[str, bytes]:
+    """``resources/site-packages/...`` entries with the run-time packages of the building environment.
+
+    A portable FMU (``orchestrate build --portable``) carries numpy, numba and llvmlite (with
+    the shared libraries their wheels ship, e.g. ``numpy.libs``) so that its only requirement
+    at the target is the Python runtime it was built for.  Test suites, caches and compiled
+    bytecode are left out.  The boot module puts the folder before the interpreter's own
+    packages; a package the host process has already imported is used as it is.
+
+    Raises
+    ------
+    BuildError
+        If a package is not installed in the building environment.
+    """
+    out: dict[str, bytes] = {}
+    for name in packages:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.submodule_search_locations:
+            raise BuildError(f"--portable: package {name} is not installed in this environment")
+        pkg_dir = Path(next(iter(spec.submodule_search_locations))).resolve()
+        site = pkg_dir.parent
+        folders = [pkg_dir] + [d for d in (site / f"{name}.libs", site / f"{name}_libs") if d.is_dir()]
+        for folder in folders:
+            for path in sorted(folder.rglob("*")):
+                rel = path.relative_to(site)
+                if (not path.is_file() or path.is_symlink() or path.suffix == ".pyc"
+                        or any(part in ("__pycache__", "tests") for part in rel.parts)):
+                    continue
+                out[f"resources/site-packages/{rel.as_posix()}"] = path.read_bytes()
+    return out
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
+              build_site_packages: bool = False) -> Path:
     """Build one FMU into ``out_dir``; returns the path of ``<model_name>.fmu``.
+
+    Parameters
+    ----------
+    spec : FmuSpec
+    out_dir : Path
+    portable : bool, optional
+        Bundle the run-time packages (:func:`portable_entries`): the FMU then needs only the
+        Python runtime it was built for at the target.
+    build_site_packages : bool, optional
+        Let the FMU import from the building environment's ``site-packages`` where they are
+        safe (see :func:`orchestrator.embedding.boot_source`; off by default).
 
     Raises
     ------
@@ -177,13 +226,16 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
             sys.path[:] = saved_path
             sys.modules.pop(Path(spec.script).stem, None)
         dest = out_dir / f"{spec.model_name}.fmu"
-        _rewrite(spec, Path(raw), dest)
+        _rewrite(spec, Path(raw), dest, portable=portable, build_site_packages=build_site_packages)
     log.info("built %s", dest)
     return dest
 
 
-def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None) -> list[Path]:
+def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None, *,
+               portable: bool = False, build_site_packages: bool = False) -> list[Path]:
     """Build the FMUs named (all by default) into ``out_dir`` (default :func:`default_build_dir`).
+
+    ``portable`` and ``build_site_packages``: see :func:`build_fmu`.
 
     Raises
     ------
@@ -198,7 +250,8 @@ def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None) 
         if unknown:
             raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(known)}")
         specs = [known[n] for n in names]
-    return [build_fmu(s, out_dir) for s in specs]
+    return [build_fmu(s, out_dir, portable=portable, build_site_packages=build_site_packages)
+            for s in specs]
 
 
 def _is_current(spec: FmuSpec, path: Path) -> bool:

@@ -16,7 +16,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from .build import build_fmus, default_build_dir
 
     out = Path(args.out) if args.out else default_build_dir()
-    for path in build_fmus(out, args.fmu or None):
+    for path in build_fmus(out, args.fmu or None, portable=args.portable,
+                           build_site_packages=args.build_site_packages):
         print(path)
     return 0
 
@@ -181,6 +182,13 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="build all FMUs (default into ./build/fmu)")
     p.add_argument("--out", help="output folder for the .fmu files")
     p.add_argument("--fmu", action="append", help="build only this FMU (repeatable)")
+    p.add_argument("--portable", action="store_true",
+                   help="bundle numpy, numba and llvmlite: the FMUs then need only the Python "
+                        "runtime they were built for (larger files; docs/importing.md)")
+    p.add_argument("--build-site-packages", action="store_true",
+                   help="let the FMUs import from this environment's site-packages where they are "
+                        "safe (after the host's own packages; a recorded path is a risk where "
+                        "others can create it: docs/importing.md)")
     p.set_defaults(func=_cmd_build)
 
     p = sub.add_parser("list", help="list the built-in scenarios")

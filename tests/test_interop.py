@@ -123,8 +123,10 @@ def test_without_patchelf_the_binary_is_left_alone() -> None:
     assert out["binaries/linux64/M.so"] == b"\x7fELF original"
     assert out["resources/slavemodule.txt"] == boot_module_name("m").encode()
     boot = out[f"resources/{boot_module_name('m')}.py"].decode()
-    assert "from m import M" in boot and "'/somewhere/site-packages'" in boot
+    assert "from m import M" in boot and "/somewhere/site-packages" not in boot   # not recorded
     compile(boot, "boot", "exec")  # valid Python
+    asked = prepare_for_hosts(entries, "M", "m", "M", support, build_site_packages=True)
+    assert "'/somewhere/site-packages'" in asked[f"resources/{boot_module_name('m')}.py"].decode()
     assert entries["resources/slavemodule.txt"] == b"m"  # input not modified
 
 
