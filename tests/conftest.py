@@ -20,3 +20,13 @@ def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def fmu_paths(fmu_dir: Path) -> dict[str, Path]:
     """``{model name: path of the built .fmu}``."""
     return {p.stem: p for p in sorted(fmu_dir.glob("*.fmu"))}
+
+
+@pytest.fixture(scope="session")
+def portable_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The current plant and controller built with ``--portable`` (numpy, numba, llvmlite inside)."""
+    from orchestrator.build import build_fmus
+
+    out = tmp_path_factory.mktemp("fmu_portable")
+    build_fmus(out, ["ShaftPlantCurrent", "ShaftControllerCurrent"], portable=True)
+    return out

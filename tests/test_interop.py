@@ -179,12 +179,13 @@ def _system_python() -> Path:
     return exe
 
 
-def test_other_python_host_finds_the_build_environment(fig2_short: tuple[Scenario, RunResult],
-                                                       tmp_path: Path) -> None:
-    """A second interpreter (Debian's static python3, no numpy of its own) loads the FMUs with
-    ctypes; numpy and scipy come from the environment that built them."""
+def test_other_python_host_runs_the_portable_fmus(portable_fmu_dir: Path, fig2_short: tuple[Scenario, RunResult],
+                                                 tmp_path: Path) -> None:
+    """A second interpreter (Debian's static python3, no numpy of its own) loads the portable
+    FMUs with ctypes: numpy, numba and llvmlite come from the FMUs themselves."""
     exe = _system_python()
-    scenario, ours = fig2_short
+    _, ours = fig2_short
+    scenario = load_scenario("fig2-mean", portable_fmu_dir, SHORT)
     plan, columns = _write_plan(scenario, tmp_path)
     done = subprocess.run([str(exe), str(C_HOST_SOURCE.parent / "ctypes_host.py"), str(plan)],
                           capture_output=True, text=True, env=_clean_env(), timeout=600, check=False)
@@ -193,6 +194,21 @@ def test_other_python_host_finds_the_build_environment(fig2_short: tuple[Scenari
     assert rows.shape == (scenario.n_steps + 1, len(columns) + 1)
     for j, col in enumerate(columns, start=1):
         np.testing.assert_allclose(rows[:, j], ours.data[col], rtol=0, atol=1e-12, err_msg=col)
+
+
+def test_other_python_host_is_told_what_the_default_build_needs(fig2_short: tuple[Scenario, RunResult],
+                                                                 tmp_path: Path) -> None:
+    """The default build in an interpreter without numpy: the log names numpy and the remedy."""
+    exe = _system_python()
+    done = subprocess.run([str(exe), "-c", "import numpy"], capture_output=True, text=True, check=False)
+    if done.returncode == 0:
+        pytest.skip("/usr/bin/python3 has numpy here: nothing is missing")
+    scenario, _ = fig2_short
+    plan, _ = _write_plan(scenario, tmp_path)
+    done = subprocess.run([str(exe), str(C_HOST_SOURCE.parent / "ctypes_host.py"), str(plan)],
+                          capture_output=True, text=True, env=_clean_env(), timeout=600, check=False)
+    assert done.returncode != 0
+    assert "No module named 'numpy'" in done.stderr and "--portable" in done.stderr, done.stderr[-2000:]
 
 
 # ----------------------------------------------------------------------------- item 2: libcosim
