@@ -5,6 +5,7 @@ under ``resources/`` (the shaft model :mod:`maglev_shaft` and the adapter :mod:`
 in every one).  The build then post-processes ``modelDescription.xml``:
 
 * adds ``<UnitDefinitions>`` and a ``unit`` on every Real variable (PythonFMU writes none);
+* sets ``needsExecutionTool="false"`` (PythonFMU writes ``true``; see :func:`_units_and_xml`);
 * replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
   generation time, and writes the archive with sorted entries and fixed time stamps,
 
@@ -83,13 +84,30 @@ def _slave_class(spec: FmuSpec) -> type:
 
 
 def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> bytes:
-    """Add units and unit definitions, set a content-derived GUID, drop the time stamp."""
+    """Add units and unit definitions, set a content-derived GUID, drop the time stamp, and
+    declare ``needsExecutionTool="false"``.
+
+    ``needsExecutionTool`` (FMI 2.0, section 4.3.1, and ``fmi2ModelDescription.xsd``): "If
+    true, a tool is needed to execute the model and the FMU just contains the communication to
+    this tool" -- tool coupling, where the FMU's binary talks to a separate simulator that must
+    be installed and running.  PythonFMU writes ``true`` by default.  Our FMUs need a Python
+    runtime and the packages they import, but that is a runtime library the FMU's binary loads
+    into the host's own process (like any shared library an FMU depends on), not a separate
+    tool: the model itself is in the FMU (``resources/``), nothing runs outside the host process
+    and nothing must be started first.  The same holds for the hand-off build (``--portable``)
+    that carries its own dependencies.  So the flag is ``false`` (PyFMI refuses to load FMUs
+    that declare ``true``).
+    """
     from maglev_fmi import UNIT_DEFINITIONS
 
     slave = _slave_class(spec)(instance_name="build")
     units = {name: info.unit for name, info in slave.variable_info.items()}
     root = ET.fromstring(xml_bytes)
     root.attrib.pop("generationDateAndTime", None)
+    cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise BuildError(f"{spec.model_name}: modelDescription.xml has no CoSimulation element")
+    cosim.set("needsExecutionTool", "false")
     root.set("guid", "{" + str(uuid.uuid5(_GUID_NAMESPACE, spec.model_name + content_digest)) + "}")
     used: list[str] = []
     for sv in root.iter("ScalarVariable"):
@@ -269,7 +287,10 @@ def _is_current(spec: FmuSpec, path: Path) -> bool:
             if not all(arc in names and z.read(arc) == src.read_bytes() for arc, src in expected.items()):
                 return False
             host = host_files(spec.model_name, Path(spec.script).stem, spec.model_name)
-            return all(arc in names and z.read(arc) == data for arc, data in host.items())
+            if not all(arc in names and z.read(arc) == data for arc, data in host.items()):
+                return False
+            # post-processing of this checkout (an FMU built before it declared the flag true)
+            return b'needsExecutionTool="false"' in z.read("modelDescription.xml")
     except (OSError, zipfile.BadZipFile, KeyError):
         return False
 
