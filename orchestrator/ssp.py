@@ -4,7 +4,8 @@ The archive holds ``SystemStructure.ssd`` and the scenario's FMUs under ``resour
 
 * one ``ssd:Component`` per instance (``source="resources/<file>.fmu"``), with a connector
   for every input and output (type and, for reals, unit) and the scenario's start values as
-  an inline parameter set (``ssd:ParameterBindings``);
+  an inline parameter set (``ssd:ParameterBindings``) whose ``name`` is the scenario's name
+  in every component (see *Start values* below);
 * one ``ssd:Connection`` per connection of the scenario; a connection to or from a variable
   behind a declared mapping (:mod:`orchestrator.mapping`) connects the FMU's own variable and
   carries the mapping as ``ssc:LinearTransformation`` (``target = factor * source + offset``);
@@ -15,6 +16,35 @@ The archive holds ``SystemStructure.ssd`` and the scenario's FMUs under ``resour
 fmpy's SSP reader validates the file against the SSP 1.0 schema.  The scenario's events,
 recorded variables and metrics have no place in SSP: they are left out (events with a
 warning, since a tool running the archive will not apply them).
+
+Start values
+------------
+SSP 1.0 (section 5.2.3, *ParameterBindings*) lets a binding sit on a component or on a
+system.  "For FMU components parameter values are applied to FMU variables based on the
+variables' names in the FMU"; "for systems parameter values are applied using the
+hierarchical names", formed "by prepending the element name and a dot" (``plant.Y_0``), and
+"bindings at a system level take precedence over bindings at a sub-system or component
+level".  Both forms therefore mean the same here.  The ``name`` of an ``ssv:ParameterSet``
+is only "a name which can be used for purposes of presenting the parameter set to the
+user" (section 6.1): the standard gives it no effect on what is applied, and does not ask
+it to be unique.
+
+What importers do with that (read in their sources):
+
+* libcosim (``ssp_parser.cpp``, ``ssp_loader.cpp``) and Ecos (``ssp.cpp``,
+  ``ssp_loader.cpp``) read bindings on components only; a system-level binding is ignored.
+  Both collect the components' parameter sets *by set name* into named sets of
+  ``<component>.<variable>`` values; libcosim applies each component's first set by
+  default, Ecos applies one named set, and only when asked (``ecos simulate
+  --parameterSet NAME``, ``EcosSimulation.init(parameter_set=NAME)``), and no set otherwise.
+* OMSimulator-style importers apply every component's binding to that component.
+
+So the export writes one inline binding per component, with the FMU's own variable names,
+and gives every component's set the same name, the scenario's (:func:`parameter_set_name`).
+Importers of the first kind get the scenario's start values as one named set, those of the
+second kind per component, and the standard's reading is unchanged.  A second, system-level
+copy is not written: no importer above needs it, and since it would take precedence, an
+edit of a component's binding in a tool would silently have no effect.
 """
 from __future__ import annotations
 
@@ -31,7 +61,7 @@ from .errors import ScenarioError
 from .mapping import VariableMap, connection_transform, unit_table
 from .scenario import FmuInterface, Scenario, Value, VariableInfo, read_interface
 
-__all__ = ["SSD_NAMESPACES", "system_structure", "export_ssp"]
+__all__ = ["SSD_NAMESPACES", "parameter_set_name", "system_structure", "export_ssp"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +104,24 @@ def _format(value: Value, ssp_type: str) -> str:
     if ssp_type in ("Integer", "Enumeration"):
         return str(int(value))
     return str(value)
+
+
+def parameter_set_name(scenario: Scenario) -> str:
+    """The name of the scenario's parameter set in the export: the scenario's name.
+
+    Every component's inline ``ssv:ParameterSet`` has this name, so importers that group the
+    components' sets by name (Ecos, libcosim) see one set with all start values: run Ecos with
+    ``--parameterSet <name>`` (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+
+    Returns
+    -------
+    str
+    """
+    return scenario.name
 
 
 def system_structure(scenario: Scenario, sources: Mapping[Path, str],
@@ -122,7 +170,8 @@ def system_structure(scenario: Scenario, sources: Mapping[Path, str],
             bindings = ET.SubElement(comp, _q("ssd:ParameterBindings"))
             binding = ET.SubElement(bindings, _q("ssd:ParameterBinding"))
             values = ET.SubElement(binding, _q("ssd:ParameterValues"))
-            pset = ET.SubElement(values, _q("ssv:ParameterSet"), {"version": "1.0", "name": inst.name})
+            pset = ET.SubElement(values, _q("ssv:ParameterSet"),
+                                 {"version": "1.0", "name": parameter_set_name(scenario)})
             params = ET.SubElement(pset, _q("ssv:Parameters"))
             for name, value in inst.parameters.items():
                 vmap: VariableMap | None = inst.mapping.get(name)
