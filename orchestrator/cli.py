@@ -22,6 +22,20 @@ def _cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .handoff import check_fmu
+
+    failed = 0
+    for fmu in args.fmu:
+        report = check_fmu(fmu, args.python)
+        print(report.summary())
+        failed += not report.ok
+    if failed:
+        print(f"orchestrate: {failed} of {len(args.fmu)} FMU(s) need more than the Python runtime "
+              "or are invalid (see above)", file=sys.stderr)
+    return 1 if failed else 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     import tomllib
 
@@ -190,6 +204,16 @@ def _parser() -> argparse.ArgumentParser:
                         "safe (after the host's own packages; a recorded path is a risk where "
                         "others can create it: docs/importing.md)")
     p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser(
+        "check", help="check FMUs before handing them over (valid; runs with the Python runtime alone?)",
+        description="Validates each FMU and runs it (10 steps) in an isolated process of the Python "
+                    "runtime with nothing but its standard library importable (python -I -S); exit "
+                    "status 1 if any FMU fails (see orchestrator/handoff.py).")
+    p.add_argument("fmu", nargs="+", help=".fmu files")
+    p.add_argument("--python", default=None,
+                   help="the Python runtime to try (default: this interpreter's base executable)")
+    p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser("list", help="list the built-in scenarios")
     p.set_defaults(func=_cmd_list)

@@ -1,10 +1,12 @@
-"""ctypes twin of ``fmu_host.c``: the same plan file, the same Jacobi loop, no FMPy, no numpy.
+"""A co-simulation host of the standard library only: the plan file of ``tests/c_host/fmu_host.c``,
+the same Jacobi loop, no FMPy, no numpy.
 
-Run it with an interpreter other than the one that built the FMUs, e.g. Debian's statically
-linked ``/usr/bin/python3`` (no numpy installed): the FMUs must then find numpy and scipy in
-the environment that built them.  Standard library only; Python >= 3.8.
+:mod:`orchestrator.handoff` runs it with ``python -I -S`` (nothing but the standard library
+importable) to show that an FMU needs only the Python runtime; the tests also run it with an
+interpreter other than the one that built the FMUs (Debian's statically linked
+``/usr/bin/python3``).  Python >= 3.8.
 
-Usage: python3 ctypes_host.py PLAN_FILE   (rows "t,v1,v2,..." on stdout)
+Usage: python3 stdlib_host.py PLAN_FILE   (rows "t,v1,v2,..." on stdout, the FMUs' log on stderr)
 """
 import ctypes
 import sys
@@ -43,7 +45,7 @@ class Fmu:
     def call(self, fn, *args):
         status = getattr(self.lib, fn)(ctypes.c_void_p(self.c), *args)
         if status > 1:
-            raise SystemExit("ctypes_host: %s of %s returned status %d" % (fn, self.name, status))
+            raise SystemExit("stdlib_host: %s of %s returned status %d" % (fn, self.name, status))
 
     def get_real(self, vr):
         value = ctypes.c_double()
@@ -76,12 +78,12 @@ def main(plan_file):
             elif kw == "run":
                 n_steps, h = int(words[1]), float(words[2])
             else:
-                raise SystemExit("ctypes_host: unknown keyword %r" % kw)
+                raise SystemExit("stdlib_host: unknown keyword %r" % kw)
     callbacks = Callbacks(LOGGER(_log), None, None, None, None)
     for f in fmus.values():
         f.c = f.lib.fmi2Instantiate(f.name.encode(), 1, f.guid, f.resources, ctypes.byref(callbacks), 0, 1)
         if not f.c:
-            raise SystemExit("ctypes_host: fmi2Instantiate of %s failed" % f.name)
+            raise SystemExit("stdlib_host: fmi2Instantiate of %s failed" % f.name)
         f.call("fmi2SetupExperiment", 0, ctypes.c_double(0.0), ctypes.c_double(0.0), 1,
                ctypes.c_double(n_steps * h))
         f.call("fmi2EnterInitializationMode")

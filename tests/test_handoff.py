@@ -191,3 +191,20 @@ def test_a_missing_module_is_reported_without_debug_logging(fmu_paths: dict[str,
     assert "failed:" in done.stdout
     assert "No module named 'no_such_package_xyz'" in text, text[-2000:]
     assert "pip install no_such_package_xyz" in text and "ShaftPlantCurrent" in text
+
+
+def test_check_tells_a_portable_fmu_from_a_default_one(fmu_paths: dict[str, Path], portable_fmu_dir: Path) -> None:
+    """``orchestrate check``: the portable FMU runs where only the standard library is importable;
+    the default one does not, and the report names numpy."""
+    from orchestrator.cli import main
+    from orchestrator.handoff import check_fmu
+
+    default = check_fmu(fmu_paths["ShaftControllerCurrent"])
+    assert not default.portable and default.python_version == sys.version_info[:2]
+    assert default.problems == [] and not default.runs_alone and not default.ok
+    assert "No module named 'numpy'" in default.summary()
+    portable = check_fmu(portable_fmu_dir / "ShaftControllerCurrent.fmu")
+    assert portable.portable and portable.recorded_folders == ()
+    assert portable.ok, portable.run_log[-2000:]
+    assert main(["check", str(portable_fmu_dir / "ShaftPlantCurrent.fmu")]) == 0
+    assert main(["check", str(fmu_paths["ShaftPlantCurrent"])]) == 1

@@ -20,6 +20,7 @@ from orchestrator.master import RunResult, run_scenario
 from orchestrator.scenario import Scenario, load_scenario, read_interface
 
 C_HOST_SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
+STDLIB_HOST = Path(__file__).resolve().parents[1] / "orchestrator" / "stdlib_host.py"
 
 #: Shortened runs (communication step 0.1 ms): enough for transients of Figs. 2 and 3.
 SHORT = {"scenario.stop_time": 0.03}
@@ -187,7 +188,7 @@ def test_other_python_host_runs_the_portable_fmus(portable_fmu_dir: Path, fig2_s
     _, ours = fig2_short
     scenario = load_scenario("fig2-mean", portable_fmu_dir, SHORT)
     plan, columns = _write_plan(scenario, tmp_path)
-    done = subprocess.run([str(exe), str(C_HOST_SOURCE.parent / "ctypes_host.py"), str(plan)],
+    done = subprocess.run([str(exe), str(STDLIB_HOST), str(plan)],
                           capture_output=True, text=True, env=_clean_env(), timeout=600, check=False)
     assert done.returncode == 0, done.stderr[-3000:]
     rows = np.loadtxt(done.stdout.splitlines(), delimiter=",", ndmin=2)
@@ -205,7 +206,7 @@ def test_other_python_host_is_told_what_the_default_build_needs(fig2_short: tupl
         pytest.skip("/usr/bin/python3 has numpy here: nothing is missing")
     scenario, _ = fig2_short
     plan, _ = _write_plan(scenario, tmp_path)
-    done = subprocess.run([str(exe), str(C_HOST_SOURCE.parent / "ctypes_host.py"), str(plan)],
+    done = subprocess.run([str(exe), str(STDLIB_HOST), str(plan)],
                           capture_output=True, text=True, env=_clean_env(), timeout=600, check=False)
     assert done.returncode != 0
     assert "No module named 'numpy'" in done.stderr and "--portable" in done.stderr, done.stderr[-2000:]

@@ -1,0 +1,169 @@
+"""Check an FMU before handing it over (``orchestrate check FMU ...``).
+
+An FMU of this project needs, at the target, a Python runtime of the minor version it was built
+for; the default build also needs numpy (and numba for compiled kernels) in that runtime, a
+portable build (``orchestrate build --portable``) carries them.  :func:`check_fmu` tells which
+of the two an FMU is and proves it by running it where nothing but the runtime's standard
+library is importable:
+
+1. ``fmpy.validate_fmu``: the model description and the archive are well formed;
+2. the boot module (``resources/fmuboot_*.py``): the Python version it was built for, whether it
+   carries its packages, whether it may import from folders recorded at build time;
+3. a fresh process of the Python runtime with ``-I -S`` (isolated, no ``site``: no
+   ``site-packages`` of any environment, no ``PYTHONPATH``, no user folder) runs
+   :mod:`orchestrator.stdlib_host` on the FMU: instantiate, initialize, ten steps of the
+   default experiment's step size, terminate, free.  Whatever the FMU imports beyond the
+   standard library must come from the FMU itself, so the run passes for a portable FMU and,
+   for the default build, names the package the target must have (the FMU's stand-in slave
+   reports it: see :mod:`orchestrator.embedding`).
+"""
+from __future__ import annotations
+
+import ast
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+__all__ = ["HandoffReport", "check_fmu"]
+
+_HOST = Path(__file__).resolve().parent / "stdlib_host.py"
+
+
+@dataclass
+class HandoffReport:
+    """What :func:`check_fmu` found for one FMU.
+
+    Attributes
+    ----------
+    fmu : Path
+    size_bytes : int
+    python_version : tuple[int, int] or None
+        The Python runtime the FMU was built for (``None``: not one of our FMUs).
+    portable : bool
+        It carries numpy, numba and llvmlite (``resources/site-packages``).
+    recorded_folders : tuple[str, ...]
+        Folders of the building machine the FMU may import from (``--build-site-packages``).
+    problems : list[str]
+        ``fmpy.validate_fmu`` findings.
+    runs_alone : bool
+        The isolated run (module docstring, item 3) passed.
+    run_log : str
+        Its standard error (the FMU's log), for the reasons of a failure.
+    """
+
+    fmu: Path
+    size_bytes: int
+    python_version: tuple[int, int] | None
+    portable: bool
+    recorded_folders: tuple[str, ...]
+    problems: list[str] = field(default_factory=list)
+    runs_alone: bool = False
+    run_log: str = ""
+
+    @property
+    def ok(self) -> bool:
+        """True if the FMU is valid and runs with the Python runtime alone."""
+        return not self.problems and self.runs_alone
+
+    def summary(self) -> str:
+        """A few lines for the terminal."""
+        version = ("%d.%d" % self.python_version) if self.python_version else "unknown"
+        lines = [f"{self.fmu.name}: {self.size_bytes / 1e6:.1f} MB, built for Python {version}, "
+                 + ("portable (carries numpy, numba, llvmlite)" if self.portable
+                    else "default build (the target's Python must have numpy; numba for speed)")]
+        if self.recorded_folders:
+            lines.append("  may import from folders of the building machine: "
+                         + ", ".join(self.recorded_folders))
+        lines += [f"  invalid: {p}" for p in self.problems]
+        if self.runs_alone:
+            lines.append("  runs with the Python runtime alone (isolated process, standard library only)")
+        else:
+            reason = next((ln.strip() for ln in self.run_log.splitlines() if "cannot start" in ln),
+                          self.run_log.strip().splitlines()[-1] if self.run_log.strip() else "no output")
+            lines.append(f"  does not run with the Python runtime alone: {reason}")
+        return "\n".join(lines)
+
+
+def _boot_facts(z: zipfile.ZipFile) -> tuple[tuple[int, int] | None, tuple[str, ...]]:
+    try:
+        slave = z.read("resources/slavemodule.txt").decode().strip()
+        tree = ast.parse(z.read(f"resources/{slave}.py"))
+    except (KeyError, SyntaxError, UnicodeDecodeError):
+        return None, ()
+    values: dict[str, object] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            try:
+                values[node.targets[0].id] = ast.literal_eval(node.value)
+            except ValueError:
+                continue
+    version = values.get("_BUILD_PYTHON")
+    folders = values.get("_SITE_DIRS", ())
+    return (tuple(version) if isinstance(version, tuple) else None,  # type: ignore[return-value]
+            tuple(str(f) for f in folders) if isinstance(folders, tuple) else ())
+
+
+def check_fmu(fmu: Path | str, python: Path | str | None = None, *, timeout: float = 600.0) -> HandoffReport:
+    """Check one FMU as the module docstring describes.
+
+    Parameters
+    ----------
+    fmu : Path or str
+        The ``.fmu`` file.
+    python : Path or str, optional
+        The Python runtime to try it with (default: this interpreter's base executable, i.e.
+        the runtime without any virtual environment).
+    timeout : float, optional
+        Seconds for the isolated run.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``fmu`` does not exist.
+    ValueError
+        If it is not an FMU archive.
+    """
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    path = Path(fmu)
+    if not path.is_file():
+        raise FileNotFoundError(f"no FMU at {path}")
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            version, folders = _boot_facts(z)
+    except zipfile.BadZipFile as exc:
+        raise ValueError(f"{path} is not an FMU (zip) archive: {exc}") from exc
+    report = HandoffReport(fmu=path, size_bytes=path.stat().st_size, python_version=version,
+                           portable=any(n.startswith("resources/site-packages/") for n in names),
+                           recorded_folders=folders, problems=list(validate_fmu(str(path))))
+    md = read_model_description(str(path))
+    if md.coSimulation is None:
+        report.problems.append("no co-simulation interface")
+        return report
+    step = (md.defaultExperiment.stepSize if md.defaultExperiment and md.defaultExperiment.stepSize
+            else 1e-3)
+    exe = Path(python) if python else Path(getattr(sys, "_base_executable", sys.executable))
+    tmp = Path(tempfile.mkdtemp(prefix="maglev_check_"))
+    try:
+        unzip = tmp / "fmu"
+        with zipfile.ZipFile(path) as z:
+            z.extractall(unzip)
+        plan = tmp / "plan.txt"
+        plan.write_text(f"fmu {md.modelName} {unzip} {md.coSimulation.modelIdentifier} {md.guid}\n"
+                        f"run 10 {float(step)!r}\n")
+        try:
+            done = subprocess.run([str(exe), "-I", "-S", str(_HOST), str(plan)], capture_output=True,
+                                  text=True, timeout=timeout, check=False, cwd=tmp)
+            report.runs_alone = done.returncode == 0
+            report.run_log = done.stderr
+        except subprocess.TimeoutExpired:
+            report.run_log = f"no result after {timeout:g} s"
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return report
