@@ -43,6 +43,17 @@ LAW_NONFINITE = 1
 
 
 @njit
+def _shifted(taus: Array, t: float) -> Array:
+    """``t + taus``, written as a loop: numba names the function of a numpy array expression
+    after its memory address, which would make the shipped cache differ from build to build
+    (:mod:`orchestrator.jitcache`)."""
+    out = np.empty(taus.size)
+    for i in range(taus.size):
+        out[i] = t + taus[i]
+    return out
+
+
+@njit
 def predict_grid(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat: Array
                  ) -> tuple[Array, Array, Array]:
     """Predicted positions, rates and auxiliary accelerations on the sub-samples
@@ -116,7 +127,7 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
     status : int
         :data:`LAW_OK` or :data:`LAW_NONFINITE` (the other results are then meaningless).
     """
-    r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
+    r, rd, rdd = reference_grid(_shifted(taus, t), ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
     for j in range(6):
         r0[j] = r[0, j]
@@ -275,7 +286,7 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
     V, requested, nu``, the reference, its rate and acceleration at ``t + Ta`` (``r_end``,
     3 x 6) and the reference at ``t`` (``r0``); returns ``(ok, mean torque D_phi)``.
     """
-    r, rd, rdd = reference_grid(t + taus, ref_initial, ref_moves, ref_ellipse)
+    r, rd, rdd = reference_grid(_shifted(taus, t), ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
     qq, v, a = predict_grid(E3, r, rd, rdd, q_hat, v_hat)
     q[:, :] = qq
