@@ -9,7 +9,9 @@ in every one).  The build then post-processes ``modelDescription.xml``:
 * replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
   generation time, and writes the archive with sorted entries and fixed time stamps,
 
-so that building twice from the same sources gives byte-identical FMUs.  Before that,
+so that building twice from the same sources gives byte-identical FMUs.  Every FMU also ships
+the compiled kernels of its packages (numba's cache for a portable CPU target, built once per
+content by :mod:`orchestrator.jitcache`), so that it starts without compiling.  Before that,
 :func:`orchestrator.embedding.prepare_for_hosts` makes each FMU loadable in hosts that are not
 Python processes (a ``libpython`` entry in the Linux binary, an entry module in ``resources/``).
 """
@@ -26,7 +28,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
@@ -139,7 +141,7 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
 
 
 def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
-             build_site_packages: bool = False) -> None:
+             build_site_packages: bool = False, extra: Mapping[str, bytes] | None = None) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist() if not i.is_dir()}
     # loadable outside Python too: libpython entry, entry module (orchestrator.embedding)
@@ -147,6 +149,7 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
                                 build_site_packages=build_site_packages)
     if portable:
         entries.update(portable_entries())
+    entries.update(extra or {})          # the compiled kernels (orchestrator.jitcache)
     md = entries.pop("modelDescription.xml")
     digest = hashlib.sha256()
     for name in sorted(entries):
@@ -197,7 +200,7 @@ def portable_entries(packages: Sequence[str] = RUNTIME_PACKAGES) -> dict[str, by
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
-              build_site_packages: bool = False) -> Path:
+              build_site_packages: bool = False, kernel_cache: Path | None = None) -> Path:
     """Build one FMU into ``out_dir``; returns the path of ``<model_name>.fmu``.
 
     Parameters
@@ -210,6 +213,9 @@ def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
     build_site_packages : bool, optional
         Let the FMU import from the building environment's ``site-packages`` where they are
         safe (see :func:`orchestrator.embedding.boot_source`; off by default).
+    kernel_cache : Path, optional
+        numba's cache of the kernels (:func:`orchestrator.jitcache.kernel_cache`): the files
+        of the bundled packages' modules go to ``resources/maglev_numba_cache/``.
 
     Raises
     ------
@@ -244,7 +250,10 @@ def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
             sys.path[:] = saved_path
             sys.modules.pop(Path(spec.script).stem, None)
         dest = out_dir / f"{spec.model_name}.fmu"
-        _rewrite(spec, Path(raw), dest, portable=portable, build_site_packages=build_site_packages)
+        from .jitcache import entries_for
+
+        _rewrite(spec, Path(raw), dest, portable=portable, build_site_packages=build_site_packages,
+                 extra=entries_for(kernel_cache, spec.bundled))
     log.info("built %s", dest)
     return dest
 
@@ -268,7 +277,12 @@ def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None, 
         if unknown:
             raise BuildError(f"unknown FMU(s) {', '.join(unknown)}; known: {', '.join(known)}")
         specs = [known[n] for n in names]
-    return [build_fmu(s, out_dir, portable=portable, build_site_packages=build_site_packages)
+    from .jitcache import kernel_cache
+
+    # numba's cache of every kernel signature, compiled once for a portable CPU target
+    cache = kernel_cache([_package_dir(p) for p in sorted({p for s in FMU_SPECS for p in s.bundled})])
+    return [build_fmu(s, out_dir, portable=portable, build_site_packages=build_site_packages,
+                      kernel_cache=cache)
             for s in specs]
 
 

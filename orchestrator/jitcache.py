@@ -1,0 +1,145 @@
+"""The compiled kernels every FMU ships: numba's cache built at FMU build time.
+
+``orchestrate build`` (:func:`orchestrator.build.build_fmus`) calls :func:`kernel_cache` once:
+it builds the four FMUs without a cache into a temporary folder and runs
+:data:`EXERCISE_SCENARIOS` (current and voltage control, mean-value and quasi-continuous,
+with and without the disturbance feedback, touchdown on the backup bearings, sensor
+drop-outs, ...) through the master in a fresh Python process with ``NUMBA_CPU_NAME=generic``
+(a portable x86-64 target: ``magic_tuple`` is ``(triple, 'generic', '')``) and
+``PYTHONHASHSEED=0``, compiling every kernel signature the FMUs use into an empty per-user
+cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`).  :func:`entries_for` then selects, per
+FMU, the files of the modules of the packages it bundles, as
+``resources/maglev_numba_cache/<content key>/<module>/...`` (read at run time by
+:mod:`maglev_shaft._jit`).
+
+Determinism: the files are byte-identical from run to run and from folder to folder once (a)
+the hash seed is fixed (numba's type codes in the pickled signatures follow set iteration
+order), (b) the type-annotation text, which holds memory addresses and the source path, is
+not cached (:mod:`maglev_shaft._jit`), and (c) no kernel contains a numpy array expression
+(numba names those functions after their memory address).  The result is kept below
+``user_cache_root()/build/<key>`` (key: the sources of all bundled packages, this module,
+the versions of Python, numba and llvmlite), so that building again compiles nothing.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Mapping, Sequence
+
+__all__ = ["EXERCISE_SCENARIOS", "entries_for", "generate", "kernel_cache"]
+
+log = logging.getLogger(__name__)
+
+#: (built-in scenario, overrides) run at build time; together they call every kernel signature
+EXERCISE_SCENARIOS: tuple[tuple[str, Mapping[str, str]], ...] = (
+    ("fig2-mean", {}), ("fig2-quasi", {}), ("fig2", {}), ("fig3-mean", {}),
+    ("mismatch-nobeta", {}), ("mismatch", {}), ("drop", {}), ("plant-drop", {}),
+    ("dropout", {}), ("noise", {}), ("unbalance", {}), ("impulse", {}),
+    ("fig4", {}), ("fig4", {"controller.end_state": "1", "controller.flux_prediction": "1"}),
+    ("fig4", {"controller.n_sub": "2"}),
+)
+
+_EXERCISE = r"""
+import json, sys
+from pathlib import Path
+from orchestrator.master import Master
+from orchestrator.scenario import load_scenario
+fmu_dir = Path(sys.argv[1])
+for name, over in json.loads(sys.argv[2]):
+    Master(load_scenario(name, fmu_dir, dict(over)), None).run()
+from maglev_shaft._jit import cache_stats
+print(json.dumps(cache_stats()))
+"""
+
+
+def _sources_key(packages: Sequence[Path]) -> str:
+    import llvmlite
+    import numba
+
+    h = hashlib.sha256()
+    for v in (sys.version, numba.__version__, llvmlite.__version__, json.dumps(EXERCISE_SCENARIOS)):
+        h.update(v.encode())
+    h.update(Path(__file__).read_bytes())
+    for pkg in packages:
+        for f in sorted(pkg.glob("*.py")):
+            h.update(f"{pkg.name}/{f.name}".encode())
+            h.update(hashlib.sha256(f.read_bytes()).digest())
+    return h.hexdigest()[:32]
+
+
+def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
+    """Run :data:`EXERCISE_SCENARIOS` with the FMUs in ``fmu_dir`` in a fresh process that
+    compiles into ``cache_root``; returns its :func:`maglev_shaft._jit.cache_stats`.
+
+    Raises
+    ------
+    RuntimeError
+        If the process fails.
+    """
+    env = dict(os.environ, NUMBA_CPU_NAME="generic", PYTHONHASHSEED="0", MAGLEV_JIT="1",
+               MAGLEV_NUMBA_CACHE_DIR=str(cache_root))
+    env.pop("NUMBA_CPU_FEATURES", None)
+    with tempfile.TemporaryDirectory(prefix="maglev_jit_") as cwd:
+        done = subprocess.run([sys.executable, "-c", _EXERCISE, str(fmu_dir),
+                               json.dumps(EXERCISE_SCENARIOS)], cwd=cwd, env=env,
+                              capture_output=True, text=True, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"compiling the kernels failed: {done.stderr.strip()[-3000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def kernel_cache(packages: Sequence[Path]) -> Path | None:
+    """Folder of the generated cache (``<content key>/<module>/<numba files>``) for the sources
+    of ``packages`` (the folders of every bundled package); built on first use, then reused.
+    ``None`` (with a warning) where the kernels are not compiled (``MAGLEV_JIT=0``, no numba).
+    """
+    from maglev_shaft._jit import JIT_ENABLED, user_cache_root
+
+    if not JIT_ENABLED:
+        log.warning("FMUs are built without compiled kernels (MAGLEV_JIT=0 or no numba): they "
+                    "will compile at the target")
+        return None
+    from .build import FMU_SPECS, build_fmu
+
+    key = _sources_key(packages)
+    final = user_cache_root() / "build" / key
+    if (final / "complete.json").is_file():
+        return final / "cache"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"{key}.", dir=final.parent) as tmp:
+        work = Path(tmp)
+        fmus = work / "fmu"
+        for spec in FMU_SPECS:
+            build_fmu(spec, fmus, kernel_cache=None)
+        log.info("compiling the kernels for the FMUs' cache (NUMBA_CPU_NAME=generic)")
+        stats = generate(fmus, work / "cache")
+        shutil.rmtree(fmus)
+        (work / "complete.json").write_text(json.dumps(stats) + "\n")
+        try:
+            os.replace(work, final)
+        except OSError:       # another build finished first: same content
+            pass
+        work.mkdir(exist_ok=True)  # for TemporaryDirectory's cleanup
+    return final / "cache"
+
+
+def entries_for(cache: Path | None, bundled: Sequence[str]) -> dict[str, bytes]:
+    """``resources/maglev_numba_cache/...`` archive entries of the modules of the ``bundled``
+    packages (empty without a cache)."""
+    from maglev_shaft._jit import CACHE_FOLDER
+
+    out: dict[str, bytes] = {}
+    if cache is None:
+        return out
+    for path in sorted(cache.rglob("*")):
+        rel = path.relative_to(cache)
+        if path.is_file() and len(rel.parts) == 3 and rel.parts[1].split(".", 1)[0] in bundled:
+            out[f"resources/{CACHE_FOLDER}/{rel.as_posix()}"] = path.read_bytes()
+    return out
