@@ -16,7 +16,13 @@
  *   string NAME VR TEXT...                     the rest of the line (one line of JSON)
  *   connect SRC VR DST VR                      Real output -> Real input, every step
  *   record NAME VR                             Real variable printed in every row
+ *   initrecord NAME VR                         Real variable read in initialization mode (after
+ *                                              the start values, before fmi2ExitInitializationMode)
+ *                                              and printed as a line "#init,NAME,VR,VALUE"
  *   run N_STEPS STEP_SIZE                      last line: n steps of h seconds
+ *
+ * Lines starting with '#' on stdout are not rows ("#init,..." above; "#freed" once every
+ * instance is terminated and freed, before the libraries are unloaded).
  *
  * Exit status: 0 on success, 2 for a bad plan, 3 if a library or symbol cannot be loaded,
  * 4 if an FMI call returns a status worse than fmi2Warning.
@@ -94,6 +100,8 @@ static Link links[MAX_ITEMS];
 static int n_links = 0;
 static Rec recs[MAX_ITEMS];
 static int n_recs = 0;
+static Rec init_recs[MAX_ITEMS];
+static int n_init_recs = 0;
 
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                    fmi2String category, fmi2String message, ...) {
@@ -209,15 +217,17 @@ int main(int argc, char **argv) {
             links[n_links].dst = find_fmu(d);
             links[n_links].dvr = v2;
             n_links++;
-        } else if (strcmp(kw, "record") == 0) {
+        } else if (strcmp(kw, "record") == 0 || strcmp(kw, "initrecord") == 0) {
             unsigned vr;
-            if (n_recs == MAX_ITEMS || sscanf(line, "%*s %63s %u", a, &vr) != 2) {
+            Rec *list = kw[0] == 'r' ? recs : init_recs;
+            int *count = kw[0] == 'r' ? &n_recs : &n_init_recs;
+            if (*count == MAX_ITEMS || sscanf(line, "%*s %63s %u", a, &vr) != 2) {
                 fprintf(stderr, "fmu_host: bad line: %s\n", line);
                 return 2;
             }
-            recs[n_recs].fmu = find_fmu(a);
-            recs[n_recs].vr = vr;
-            n_recs++;
+            list[*count].fmu = find_fmu(a);
+            list[*count].vr = vr;
+            (*count)++;
         } else if (strcmp(kw, "run") == 0) {
             if (sscanf(line, "%*s %ld %lf", &n_steps, &h) != 2 || n_steps < 0 || !(h > 0.0)) {
                 fprintf(stderr, "fmu_host: bad line: %s\n", line);
@@ -255,6 +265,12 @@ int main(int argc, char **argv) {
                 check(f->set_string(f->c, &s->vr, 1, &text), "fmi2SetString", f);
             }
         }
+        for (int j = 0; j < n_init_recs; j++) {
+            double value;
+            if (init_recs[j].fmu != i) continue;
+            check(f->get_real(f->c, &init_recs[j].vr, 1, &value), "fmi2GetReal in initialization mode", f);
+            printf("#init,%s,%u,%.17g\n", f->name, init_recs[j].vr, value);
+        }
         check(f->exit_init(f->c), "fmi2ExitInitializationMode", f);
     }
 
@@ -285,6 +301,7 @@ int main(int argc, char **argv) {
         check(fmus[i].terminate(fmus[i].c), "fmi2Terminate", &fmus[i]);
         fmus[i].free_instance(fmus[i].c);
     }
+    printf("#freed\n");
     fflush(stdout);
     for (int i = n_fmus - 1; i >= 0; i--)   /* unload, as FMI hosts do */
         if (dlclose(fmus[i].lib) != 0) {
