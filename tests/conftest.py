@@ -1,6 +1,8 @@
 """Shared fixtures: FMUs built once per test session into a temporary folder."""
 from __future__ import annotations
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -30,3 +32,16 @@ def portable_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("fmu_portable")
     build_fmus(out, ["ShaftPlantCurrent", "ShaftControllerCurrent"], portable=True)
     return out
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``tests/c_host/fmu_host.c`` compiled with the system C compiler."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler (cc) on this machine: the C host test needs one")
+    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
+    source = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
+    subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Werror", "-o", str(exe), str(source), "-ldl"],
+                   check=True, capture_output=True, text=True)
+    return exe

@@ -35,18 +35,6 @@ def _clean_env() -> dict[str, str]:
     return env
 
 
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """``tests/c_host/fmu_host.c`` compiled with the system C compiler."""
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler (cc) on this machine: the C host test needs one")
-    exe = tmp_path_factory.mktemp("c_host") / "fmu_host"
-    subprocess.run([cc, "-std=c99", "-O1", "-Wall", "-Werror", "-o", str(exe), str(C_HOST_SOURCE), "-ldl"],
-                   check=True, capture_output=True, text=True)
-    return exe
-
-
 def _write_plan(scenario: Scenario, folder: Path) -> tuple[Path, list[str]]:
     """A plan for ``fmu_host`` equivalent to ``scenario``; returns it and the recorded columns."""
     lines: list[str] = []
