@@ -396,7 +396,8 @@ def _patch_binary(data: bytes, support: HostSupport) -> bytes:
 
 def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: str,
                       slave_class: str, support: HostSupport | None = None, *,
-                      build_site_packages: bool = False) -> dict[str, bytes]:
+                      build_site_packages: bool = False,
+                      native_wrapper: bool = True) -> dict[str, bytes]:
     """Return the FMU's archive entries made loadable outside Python (module docstring).
 
     Parameters
@@ -409,17 +410,29 @@ def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: 
         Default :func:`detect_host_support`.
     build_site_packages : bool, optional
         See :func:`boot_source`.
+    native_wrapper : bool, optional
+        Replace PythonFMU's Linux binary by our own wrapper
+        (:func:`orchestrator.native_build.build_native_binaries`; default).  Where that is
+        not possible (no C compiler), or with ``False``, PythonFMU's binary is kept and
+        patched as above.
 
     Raises
     ------
     RuntimeError
-        If ``patchelf`` exists but fails.
+        If ``patchelf`` exists but fails, or a C compiler exists but fails.
     """
     support = support or detect_host_support()
     out = dict(entries)
     out.update(host_files(model_name, slave_module, slave_class, support,
                           build_site_packages=build_site_packages))
-    if support.patches_binaries:
+    # our own FMI wrapper (orchestrator.native_build) replaces PythonFMU's Linux binary where
+    # a C compiler exists; it needs no patchelf.  Otherwise PythonFMU's binary is patched.
+    from .native_build import build_native_binaries
+
+    native = build_native_binaries(model_name, support) if native_wrapper else None
+    if native is not None:
+        out.update(native)
+    elif support.patches_binaries:
         for name in sorted(out):
             if name.startswith("binaries/linux64/") and name.endswith(".so"):
                 out[name] = _patch_binary(out[name], support)

@@ -1,0 +1,1097 @@
+/*
+ * bridge.c - binaries/linux64/<modelIdentifier>.python.so: runs the FMU's Python slave
+ * (a pythonfmu.Fmi2Slave subclass) behind the FMI 2.0 co-simulation interface.
+ *
+ * Built like a CPython extension module: compiled against Python.h, the C-API symbols left
+ * undefined.  loader.c dlopen()s it only after a Python runtime's symbols are global.
+ *
+ * Python slave API (PythonFMU 0.7's): the class is constructed with the keywords
+ * instance_name, resources, visible and fmi_error_status=True (the slave may raise instead of
+ * logging: every exception becomes fmi2Error here); the methods setup_experiment,
+ * enter_initialization_mode, exit_initialization_mode, do_step (truthy: fmi2OK, falsy:
+ * fmi2Discard), terminate, get_/set_real/integer/boolean/string (lists of value references
+ * and of values), _get_fmu_state/_set_fmu_state and the class's _fmu_state_to_bytes/
+ * _fmu_state_from_bytes; log messages are LogMsg objects (msg, category, status) appended to
+ * the instance's log_queue, forwarded to the host's logger after every call.  Packaging is
+ * PythonFMU's: resources/slavemodule.txt names the module, resources/ goes on sys.path.
+ *
+ * The interpreter.  If the process has none yet (a C host), the bridge initializes one with
+ * PyConfig: home = the prefix of the libpython actually loaded (the first parent folder p of
+ * the library's folder with p/lib/python3.X/os.py), unless PYTHONHOME is set, so the runtime
+ * takes its own standard library whatever python3 is first on PATH.  It is initialized once
+ * per process, the GIL is released at once (PyEval_SaveThread) and every call runs between
+ * PyGILState_Ensure and PyGILState_Release, from whatever thread the host uses.
+ *
+ * Py_Finalize is never called, on purpose.  At process exit it would run in an exit handler
+ * after (or before, the order is not ours to choose) other libraries' destructors - C++
+ * statics of scipy, numba's LLVM, the host's own - and tear down objects those still use;
+ * numpy and other extension modules cannot be initialized again in the same process, so
+ * finalizing at the last fmi2FreeInstance would make the next fmi2Instantiate fail.  The
+ * operating system reclaims the interpreter's memory at exit.  (PythonFMU 0.7 finalizes from
+ * a C++ static destructor, and its library destructor then assigns to that already destroyed
+ * std::shared_ptr: a write into freed heap memory at every exit, the cause of the intermittent
+ * "corrupted double-linked list" aborts; see docs/native_wrapper.md.)  Consequence: Python
+ * atexit functions of the slave do not run in a C host.
+ *
+ * The FMI 2.0 state machine (standard section 4.2.4) is enforced here: a call that is not
+ * allowed in the current state returns fmi2Error with a log line and changes nothing; so does
+ * fmi2DoStep whose currentCommunicationPoint is not the end of the previous step (relative
+ * tolerance 1e-9 of max(1, |t|); not checked for the first step after initialization or after
+ * fmi2SetFMUstate).  A Python exception in any call is logged (message and traceback, status
+ * fmi2Error) and the call returns fmi2Error; the instance is then in the Error state (the
+ * standard's rule for fmi2Error), where only getters, the FMU-state functions, fmi2Reset and
+ * fmi2FreeInstance are allowed.  do_step returning a falsy value gives fmi2Discard and the
+ * stepFailed state (fmi2GetBooleanStatus(fmi2Terminated) is then true, as in PythonFMU).
+ *
+ * Logging: warnings and errors are always forwarded to the host; messages with status OK are
+ * forwarded only with loggingOn (fmi2Instantiate / fmi2SetDebugLogging) and, if categories
+ * were given, only for those categories.
+ *
+ * Compile-time definition: MAGLEV_MODEL_IDENTIFIER (the class of that name is the slave when
+ * the module has no FMU_SLAVE_CLASS attribute).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#include <dlfcn.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include "maglev_fmi2.h"
+
+#ifndef MAGLEV_MODEL_IDENTIFIER
+#error "MAGLEV_MODEL_IDENTIFIER must be defined"
+#endif
+
+#define STR2(x) #x
+#define STR(x) STR2(x)
+#define PY_MAJOR_MINOR STR(PY_MAJOR_VERSION) "." STR(PY_MINOR_VERSION)
+
+/* ------------------------------------------------------------------ states (FMI 2.0, 4.2.4) */
+enum {
+    ST_INSTANTIATED, ST_INIT_MODE, ST_STEP_COMPLETE, ST_STEP_FAILED, ST_TERMINATED, ST_ERROR,
+    N_STATES
+};
+static const char *const STATE_NAMES[N_STATES] = {
+    "Instantiated", "InitializationMode", "StepComplete", "StepFailed", "Terminated", "Error"};
+#define S(x) (1u << (x))
+#define ANY_STATE (S(N_STATES) - 1u)
+#define GETTERS (S(ST_INIT_MODE) | S(ST_STEP_COMPLETE) | S(ST_STEP_FAILED) | S(ST_TERMINATED) | S(ST_ERROR))
+#define SETTERS (S(ST_INSTANTIATED) | S(ST_INIT_MODE) | S(ST_STEP_COMPLETE))
+#define STATUS_QUERIES (S(ST_STEP_COMPLETE) | S(ST_STEP_FAILED) | S(ST_TERMINATED))
+
+/* ------------------------------------------------------------------ the slave's methods */
+enum {
+    M_SETUP, M_ENTER, M_EXIT, M_STEP, M_TERMINATE, M_GET_R, M_GET_I, M_GET_B, M_GET_S, M_SET_R,
+    M_SET_I, M_SET_B, M_SET_S, M_GET_STATE, M_SET_STATE, N_METHODS
+};
+static const char *const METHOD_NAMES[N_METHODS] = {
+    "setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+    "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
+    "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state"};
+
+/* Value-reference lists are built once per distinct list and reused: a master asks for the
+ * same references at every step.  (The slave must not modify the list it is given; PythonFMU's
+ * own methods and maglev_fmi's do not.)  Four lists per access kind, replaced round-robin. */
+#define VR_CACHE 4
+enum { K_GET_R, K_GET_I, K_GET_B, K_GET_S, K_SET_R, K_SET_I, K_SET_B, K_SET_S, N_KINDS };
+typedef struct {
+    size_t n;
+    fmi2ValueReference *vr;
+    PyObject *list;
+} VrEntry;
+
+/* Our own copy of the host's callbacks (the standard's struct has const members). */
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment env;
+} Callbacks;
+
+#define INSTANCE_MAGIC 0x4d474c56u /* "MGLV" */
+typedef struct {
+    unsigned magic;
+    char *name;          /* instance name */
+    char *resources;     /* file-system path of the resources folder */
+    int visible;
+    Callbacks cb;
+    int logging_on;
+    char **categories;   /* fmi2SetDebugLogging categories (NULL: all) */
+    size_t n_categories;
+    int state;
+    int check_point;     /* 1: the next doStep must start at next_point */
+    double next_point;
+    double last_successful;
+    int wants_terminate;
+    PyObject *cls, *obj, *queue;
+    PyObject *methods[N_METHODS];
+    VrEntry cache[N_KINDS][VR_CACHE];
+    unsigned cache_next[N_KINDS];
+    PyObject *strings;   /* keeps the strings of the last fmi2GetString alive */
+} Instance;
+
+#define STATE_MAGIC 0x4d475331u /* "MGS1" */
+typedef struct {
+    unsigned magic;
+    int machine;         /* our state when it was taken */
+    PyObject *py;        /* what _get_fmu_state returned */
+} FmuState;
+
+/* interned attribute names of LogMsg */
+static PyObject *s_msg, *s_category, *s_status;
+static pthread_mutex_t g_init_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* ------------------------------------------------------------------ logging */
+static int category_enabled(const Instance *in, const char *category) {
+    if (in->n_categories == 0) return 1;
+    for (size_t i = 0; i < in->n_categories; i++)
+        if (strcmp(in->categories[i], "logAll") == 0 ||
+            (category && strcmp(in->categories[i], category) == 0))
+            return 1;
+    return 0;
+}
+
+/* Send one message; '%' is doubled because hosts may treat the message as a printf format. */
+static void emit(const Callbacks *cb, const char *instance, fmi2Status status,
+                 const char *category, const char *text) {
+    size_t n = strlen(text), extra = 0;
+    if (cb->logger == NULL) return;
+    for (size_t i = 0; i < n; i++) extra += text[i] == '%';
+    char *escaped = malloc(n + extra + 1);
+    if (escaped == NULL) return;
+    for (size_t i = 0, j = 0; i <= n; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    cb->logger(cb->env, instance ? instance : "", status, category ? category : "", escaped);
+    free(escaped);
+}
+
+static const char *default_category(fmi2Status status) {
+    switch (status) {
+    case fmi2OK: return "logAll";
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    default: return "logStatusFatal";
+    }
+}
+
+static void log_status(const Instance *in, fmi2Status status, const char *category,
+                       const char *text) {
+    if (status < fmi2Warning && !(in->logging_on && category_enabled(in, category))) return;
+    emit(&in->cb, in->name, status, category ? category : default_category(status), text);
+}
+
+static void logf_status(const Instance *in, fmi2Status status, const char *fmt, ...) {
+    char text[2048];
+    va_list args;
+    va_start(args, fmt);
+    vsnprintf(text, sizeof text, fmt, args);
+    va_end(args);
+    log_status(in, status, NULL, text);
+}
+
+/* Forward the slave's queued LogMsg objects and empty the queue (GIL held). */
+static void drain_log(Instance *in) {
+    PyObject *q = in->queue;
+    if (q == NULL || !PyList_Check(q) || PyList_GET_SIZE(q) == 0) return;
+    PyObject *exc_type, *exc_value, *exc_tb;
+    PyErr_Fetch(&exc_type, &exc_value, &exc_tb);   /* keep a pending exception */
+    Py_ssize_t n = PyList_GET_SIZE(q);
+    for (Py_ssize_t i = 0; i < n && i < PyList_GET_SIZE(q); i++) {
+        PyObject *item = PyList_GET_ITEM(q, i);
+        PyObject *msg = PyObject_GetAttr(item, s_msg);
+        PyObject *cat = PyObject_GetAttr(item, s_category);
+        PyObject *st = PyObject_GetAttr(item, s_status);
+        const char *text = msg ? PyUnicode_AsUTF8(msg) : NULL;
+        const char *category = (cat && PyUnicode_Check(cat)) ? PyUnicode_AsUTF8(cat) : NULL;
+        long status = st ? PyLong_AsLong(st) : (long)fmi2Error;
+        PyErr_Clear();
+        if (status < fmi2OK || status > fmi2Pending) status = fmi2Error;
+        log_status(in, (fmi2Status)status, category, text ? text : "(unreadable log message)");
+        Py_XDECREF(msg);
+        Py_XDECREF(cat);
+        Py_XDECREF(st);
+    }
+    if (PyList_SetSlice(q, 0, n, NULL) != 0) PyErr_Clear();
+    PyErr_Restore(exc_type, exc_value, exc_tb);
+}
+
+/* The pending exception formatted with its traceback; malloc'ed, never NULL. */
+static char *format_exception(void) {
+    PyObject *type, *value, *tb, *text = NULL;
+    PyErr_Fetch(&type, &value, &tb);
+    if (type == NULL) return strdup("unknown error (no Python exception set)");
+    PyErr_NormalizeException(&type, &value, &tb);
+    if (tb != NULL && value != NULL) PyException_SetTraceback(value, tb);
+    PyObject *module = PyImport_ImportModule("traceback");
+    if (module != NULL) {
+        PyObject *lines = PyObject_CallMethod(module, "format_exception", "OOO", type,
+                                              value ? value : Py_None, tb ? tb : Py_None);
+        if (lines != NULL) {
+            PyObject *empty = PyUnicode_FromString("");
+            if (empty) text = PyUnicode_Join(empty, lines);
+            Py_XDECREF(empty);
+            Py_DECREF(lines);
+        }
+        Py_DECREF(module);
+    }
+    if (text == NULL) {
+        PyErr_Clear();
+        text = PyObject_Str(value ? value : type);
+    }
+    const char *utf8 = text ? PyUnicode_AsUTF8(text) : NULL;
+    char *out = strdup(utf8 ? utf8 : "unprintable Python exception");
+    PyErr_Clear();
+    Py_XDECREF(text);
+    Py_XDECREF(type);
+    Py_XDECREF(value);
+    Py_XDECREF(tb);
+    return out ? out : strdup("?");
+}
+
+/* A Python exception in `function`: slave messages first, then the traceback; Error state. */
+static fmi2Status python_error(Instance *in, const char *function) {
+    drain_log(in);
+    char *text = format_exception();
+    size_t n = strlen(text) + strlen(function) + 64;
+    char *message = malloc(n);
+    if (message) {
+        snprintf(message, n, "%s: Python exception (the instance is now in the Error state):\n%s",
+                 function, text);
+        log_status(in, fmi2Error, "logStatusError", message);
+    }
+    free(message);
+    free(text);
+    in->state = ST_ERROR;
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ the interpreter */
+/* The prefix of the libpython this process uses: the first parent p of the library's folder
+ * that holds p/lib/python3.X/os.py.  0 if none is found (then Python's own search applies). */
+static int runtime_home(char *home, size_t size) {
+    Dl_info info;
+    char path[4096], probe[4200];
+    struct stat st;
+    if (dladdr((void *)&Py_IsInitialized, &info) == 0 || info.dli_fname == NULL) return 0;
+    if (realpath(info.dli_fname, path) == NULL) return 0;
+    for (;;) {
+        char *slash = strrchr(path, '/');
+        if (slash == NULL) return 0;
+        *slash = '\0';            /* path is now the parent folder */
+        snprintf(probe, sizeof probe, "%s/lib/python" PY_MAJOR_MINOR "/os.py", path);
+        if (stat(probe, &st) == 0) {
+            snprintf(home, size, "%s", path[0] ? path : "/");
+            return 1;
+        }
+        if (path[0] == '\0') return 0;
+    }
+}
+
+/* Initialize Python once per process if nobody has; 0 on success. */
+static int ensure_interpreter(char *why, size_t why_size) {
+    int rc = 0;
+    pthread_mutex_lock(&g_init_lock);
+    if (!Py_IsInitialized()) {
+        PyConfig config;
+        PyStatus status;
+        char home[4096];
+        PyConfig_InitPythonConfig(&config);
+        config.install_signal_handlers = 0;  /* the host owns SIGINT & co. */
+        config.parse_argv = 0;
+        status = PyStatus_Ok();
+        const char *user_home = getenv("PYTHONHOME");
+        if ((user_home == NULL || user_home[0] == '\0') && runtime_home(home, sizeof home))
+            status = PyConfig_SetBytesString(&config, &config.home, home);
+        if (!PyStatus_Exception(status)) status = Py_InitializeFromConfig(&config);
+        PyConfig_Clear(&config);
+        if (PyStatus_Exception(status)) {
+            snprintf(why, why_size, "the Python runtime cannot start: %s%s%s",
+                     status.func ? status.func : "", status.func ? ": " : "",
+                     status.err_msg ? status.err_msg : "unknown error");
+            rc = -1;
+        } else {
+            PyEval_SaveThread();           /* release the GIL; calls take it with PyGILState */
+        }
+    }
+    pthread_mutex_unlock(&g_init_lock);
+    return rc;
+}
+
+/* ------------------------------------------------------------------ helpers (GIL held) */
+static char *str_dup(const char *s) { return s ? strdup(s) : NULL; }
+
+/* file:///a%20b/resources -> /a b/resources (also file:/x, file://localhost/x, a plain path) */
+static char *uri_to_path(const char *uri) {
+    const char *p = uri;
+    if (strncmp(p, "file://", 7) == 0) {
+        p += 7;
+        if (strncmp(p, "localhost/", 10) == 0) p += 9;
+    } else if (strncmp(p, "file:/", 6) == 0) {
+        p += 5;
+    }
+    size_t n = strlen(p);
+    char *out = malloc(n + 1), *o = out;
+    if (out == NULL) return NULL;
+    for (size_t i = 0; i < n; i++) {
+        int hi, lo;
+        if (p[i] == '%' && i + 2 < n + 1 && sscanf(p + i + 1, "%1x%1x", &hi, &lo) == 2) {
+            *o++ = (char)(hi * 16 + lo);
+            i += 2;
+        } else {
+            *o++ = p[i];
+        }
+    }
+    *o = '\0';
+    while (o > out + 1 && o[-1] == '/') *--o = '\0';
+    return out;
+}
+
+static int read_module_name(const char *resources, char *name, size_t size) {
+    char path[4200];
+    snprintf(path, sizeof path, "%s/slavemodule.txt", resources);
+    FILE *f = fopen(path, "r");
+    if (f == NULL) return 0;
+    if (fgets(name, (int)size, f) == NULL) name[0] = '\0';
+    fclose(f);
+    size_t n = strlen(name);
+    while (n > 0 && (name[n - 1] == '\n' || name[n - 1] == '\r' || name[n - 1] == ' ')) name[--n] = '\0';
+    return n > 0;
+}
+
+/* The slave class of the module: FMU_SLAVE_CLASS (a class or the name of one), else the class
+ * named like the model identifier, else PythonFMU's rule: the class in the module's namespace
+ * with Fmi2Slave deepest in its MRO.  New reference or NULL (no exception set if not found). */
+static PyObject *find_slave_class(PyObject *module) {
+    PyObject *cls = PyObject_GetAttrString(module, "FMU_SLAVE_CLASS");
+    if (cls != NULL && PyUnicode_Check(cls)) {
+        PyObject *named = PyObject_GetAttr(module, cls);
+        Py_DECREF(cls);
+        cls = named;
+    }
+    if (cls != NULL && PyType_Check(cls)) return cls;
+    Py_XDECREF(cls);
+    PyErr_Clear();
+    cls = PyObject_GetAttrString(module, MAGLEV_MODEL_IDENTIFIER);
+    if (cls != NULL && PyType_Check(cls)) return cls;
+    Py_XDECREF(cls);
+    PyErr_Clear();
+    PyObject *dict = PyModule_GetDict(module), *key, *value, *best = NULL;
+    Py_ssize_t pos = 0, best_depth = 0;
+    while (dict != NULL && PyDict_Next(dict, &pos, &key, &value)) {
+        if (!PyType_Check(value)) continue;
+        PyObject *mro = ((PyTypeObject *)value)->tp_mro;
+        if (mro == NULL || !PyTuple_Check(mro)) continue;
+        for (Py_ssize_t i = 0; i < PyTuple_GET_SIZE(mro); i++) {
+            PyTypeObject *t = (PyTypeObject *)PyTuple_GET_ITEM(mro, i);
+            const char *dot = strrchr(t->tp_name, '.');
+            if (strcmp(dot ? dot + 1 : t->tp_name, "Fmi2Slave") == 0 && i > best_depth) {
+                best_depth = i;
+                best = value;
+            }
+        }
+    }
+    Py_XINCREF(best);
+    return best;
+}
+
+static void clear_python_instance(Instance *in) {
+    for (int m = 0; m < N_METHODS; m++) Py_CLEAR(in->methods[m]);
+    for (int k = 0; k < N_KINDS; k++)
+        for (int j = 0; j < VR_CACHE; j++) {
+            Py_CLEAR(in->cache[k][j].list);
+            free(in->cache[k][j].vr);
+            in->cache[k][j].vr = NULL;
+            in->cache[k][j].n = 0;
+        }
+    Py_CLEAR(in->strings);
+    Py_CLEAR(in->queue);
+    Py_CLEAR(in->obj);
+}
+
+/* cls(instance_name=..., resources=..., visible=..., fmi_error_status=True), its log queue
+ * and its bound methods.  -1 with a Python exception set on failure. */
+static int create_python_instance(Instance *in) {
+    PyObject *kwargs = Py_BuildValue("{s:s,s:N,s:O,s:O}", "instance_name", in->name, "resources",
+                                     PyUnicode_DecodeFSDefault(in->resources), "visible",
+                                     in->visible ? Py_True : Py_False, "fmi_error_status",
+                                     Py_True);
+    if (kwargs == NULL) return -1;
+    PyObject *args = PyTuple_New(0);
+    in->obj = args ? PyObject_Call(in->cls, args, kwargs) : NULL;
+    Py_XDECREF(args);
+    Py_DECREF(kwargs);
+    if (in->obj == NULL) return -1;
+    in->queue = PyObject_GetAttrString(in->obj, "log_queue");
+    if (in->queue == NULL) {
+        PyErr_Clear();
+        in->queue = PyObject_CallMethod(in->obj, "_get_log_queue", NULL);
+        if (in->queue == NULL) PyErr_Clear();
+    }
+    for (int m = 0; m < N_METHODS; m++) {
+        in->methods[m] = PyObject_GetAttrString(in->obj, METHOD_NAMES[m]);
+        if (in->methods[m] == NULL) PyErr_Clear();  /* reported when the method is needed */
+    }
+    drain_log(in);
+    return 0;
+}
+
+/* Call a bound method with n arguments (vectorcall, no tuple).  NULL: exception set. */
+static PyObject *call_method(Instance *in, int m, PyObject *const *args, size_t n) {
+    PyObject *method = in->methods[m];
+    if (method == NULL) {
+        PyErr_Format(PyExc_AttributeError, "the slave %s has no method %s",
+                     in->obj ? Py_TYPE(in->obj)->tp_name : "(not created)", METHOD_NAMES[m]);
+        return NULL;
+    }
+    return PyObject_Vectorcall(method, args, n, NULL);
+}
+
+/* The value-reference list for (kind, vr[]): cached, borrowed reference; NULL on error. */
+static PyObject *vr_list(Instance *in, int kind, const fmi2ValueReference *vr, size_t n) {
+    VrEntry *entries = in->cache[kind];
+    for (int j = 0; j < VR_CACHE; j++) {
+        VrEntry *e = &entries[j];
+        if (e->list != NULL && e->n == n && PyList_GET_SIZE(e->list) == (Py_ssize_t)n &&
+            (n == 0 || memcmp(e->vr, vr, n * sizeof *vr) == 0))
+            return e->list;
+    }
+    PyObject *list = PyList_New((Py_ssize_t)n);
+    if (list == NULL) return NULL;
+    for (size_t i = 0; i < n; i++) {
+        PyObject *v = PyLong_FromUnsignedLong(vr[i]);
+        if (v == NULL) { Py_DECREF(list); return NULL; }
+        PyList_SET_ITEM(list, (Py_ssize_t)i, v);
+    }
+    fmi2ValueReference *copy = malloc(n ? n * sizeof *vr : 1);
+    if (copy == NULL) { Py_DECREF(list); PyErr_NoMemory(); return NULL; }
+    if (n) memcpy(copy, vr, n * sizeof *vr);
+    VrEntry *e = &entries[in->cache_next[kind]++ % VR_CACHE];
+    Py_XDECREF(e->list);
+    free(e->vr);
+    e->list = list;
+    e->vr = copy;
+    e->n = n;
+    return list;
+}
+
+/* The result of a getter as a sequence of n items: new reference to a list or tuple. */
+static PyObject *as_values(PyObject *result, size_t n, const char *function) {
+    PyObject *seq = PySequence_Fast(result, "the getter must return a sequence");
+    if (seq == NULL) return NULL;
+    if (PySequence_Fast_GET_SIZE(seq) != (Py_ssize_t)n) {
+        PyErr_Format(PyExc_ValueError, "%s: the slave returned %zd values for %zu value references",
+                     function, PySequence_Fast_GET_SIZE(seq), n);
+        Py_DECREF(seq);
+        return NULL;
+    }
+    return seq;
+}
+
+/* ------------------------------------------------------------------ call scaffolding */
+static Instance *checked(fmi2Component c) {
+    Instance *in = (Instance *)c;
+    return (in != NULL && in->magic == INSTANCE_MAGIC) ? in : NULL;
+}
+
+/* 1 if `function` is allowed in the current state, else logs why (nothing changes). */
+static int allowed(Instance *in, unsigned mask, const char *function) {
+    if (S(in->state) & mask) return 1;
+    logf_status(in, fmi2Error, "%s: not allowed in state %s (FMI 2.0 co-simulation state "
+                "machine, standard section 4.2.4); nothing was changed", function,
+                STATE_NAMES[in->state]);
+    return 0;
+}
+
+/* Python is gone (a host that finalized its interpreter, then freed us from an exit handler):
+ * nothing Python may be touched any more. */
+static int python_gone(void) { return !Py_IsInitialized(); }
+
+#define ENTER(fn, mask)                                                    \
+    Instance *in = checked(c);                                             \
+    if (in == NULL) return fmi2Error;                                      \
+    if (!allowed(in, (mask), (fn))) return fmi2Error;                      \
+    if (python_gone()) return fmi2Error;                                   \
+    PyGILState_STATE gil = PyGILState_Ensure()
+
+#define LEAVE(status) do { drain_log(in); PyGILState_Release(gil); return (status); } while (0)
+#define FAIL(fn) do { fmi2Status st_ = python_error(in, (fn)); PyGILState_Release(gil); return st_; } while (0)
+
+/* ------------------------------------------------------------------ FMI: lifecycle */
+static fmi2Component b_instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
+                                   fmi2String resourceLocation,
+                                   const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                                   fmi2Boolean loggingOn) {
+    char why[2048], module_name[512];
+    (void)guid;
+    if (functions == NULL) return NULL;
+    Instance *in = calloc(1, sizeof *in);
+    if (in == NULL) return NULL;
+    in->magic = INSTANCE_MAGIC;
+    in->cb.logger = functions->logger;
+    in->cb.env = functions->componentEnvironment;
+    in->name = str_dup(instanceName ? instanceName : "");
+    in->visible = visible != fmi2False;
+    in->logging_on = loggingOn != fmi2False;
+    in->state = ST_INSTANTIATED;
+    if (fmuType != fmi2CoSimulation) {
+        log_status(in, fmi2Error, NULL, "fmi2Instantiate: this FMU supports co-simulation only");
+        goto fail_c;
+    }
+    if (resourceLocation == NULL || (in->resources = uri_to_path(resourceLocation)) == NULL) {
+        log_status(in, fmi2Error, NULL, "fmi2Instantiate: no fmuResourceLocation given");
+        goto fail_c;
+    }
+    if (!read_module_name(in->resources, module_name, sizeof module_name)) {
+        logf_status(in, fmi2Error, "fmi2Instantiate: %s/slavemodule.txt is missing or empty "
+                    "(fmuResourceLocation %s)", in->resources, resourceLocation);
+        goto fail_c;
+    }
+    if (ensure_interpreter(why, sizeof why) != 0) {
+        logf_status(in, fmi2Error, "fmi2Instantiate: %s. Set PYTHONHOME to the prefix of the "
+                    "Python " PY_MAJOR_MINOR " runtime whose standard library should be used", why);
+        goto fail_c;
+    }
+    PyGILState_STATE gil = PyGILState_Ensure();
+    if (s_msg == NULL) {
+        s_msg = PyUnicode_InternFromString("msg");
+        s_category = PyUnicode_InternFromString("category");
+        s_status = PyUnicode_InternFromString("status");
+    }
+    /* resources/ on sys.path (first, as PythonFMU does), then the slave module and class */
+    PyObject *sys_path = PySys_GetObject("path");          /* borrowed */
+    PyObject *folder = PyUnicode_DecodeFSDefault(in->resources);
+    if (sys_path == NULL || folder == NULL || !PyList_Check(sys_path)) {
+        Py_XDECREF(folder);
+        python_error(in, "fmi2Instantiate (sys.path)");
+        goto fail_py;
+    }
+    int present = PySequence_Contains(sys_path, folder);
+    if (present == 0) present = PyList_Insert(sys_path, 0, folder) == 0 ? 1 : -1;
+    Py_DECREF(folder);
+    if (present < 0) {
+        python_error(in, "fmi2Instantiate (sys.path)");
+        goto fail_py;
+    }
+    PyObject *module = PyImport_ImportModule(module_name);
+    if (module == NULL) {
+        char *text = format_exception();
+        const char *exe = NULL;
+        PyObject *prefix = PySys_GetObject("prefix");
+        if (prefix && PyUnicode_Check(prefix)) exe = PyUnicode_AsUTF8(prefix);
+        PyErr_Clear();
+        size_t n = strlen(text) + 2048;
+        char *message = malloc(n);
+        if (message) {
+            snprintf(message, n, "fmi2Instantiate: the FMU's Python code cannot be imported "
+                     "(module '%s' from %s): %s"
+                     "What to do: install what is missing into the Python " PY_MAJOR_MINOR
+                     " environment that runs this FMU (prefix %s), e.g. with "
+                     "'python" PY_MAJOR_MINOR " -m pip install <package>', or run the host with "
+                     "the Python environment the FMU was built for.",
+                     module_name, in->resources, text, exe ? exe : "unknown");
+            log_status(in, fmi2Error, "logStatusError", message);
+        }
+        free(message);
+        free(text);
+        goto fail_py;
+    }
+    in->cls = find_slave_class(module);
+    Py_DECREF(module);
+    if (in->cls == NULL) {
+        if (PyErr_Occurred()) PyErr_Clear();
+        logf_status(in, fmi2Error, "fmi2Instantiate: module '%s' defines no slave class "
+                    "(FMU_SLAVE_CLASS, a class named " MAGLEV_MODEL_IDENTIFIER ", or a "
+                    "subclass of pythonfmu.Fmi2Slave)", module_name);
+        goto fail_py;
+    }
+    if (create_python_instance(in) != 0) {
+        python_error(in, "fmi2Instantiate (creating the slave)");
+        goto fail_py;
+    }
+    PyGILState_Release(gil);
+    return in;
+
+fail_py:
+    clear_python_instance(in);
+    Py_CLEAR(in->cls);
+    PyGILState_Release(gil);
+fail_c:
+    in->magic = 0;
+    free(in->name);
+    free(in->resources);
+    free(in);
+    return NULL;
+}
+
+static void b_free_instance(fmi2Component c) {
+    Instance *in = checked(c);
+    if (in == NULL) return;
+    if (!python_gone()) {
+        PyGILState_STATE gil = PyGILState_Ensure();
+        drain_log(in);
+        clear_python_instance(in);
+        Py_CLEAR(in->cls);
+        PyGILState_Release(gil);
+    }
+    for (size_t i = 0; i < in->n_categories; i++) free(in->categories[i]);
+    free(in->categories);
+    in->magic = 0;
+    free(in->name);
+    free(in->resources);
+    free(in);
+}
+
+static fmi2Status b_set_debug_logging(fmi2Component c, fmi2Boolean loggingOn, size_t n,
+                                      const fmi2String categories[]) {
+    Instance *in = checked(c);
+    if (in == NULL) return fmi2Error;
+    for (size_t i = 0; i < in->n_categories; i++) free(in->categories[i]);
+    free(in->categories);
+    in->categories = NULL;
+    in->n_categories = 0;
+    in->logging_on = loggingOn != fmi2False;
+    if (n > 0 && categories != NULL) {
+        in->categories = calloc(n, sizeof *in->categories);
+        if (in->categories == NULL) return fmi2Error;
+        for (size_t i = 0; i < n; i++)
+            if (categories[i] != NULL) in->categories[in->n_categories++] = strdup(categories[i]);
+    }
+    return fmi2OK;
+}
+
+static fmi2Status b_setup_experiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                                     fmi2Real tolerance, fmi2Real startTime,
+                                     fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    ENTER("fmi2SetupExperiment", S(ST_INSTANTIATED));
+    PyObject *args[3] = {PyFloat_FromDouble(startTime),
+                         stopTimeDefined ? PyFloat_FromDouble(stopTime) : Py_NewRef(Py_None),
+                         toleranceDefined ? PyFloat_FromDouble(tolerance) : Py_NewRef(Py_None)};
+    PyObject *r = (args[0] && args[1] && args[2]) ? call_method(in, M_SETUP, args, 3) : NULL;
+    for (int i = 0; i < 3; i++) Py_XDECREF(args[i]);
+    if (r == NULL) FAIL("fmi2SetupExperiment");
+    Py_DECREF(r);
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status simple_call(Instance *in, int m, const char *function) {
+    PyObject *r = call_method(in, m, NULL, 0);
+    if (r == NULL) return python_error(in, function);
+    Py_DECREF(r);
+    return fmi2OK;
+}
+
+static fmi2Status b_enter_initialization_mode(fmi2Component c) {
+    ENTER("fmi2EnterInitializationMode", S(ST_INSTANTIATED));
+    fmi2Status st = simple_call(in, M_ENTER, "fmi2EnterInitializationMode");
+    if (st == fmi2OK) in->state = ST_INIT_MODE;
+    LEAVE(st);
+}
+
+static fmi2Status b_exit_initialization_mode(fmi2Component c) {
+    ENTER("fmi2ExitInitializationMode", S(ST_INIT_MODE));
+    fmi2Status st = simple_call(in, M_EXIT, "fmi2ExitInitializationMode");
+    if (st == fmi2OK) {
+        in->state = ST_STEP_COMPLETE;
+        in->check_point = 0;        /* the first step may start anywhere */
+        in->wants_terminate = 0;
+    }
+    LEAVE(st);
+}
+
+static fmi2Status b_terminate(fmi2Component c) {
+    ENTER("fmi2Terminate", S(ST_STEP_COMPLETE) | S(ST_STEP_FAILED));
+    fmi2Status st = simple_call(in, M_TERMINATE, "fmi2Terminate");
+    if (st == fmi2OK) in->state = ST_TERMINATED;
+    LEAVE(st);
+}
+
+static fmi2Status b_reset(fmi2Component c) {
+    ENTER("fmi2Reset", ANY_STATE);
+    drain_log(in);
+    clear_python_instance(in);          /* a new Python instance, as PythonFMU does */
+    if (create_python_instance(in) != 0) FAIL("fmi2Reset");
+    in->state = ST_INSTANTIATED;
+    in->check_point = 0;
+    in->wants_terminate = 0;
+    in->last_successful = 0.0;
+    LEAVE(fmi2OK);
+}
+
+/* ------------------------------------------------------------------ FMI: getters */
+static fmi2Status b_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                             fmi2Real value[]) {
+    ENTER("fmi2GetReal", GETTERS);
+    PyObject *args[2] = {NULL, vr_list(in, K_GET_R, vr, nvr)};
+    PyObject *r = args[1] ? call_method(in, M_GET_R, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET) : NULL;
+    PyObject *seq = r ? as_values(r, nvr, "fmi2GetReal") : NULL;
+    Py_XDECREF(r);
+    if (seq == NULL) FAIL("fmi2GetReal");
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    for (size_t i = 0; i < nvr; i++) {
+        PyObject *v = items[i];
+        value[i] = PyFloat_CheckExact(v) ? PyFloat_AS_DOUBLE(v) : PyFloat_AsDouble(v);
+    }
+    Py_DECREF(seq);
+    if (PyErr_Occurred()) FAIL("fmi2GetReal");
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_get_integer(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                fmi2Integer value[]) {
+    ENTER("fmi2GetInteger", GETTERS);
+    PyObject *args[2] = {NULL, vr_list(in, K_GET_I, vr, nvr)};
+    PyObject *r = args[1] ? call_method(in, M_GET_I, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET) : NULL;
+    PyObject *seq = r ? as_values(r, nvr, "fmi2GetInteger") : NULL;
+    Py_XDECREF(r);
+    if (seq == NULL) FAIL("fmi2GetInteger");
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    for (size_t i = 0; i < nvr && !PyErr_Occurred(); i++) {
+        long v = PyLong_AsLong(items[i]);
+        if (!PyErr_Occurred() && (v < INT_MIN || v > INT_MAX))
+            PyErr_Format(PyExc_OverflowError, "integer %ld does not fit fmi2Integer", v);
+        value[i] = (fmi2Integer)v;
+    }
+    Py_DECREF(seq);
+    if (PyErr_Occurred()) FAIL("fmi2GetInteger");
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_get_boolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                fmi2Boolean value[]) {
+    ENTER("fmi2GetBoolean", GETTERS);
+    PyObject *args[2] = {NULL, vr_list(in, K_GET_B, vr, nvr)};
+    PyObject *r = args[1] ? call_method(in, M_GET_B, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET) : NULL;
+    PyObject *seq = r ? as_values(r, nvr, "fmi2GetBoolean") : NULL;
+    Py_XDECREF(r);
+    if (seq == NULL) FAIL("fmi2GetBoolean");
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    int bad = 0;
+    for (size_t i = 0; i < nvr && !bad; i++) {
+        int t = PyObject_IsTrue(items[i]);
+        bad = t < 0;
+        value[i] = t > 0 ? fmi2True : fmi2False;
+    }
+    Py_DECREF(seq);
+    if (bad) FAIL("fmi2GetBoolean");
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_get_string(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                               fmi2String value[]) {
+    ENTER("fmi2GetString", GETTERS);
+    PyObject *args[2] = {NULL, vr_list(in, K_GET_S, vr, nvr)};
+    PyObject *r = args[1] ? call_method(in, M_GET_S, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET) : NULL;
+    PyObject *seq = r ? as_values(r, nvr, "fmi2GetString") : NULL;
+    Py_XDECREF(r);
+    PyObject *kept = seq ? PySequence_Tuple(seq) : NULL;   /* immutable: the char* stay valid */
+    Py_XDECREF(seq);
+    if (kept == NULL) FAIL("fmi2GetString");
+    for (size_t i = 0; i < nvr; i++) {
+        PyObject *s = PyTuple_GET_ITEM(kept, (Py_ssize_t)i);
+        const char *text = PyUnicode_Check(s) ? PyUnicode_AsUTF8(s) : NULL;
+        if (text == NULL) {
+            if (!PyErr_Occurred())
+                PyErr_Format(PyExc_TypeError, "get_string returned a %s, not a str",
+                             Py_TYPE(s)->tp_name);
+            Py_DECREF(kept);
+            FAIL("fmi2GetString");
+        }
+        value[i] = text;
+    }
+    Py_XSETREF(in->strings, kept);      /* valid until the next fmi2GetString */
+    LEAVE(fmi2OK);
+}
+
+/* ------------------------------------------------------------------ FMI: setters */
+typedef PyObject *(*ToPy)(const void *values, size_t i);
+static PyObject *real_to_py(const void *v, size_t i) { return PyFloat_FromDouble(((const fmi2Real *)v)[i]); }
+static PyObject *int_to_py(const void *v, size_t i) { return PyLong_FromLong(((const fmi2Integer *)v)[i]); }
+static PyObject *bool_to_py(const void *v, size_t i) { return PyBool_FromLong(((const fmi2Boolean *)v)[i]); }
+static PyObject *str_to_py(const void *v, size_t i) {
+    const char *s = ((const fmi2String *)v)[i];
+    return PyUnicode_FromString(s ? s : "");
+}
+
+static fmi2Status set_values(Instance *in, int kind, int m, const fmi2ValueReference vr[],
+                             size_t nvr, const void *values, ToPy convert, const char *function) {
+    PyObject *vrs = vr_list(in, kind, vr, nvr);
+    PyObject *list = vrs ? PyList_New((Py_ssize_t)nvr) : NULL;
+    if (list == NULL) return python_error(in, function);
+    for (size_t i = 0; i < nvr; i++) {
+        PyObject *v = convert(values, i);
+        if (v == NULL) {
+            Py_DECREF(list);
+            return python_error(in, function);
+        }
+        PyList_SET_ITEM(list, (Py_ssize_t)i, v);
+    }
+    PyObject *args[3] = {NULL, vrs, list};
+    PyObject *r = call_method(in, m, args + 1, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET);
+    Py_DECREF(list);
+    if (r == NULL) return python_error(in, function);
+    Py_DECREF(r);
+    return fmi2OK;
+}
+
+#define SETTER(fname, ctype, kind, method, convert, label)                                  \
+    static fmi2Status fname(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,      \
+                            const ctype value[]) {                                          \
+        ENTER(label, SETTERS);                                                              \
+        fmi2Status st = set_values(in, kind, method, vr, nvr, value, convert, label);       \
+        LEAVE(st);                                                                          \
+    }
+SETTER(b_set_real, fmi2Real, K_SET_R, M_SET_R, real_to_py, "fmi2SetReal")
+SETTER(b_set_integer, fmi2Integer, K_SET_I, M_SET_I, int_to_py, "fmi2SetInteger")
+SETTER(b_set_boolean, fmi2Boolean, K_SET_B, M_SET_B, bool_to_py, "fmi2SetBoolean")
+SETTER(b_set_string, fmi2String, K_SET_S, M_SET_S, str_to_py, "fmi2SetString")
+
+/* ------------------------------------------------------------------ FMI: stepping */
+static fmi2Status b_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    (void)noSetPrior;
+    Instance *in = checked(c);
+    if (in == NULL) return fmi2Error;
+    if (!allowed(in, S(ST_STEP_COMPLETE), "fmi2DoStep")) return fmi2Error;
+    if (in->check_point) {
+        double tol = 1e-9 * fmax(1.0, fabs(t));
+        if (!(fabs(t - in->next_point) <= tol)) {
+            logf_status(in, fmi2Error, "fmi2DoStep: currentCommunicationPoint %.17g is not the "
+                        "end of the previous step, %.17g; refused, nothing was changed (restore "
+                        "an FMU state with fmi2SetFMUstate to step from another point)", t,
+                        in->next_point);
+            return fmi2Error;
+        }
+    }
+    if (python_gone()) return fmi2Error;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    PyObject *args[3] = {NULL, PyFloat_FromDouble(t), PyFloat_FromDouble(h)};
+    PyObject *r = (args[1] && args[2])
+                      ? call_method(in, M_STEP, args + 1, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET)
+                      : NULL;
+    Py_XDECREF(args[1]);
+    Py_XDECREF(args[2]);
+    int ok = r ? PyObject_IsTrue(r) : -1;
+    Py_XDECREF(r);
+    if (ok < 0) FAIL("fmi2DoStep");
+    if (ok) {
+        in->next_point = t + h;
+        in->check_point = 1;
+        in->last_successful = t + h;
+        LEAVE(fmi2OK);
+    }
+    in->state = ST_STEP_FAILED;           /* do_step said no: the state stays at t */
+    in->wants_terminate = 1;
+    in->last_successful = t;
+    LEAVE(fmi2Discard);
+}
+
+static fmi2Status b_get_status(fmi2Component c, fmi2StatusKind s, fmi2Status *value) {
+    Instance *in = checked(c);
+    (void)s, (void)value;
+    if (in == NULL) return fmi2Error;
+    log_status(in, fmi2Discard, NULL, "fmi2GetStatus: no status is available (no asynchronous steps)");
+    return fmi2Discard;
+}
+
+static fmi2Status b_get_real_status(fmi2Component c, fmi2StatusKind s, fmi2Real *value) {
+    Instance *in = checked(c);
+    if (in == NULL || value == NULL) return fmi2Error;
+    if (!allowed(in, STATUS_QUERIES, "fmi2GetRealStatus")) return fmi2Error;
+    if (s != fmi2LastSuccessfulTime) {
+        log_status(in, fmi2Discard, NULL, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
+        return fmi2Discard;
+    }
+    *value = in->last_successful;
+    return fmi2OK;
+}
+
+static fmi2Status b_get_integer_status(fmi2Component c, fmi2StatusKind s, fmi2Integer *value) {
+    Instance *in = checked(c);
+    (void)s, (void)value;
+    if (in == NULL) return fmi2Error;
+    log_status(in, fmi2Discard, NULL, "fmi2GetIntegerStatus: no integer status is available");
+    return fmi2Discard;
+}
+
+static fmi2Status b_get_boolean_status(fmi2Component c, fmi2StatusKind s, fmi2Boolean *value) {
+    Instance *in = checked(c);
+    if (in == NULL || value == NULL) return fmi2Error;
+    if (!allowed(in, STATUS_QUERIES, "fmi2GetBooleanStatus")) return fmi2Error;
+    if (s != fmi2Terminated) {
+        log_status(in, fmi2Discard, NULL, "fmi2GetBooleanStatus: only fmi2Terminated is available");
+        return fmi2Discard;
+    }
+    *value = in->wants_terminate ? fmi2True : fmi2False;
+    return fmi2OK;
+}
+
+static fmi2Status b_get_string_status(fmi2Component c, fmi2StatusKind s, fmi2String *value) {
+    Instance *in = checked(c);
+    (void)s, (void)value;
+    if (in == NULL) return fmi2Error;
+    log_status(in, fmi2Discard, NULL, "fmi2GetStringStatus: no string status is available");
+    return fmi2Discard;
+}
+
+static fmi2Status b_unsupported(fmi2Component c, const char *function) {
+    Instance *in = checked(c);
+    if (in == NULL) return fmi2Error;
+    logf_status(in, fmi2Error, "%s: not supported by this FMU (see its modelDescription.xml)",
+                function);
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ FMI: FMU state */
+static FmuState *checked_state(fmi2FMUstate s) {
+    FmuState *st = (FmuState *)s;
+    return (st != NULL && st->magic == STATE_MAGIC) ? st : NULL;
+}
+
+static fmi2Status b_get_fmu_state(fmi2Component c, fmi2FMUstate *state) {
+    ENTER("fmi2GetFMUstate", ANY_STATE);
+    if (state == NULL) LEAVE(fmi2Error);
+    PyObject *py = call_method(in, M_GET_STATE, NULL, 0);
+    if (py == NULL) FAIL("fmi2GetFMUstate");
+    FmuState *st = checked_state(*state);      /* a state to overwrite, or a new one */
+    if (st == NULL) {
+        st = calloc(1, sizeof *st);
+        if (st == NULL) { Py_DECREF(py); LEAVE(fmi2Error); }
+        st->magic = STATE_MAGIC;
+    }
+    Py_XSETREF(st->py, py);
+    st->machine = in->state;
+    *state = st;
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_set_fmu_state(fmi2Component c, fmi2FMUstate state) {
+    ENTER("fmi2SetFMUstate", ANY_STATE);
+    FmuState *st = checked_state(state);
+    if (st == NULL) {
+        log_status(in, fmi2Error, NULL, "fmi2SetFMUstate: not an FMU state of this FMU");
+        LEAVE(fmi2Error);
+    }
+    PyObject *args[2] = {NULL, st->py};
+    PyObject *r = call_method(in, M_SET_STATE, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET);
+    if (r == NULL) FAIL("fmi2SetFMUstate");
+    Py_DECREF(r);
+    in->state = st->machine;
+    in->check_point = 0;                 /* the next step may start at the restored point */
+    in->wants_terminate = st->machine == ST_STEP_FAILED;
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_free_fmu_state(fmi2Component c, fmi2FMUstate *state) {
+    Instance *in = checked(c);
+    if (in == NULL || state == NULL) return fmi2Error;
+    FmuState *st = checked_state(*state);
+    if (st == NULL) return *state == NULL ? fmi2OK : fmi2Error;
+    if (!python_gone()) {
+        PyGILState_STATE gil = PyGILState_Ensure();
+        Py_CLEAR(st->py);
+        PyGILState_Release(gil);
+    }
+    st->magic = 0;
+    free(st);
+    *state = NULL;
+    return fmi2OK;
+}
+
+/* Serialized form: "MGS1", the machine state (4 bytes), then _fmu_state_to_bytes(state). */
+static PyObject *state_bytes(Instance *in, FmuState *st) {
+    if (in->cls == NULL) return NULL;
+    return PyObject_CallMethod(in->cls, "_fmu_state_to_bytes", "(O)", st->py);
+}
+
+static fmi2Status b_serialized_fmu_state_size(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    ENTER("fmi2SerializedFMUstateSize", ANY_STATE);
+    FmuState *st = checked_state(state);
+    if (st == NULL || size == NULL) LEAVE(fmi2Error);
+    PyObject *b = state_bytes(in, st);
+    if (b == NULL || !PyBytes_Check(b)) {
+        if (b != NULL) PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes must return bytes");
+        Py_XDECREF(b);
+        FAIL("fmi2SerializedFMUstateSize");
+    }
+    *size = 8 + (size_t)PyBytes_GET_SIZE(b);
+    Py_DECREF(b);
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_serialize_fmu_state(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[],
+                                        size_t size) {
+    ENTER("fmi2SerializeFMUstate", ANY_STATE);
+    FmuState *st = checked_state(state);
+    if (st == NULL || bytes == NULL) LEAVE(fmi2Error);
+    PyObject *b = state_bytes(in, st);
+    if (b == NULL || !PyBytes_Check(b)) {
+        if (b != NULL) PyErr_SetString(PyExc_TypeError, "_fmu_state_to_bytes must return bytes");
+        Py_XDECREF(b);
+        FAIL("fmi2SerializeFMUstate");
+    }
+    size_t n = (size_t)PyBytes_GET_SIZE(b);
+    if (size < 8 + n) {
+        Py_DECREF(b);
+        logf_status(in, fmi2Error, "fmi2SerializeFMUstate: buffer of %zu bytes, %zu needed", size, 8 + n);
+        LEAVE(fmi2Error);
+    }
+    unsigned magic = STATE_MAGIC;
+    int machine = st->machine;
+    memcpy(bytes, &magic, 4);
+    memcpy(bytes + 4, &machine, 4);
+    memcpy(bytes + 8, PyBytes_AS_STRING(b), n);
+    Py_DECREF(b);
+    LEAVE(fmi2OK);
+}
+
+static fmi2Status b_deserialize_fmu_state(fmi2Component c, const fmi2Byte bytes[], size_t size,
+                                          fmi2FMUstate *state) {
+    ENTER("fmi2DeSerializeFMUstate", ANY_STATE);
+    unsigned magic = 0;
+    int machine = ST_STEP_COMPLETE;
+    size_t skip = 0;
+    if (bytes == NULL || state == NULL) LEAVE(fmi2Error);
+    if (size >= 8) memcpy(&magic, bytes, 4);
+    if (magic == STATE_MAGIC) {
+        memcpy(&machine, bytes + 4, 4);
+        skip = 8;
+        if (machine < 0 || machine >= N_STATES) machine = ST_STEP_COMPLETE;
+    }
+    PyObject *raw = PyBytes_FromStringAndSize(bytes + skip, (Py_ssize_t)(size - skip));
+    PyObject *py = raw && in->cls ? PyObject_CallMethod(in->cls, "_fmu_state_from_bytes", "(O)", raw) : NULL;
+    Py_XDECREF(raw);
+    if (py == NULL) FAIL("fmi2DeSerializeFMUstate");
+    FmuState *st = checked_state(*state);
+    if (st == NULL) {
+        st = calloc(1, sizeof *st);
+        if (st == NULL) { Py_DECREF(py); LEAVE(fmi2Error); }
+        st->magic = STATE_MAGIC;
+    }
+    Py_XSETREF(st->py, py);
+    st->machine = machine;
+    *state = st;
+    LEAVE(fmi2OK);
+}
+
+/* ------------------------------------------------------------------ the table */
+static const MaglevBridge TABLE = {
+    MAGLEV_BRIDGE_ABI, sizeof(MaglevBridge),
+    b_instantiate, b_free_instance, b_set_debug_logging, b_setup_experiment,
+    b_enter_initialization_mode, b_exit_initialization_mode, b_terminate, b_reset,
+    b_get_real, b_get_integer, b_get_boolean, b_get_string,
+    b_set_real, b_set_integer, b_set_boolean, b_set_string,
+    b_get_fmu_state, b_set_fmu_state, b_free_fmu_state,
+    b_serialized_fmu_state_size, b_serialize_fmu_state, b_deserialize_fmu_state,
+    b_do_step, b_get_status, b_get_real_status, b_get_integer_status, b_get_boolean_status,
+    b_get_string_status, b_unsupported,
+};
+
+__attribute__((visibility("default"))) const MaglevBridge *maglev_bridge_table(void) {
+    return &TABLE;
+}
