@@ -12,13 +12,24 @@ every timed series are left out (they load the compiled kernels).  Measured:
   wall time per simulated second, real-time factor, share of each FMU's ``doStep`` and of
   the master (FMI calls, recording);
 * the same closed loops in process without FMI (simulator and controller objects), and the
-  ratio of the two.
+  ratio of the two;
+* cold start (:func:`cold_start`): a fresh process with plain FMPy (``FMU2Slave``) imports
+  fmpy, extracts, instantiates and initializes plant + controller and takes their first 10
+  steps of ``Ta`` (current and voltage pairs), with an empty per-user kernel cache, so the
+  compiled kernels come from the FMUs; the same through the C host ``tests/c_host/fmu_host.c``
+  where a C compiler is available (total wall time of the host process only).
 """
 from __future__ import annotations
 
 import json
+import os
 import platform
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
+import zipfile
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -188,6 +199,172 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
             "fmi_over_in_process": loop / in_proc}
 
 
+#: a fresh process: plain FMPy, plant + controller, initialize, 10 steps of Ta (argv: plant, controller)
+COLD_START_SCRIPT = r"""
+import time
+t0 = time.perf_counter()
+import json, os, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+t_import = time.perf_counter()
+slaves = []
+for path, name in ((sys.argv[1], "plant"), (sys.argv[2], "controller")):
+    md = read_model_description(path)
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slaves.append((s, {v.name: v for v in md.modelVariables}))
+t_extract = time.perf_counter()
+for s, _ in slaves:
+    s.instantiate()
+t_inst = time.perf_counter()
+jit = sys.modules.get("maglev_shaft._jit")
+stats = getattr(jit, "cache_stats", lambda: {})
+after_instantiate = stats()
+for s, _ in slaves:
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+t_init = time.perf_counter()
+(p, pv), (c, cv) = slaves
+Ta = c.getReal([cv["Ta"].valueReference])[0]
+p2c = [(pv[n].valueReference, cv[n].valueReference) for n, v in pv.items()
+       if v.causality == "output" and n in cv and cv[n].causality == "input"]
+c2p = [(cv[n].valueReference, pv[n].valueReference) for n, v in cv.items()
+       if v.causality == "output" and n in pv and pv[n].causality == "input"]
+steps = []
+for k in range(10):
+    ts = time.perf_counter()
+    c.setReal([b for _, b in p2c], p.getReal([a for a, _ in p2c]))
+    p.setReal([b for _, b in c2p], c.getReal([a for a, _ in c2p]))
+    c.doStep(k * Ta, Ta)
+    p.doStep(k * Ta, Ta)
+    steps.append(time.perf_counter() - ts)
+t_end = time.perf_counter()
+rest = sorted(steps[1:])
+print(json.dumps({"import_s": t_import - t0, "extract_s": t_extract - t_import,
+                  "instantiate_s": t_inst - t_extract, "initialize_s": t_init - t_inst,
+                  "first_step_s": steps[0], "steady_step_s": rest[len(rest) // 2],
+                  "total_s": t_end - t0, "Ta_s": Ta, "connections": len(p2c) + len(c2p),
+                  "Y": p.getReal([pv["Y"].valueReference])[0],
+                  "after_instantiate": after_instantiate, "kernels": stats(),
+                  "cpu_name": os.environ.get("NUMBA_CPU_NAME")}))
+"""
+
+#: (mode, plant FMU, controller FMU) of the cold-start measurement
+COLD_START_PAIRS = (("current", "ShaftPlantCurrent", "ShaftControllerCurrent"),
+                    ("voltage", "ShaftPlantVoltage", "ShaftControllerVoltage"))
+
+
+def _fresh_env(user_cache: Path) -> dict[str, str]:
+    """The caller's environment without numba or kernel settings, with an empty kernel cache."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "MAGLEV_"))}
+    env["MAGLEV_NUMBA_CACHE_DIR"] = str(user_cache)
+    return env
+
+
+def cold_start_once(plant: Path, controller: Path, env: Mapping[str, str] | None = None,
+                    cwd: Path | None = None) -> dict[str, Any]:
+    """Run :data:`COLD_START_SCRIPT` once in a fresh process; its measurements, plus the process's
+    own wall time (``process_s``: interpreter start and exit included).
+
+    Raises
+    ------
+    RuntimeError
+        If the process fails.
+    """
+    with tempfile.TemporaryDirectory(prefix="maglev_cold_") as tmp:
+        t0 = _clock()
+        done = subprocess.run([sys.executable, "-c", COLD_START_SCRIPT, str(plant), str(controller)],
+                              cwd=cwd or tmp, env=dict(env) if env is not None else _fresh_env(Path(tmp) / "cache"),
+                              capture_output=True, text=True, timeout=900, check=False)
+        wall = _clock() - t0
+    if done.returncode != 0:
+        raise RuntimeError(f"cold start of {plant.name} + {controller.name} failed "
+                           f"(exit status {done.returncode}): {done.stderr.strip()[-2000:]}")
+    res = json.loads(done.stdout.strip().splitlines()[-1])
+    res["process_s"] = wall
+    return res
+
+
+def _c_host_exe(work: Path) -> Path | None:
+    """``tests/c_host/fmu_host.c`` compiled into ``work`` (None without the source or a compiler)."""
+    source = Path(__file__).resolve().parents[1] / "tests" / "c_host" / "fmu_host.c"
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if not source.is_file() or cc is None:
+        return None
+    exe = work / "fmu_host"
+    done = subprocess.run([cc, "-std=c99", "-O1", "-o", str(exe), str(source), "-ldl"],
+                          capture_output=True, text=True, check=False)
+    return exe if done.returncode == 0 else None
+
+
+def _c_host_cold(exe: Path, plant: Path, controller: Path, work: Path) -> dict[str, Any]:
+    """Wall time of the C host process: extract, load, instantiate, initialize, 10 steps of Ta."""
+    from .scenario import read_interface
+
+    ifaces: dict[str, Any] = {}
+    lines: list[str] = []
+    t0 = _clock()
+    for name, fmu in (("plant", plant), ("controller", controller)):
+        iface = ifaces[name] = read_interface(fmu)
+        unzip = work / name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(unzip)
+        lines.append(f"fmu {name} {unzip} {iface.model_identifier} {iface.guid}")
+    extract_s = _clock() - t0
+    pv, cv = ifaces["plant"].variables, ifaces["controller"].variables
+    Ta = float(cv["Ta"].start)
+    for src, dst, sv, dv in (("plant", "controller", pv, cv), ("controller", "plant", cv, pv)):
+        for n, v in sv.items():
+            if v.causality == "output" and n in dv and dv[n].causality == "input" and v.kind == "float":
+                lines.append(f"connect {src} {v.value_reference} {dst} {dv[n].value_reference}")
+    lines.append(f"record plant {pv['Y'].value_reference}")
+    lines.append(f"run 10 {Ta!r}")
+    plan = work / "plan.txt"
+    plan.write_text("\n".join(lines) + "\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "MAGLEV_"))
+           and k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    env["MAGLEV_NUMBA_CACHE_DIR"] = str(work / "cache")
+    t0 = _clock()
+    done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=env, timeout=900,
+                          check=False)
+    wall = _clock() - t0
+    rows = [r for r in done.stdout.splitlines() if r and not r.startswith("#")]
+    # a crash after every instance was freed (PythonFMU 0.7's Py_Finalize) still gives the time
+    if done.returncode != 0 and not (len(rows) == 11 and "#freed" in done.stdout):
+        raise RuntimeError(f"C host failed (exit status {done.returncode}): {done.stderr.strip()[-2000:]}")
+    return {"extract_s": extract_s, "process_s": wall, "total_s": extract_s + wall,
+            "exit_status": done.returncode, "compiled_into_user_cache": (work / "cache").exists()}
+
+
+def cold_start(fmu_dir: Path, repeats: int = 3, c_host: bool = True) -> dict[str, Any]:
+    """Cold start of plant + controller, current and voltage pairs (module docstring): the
+    median of ``repeats`` fresh processes and each run's split."""
+    out: dict[str, Any] = {"repeats": repeats, "fmpy": [], "c_host": []}
+    with tempfile.TemporaryDirectory(prefix="maglev_cold_") as tmp:
+        exe = _c_host_exe(Path(tmp)) if c_host else None
+        for mode, plant, ctl in COLD_START_PAIRS:
+            runs = [cold_start_once(fmu_dir / f"{plant}.fmu", fmu_dir / f"{ctl}.fmu") for _ in range(repeats)]
+            best = sorted(runs, key=lambda r: r["total_s"])[len(runs) // 2]
+            out["fmpy"].append({"mode": mode, **{k: v for k, v in best.items()},
+                                "total_s_all": [r["total_s"] for r in runs],
+                                "compiled": sum(r["kernels"].get("compiled", 0) for r in runs)})
+            if exe is not None:
+                hruns = []
+                for i in range(repeats):
+                    work = Path(tmp) / f"{mode}{i}"
+                    work.mkdir()
+                    try:
+                        hruns.append(_c_host_cold(exe, fmu_dir / f"{plant}.fmu", fmu_dir / f"{ctl}.fmu", work))
+                    except RuntimeError as exc:
+                        out["c_host_error"] = str(exc)
+                        break
+                if hruns:
+                    med = sorted(hruns, key=lambda r: r["total_s"])[len(hruns) // 2]
+                    out["c_host"].append({"mode": mode, **med, "total_s_all": [r["total_s"] for r in hruns]})
+    return out
+
+
 def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
                    progress: Callable[[str], None] | None = None, loop_seconds: float = 1.0
                    ) -> dict[str, Any]:
@@ -199,9 +376,12 @@ def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
     say = progress or (lambda s: None)
     from maglev_shaft._jit import JIT_ENABLED
 
+    say("cold start (fresh processes)")
+    cold = cold_start(fmu_dir, repeats=repeats)
+
     res: dict[str, Any] = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
                                        "processor": platform.processor()},
-                           "compiled_kernels": JIT_ENABLED}
+                           "compiled_kernels": JIT_ENABLED, "cold_start": cold}
     res["controller"] = []
     for name, mode in (("fig2-mean", "current"), ("fig4", "voltage")):
         for n_sub in (1, 11):
@@ -242,6 +422,23 @@ def format_table(res: Mapping[str, Any]) -> str:
         shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
         L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      {c['real_time_factor']:8.1f}x"
                  f"          {c['in_process_real_time_factor']:6.1f}x          {c['fmi_over_in_process']:5.2f}   {shares}")
+    cold = res.get("cold_start")
+    if cold:
+        L.append("")
+        L.append(f"cold start, fresh process, plant + controller, initialize, first 10 steps of Ta "
+                 f"(median of {cold['repeats']}) [s]:")
+        L.append("  host   mode      total   import  extract  instantiate  initialize  first step  "
+                 "steady step [us]  kernels compiled")
+        for c in cold["fmpy"]:
+            L.append(f"  FMPy   {c['mode']:<8} {c['total_s']:6.3f}   {c['import_s']:6.3f}   {c['extract_s']:6.3f}"
+                     f"       {c['instantiate_s']:6.3f}      {c['initialize_s']:6.3f}      "
+                     f"{c['first_step_s']:6.3f}     {c['steady_step_s'] * 1e6:8.0f}          {c['compiled']}")
+        for c in cold["c_host"]:
+            status = "" if not c["exit_status"] else f", exit status {c['exit_status']} after freeing"
+            L.append(f"  C host {c['mode']:<8} {c['total_s']:6.3f}            {c['extract_s']:6.3f}"
+                     f"       (host process {c['process_s']:.3f} s in total{status})")
+        if cold.get("c_host_error"):
+            L.append(f"  C host: {cold['c_host_error'].splitlines()[0]}")
     for c in res["closed_loop"]:
         ps = c.get("per_step_us")
         if ps:

@@ -26,9 +26,17 @@ def test_bench_reports_every_measurement(fmu_dir: Path, tmp_path: Path) -> None:
         steps = round(loop["simulated_s"] / loop["step_size_s"])
         assert abs(ps["fmi_loop"] * steps * 1e-6 - loop["fmi_loop_wall_s"]) < 1e-9
         assert abs(ps["in_process"] / ps["fmi_loop"] * loop["fmi_over_in_process"] - 1.0) < 1e-9
+    cold = res["cold_start"]
+    assert [c["mode"] for c in cold["fmpy"]] == ["current", "voltage"]
+    for c in cold["fmpy"]:
+        parts = ("import_s", "extract_s", "instantiate_s", "initialize_s")
+        assert c["total_s"] >= sum(c[k] for k in parts) > 0.0 and c["first_step_s"] > 0.0
+        assert c["compiled"] == 0 and c["kernels"]["shipped_hits"] > 0      # the FMUs' own kernels
+    for c in cold["c_host"]:
+        assert c["total_s"] > 0.0 and not c["compiled_into_user_cache"]
     table = format_table(res)
     assert "fig2-mean" in table and "fig4" in table and "compiled kernels: on" in table
-    assert "of which master" in table
+    assert "of which master" in table and "cold start" in table
     out = write_json(res, tmp_path / "bench.json")
     assert json.loads(out.read_text())["plant"]["position_error_vs_reference_m"] == \
         res["plant"]["position_error_vs_reference_m"]
