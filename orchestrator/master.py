@@ -176,12 +176,17 @@ def _share_installed_packages(resources: Path) -> None:
     """Import installed copies of the Python packages an FMU bundles, where byte-identical.
 
     PythonFMU imports an FMU's packages from its extracted ``resources`` folder, a new
-    temporary folder per run, so numba's on-disk cache of the compiled kernels (kept next to
-    the sources) would never be found there and every process would compile them again
-    (seconds).  A bundled package whose ``*.py`` files are identical to those of an
-    importable installed package of the same name is imported from the installation
-    instead (the shared interpreter then uses it for the FMU, exactly the same code).
-    Anything else (a differing or missing installed package) is left to the FMU.
+    temporary folder per run that this master deletes after the run.  A bundled package whose
+    ``*.py`` files are identical to those of an importable installed package of the same name
+    is imported from the installation instead (the shared interpreter then uses it for the
+    FMU, exactly the same code).  Anything else (a differing or missing installed package) is
+    left to the FMU.
+
+    The compiled kernels no longer depend on this: they are found by content, in the cache the
+    FMU ships or the per-user cache (:mod:`maglev_shaft._jit`), wherever the modules were
+    imported from, and the results are the same either way.  It stays because a process that
+    runs several scenarios (``orchestrate paper``, sweeps) then keeps modules whose source
+    files exist after each run's folder is deleted (tracebacks and ``inspect`` show them).
     """
     import importlib.util
 
