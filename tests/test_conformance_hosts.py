@@ -16,6 +16,12 @@ with a stripped environment, ``env -i PATH=/usr/bin:/bin``: what a desktop tool 
 menu sees, where the first ``python3`` on ``PATH`` is Debian's, not the FMU's runtime.  The
 Python hosts are started the same way, by the absolute path of this interpreter.
 
+The Python hosts run the default build (``fmu_paths``): it takes numpy and numba from the
+host's interpreter, which has them.  The C hosts run the build meant for hosts without such an
+interpreter, ``orchestrate build --portable`` (the FMU carries numpy, numba and llvmlite): a
+C host has no Python packages of its own, and the default build refuses to start there with a
+message that names ``--portable``.
+
 Each host: instantiate, start values (plant ``Y_0 = -1e-4``, controller inputs
 ``Y_mv = Y_mh = -1e-4``), set up, enter Initialization Mode, read every Real output there
 (where the host's API can), exit, 0.05 s of steps of 0.1 ms, terminate, free, exit status 0.
@@ -62,6 +68,8 @@ START: dict[str, dict[str, float]] = {
 }
 STEP, N_STEPS = 1e-4, 500                     # 0.05 s
 PYTHON_HOSTS = ("fmpy", "fmuloader", "libcosim", "ecos", "ecos-proxy")
+#: Hosts that load the FMU into a process without a Python of its own: they get the portable build.
+C_HOSTS = ("c-host", "ecos-proxy", "ecos-cli")
 #: Hosts whose API reads outputs between fmi2EnterInitializationMode and fmi2ExitInitializationMode.
 READS_IN_INIT = ("fmpy", "fmuloader", "c-host")
 STRIPPED = {"PATH": "/usr/bin:/bin"}
@@ -148,7 +156,25 @@ def _run_c_host(exe: Path, fmu: Path, model: str, home: Path) -> HostRun:
 
 
 @pytest.fixture(scope="module")
-def host_runs(fmu_paths: dict[str, Path], c_host: Path,
+def portable_fmus(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """``get() -> {model: path}`` of the four FMUs built with ``--portable`` (built at the first
+    call: about 45 s on two cores)."""
+    built: dict[str, Path] = {}
+
+    def get() -> dict[str, Path]:
+        if not built:
+            from orchestrator.build import build_fmus
+
+            out = tmp_path_factory.mktemp("fmu_portable_all")
+            build_fmus(out, list(MODELS), portable=True)
+            built.update({p.stem: p for p in out.glob("*.fmu")})
+        return built
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def host_runs(fmu_paths: dict[str, Path], portable_fmus: Any, c_host: Path,
               tmp_path_factory: pytest.TempPathFactory) -> Any:
     """``run(host, model) -> HostRun``, each pair run once per module."""
     cache: dict[tuple[str, str], HostRun] = {}
@@ -156,7 +182,7 @@ def host_runs(fmu_paths: dict[str, Path], c_host: Path,
     def run(host: str, model: str) -> HostRun:
         if (host, model) not in cache:
             home = tmp_path_factory.mktemp(f"{host}-{model}")
-            fmu = fmu_paths[model]
+            fmu = portable_fmus()[model] if host in C_HOSTS else fmu_paths[model]
             cache[host, model] = (_run_c_host(c_host, fmu, model, home) if host == "c-host"
                                   else _run_python_host(host, fmu, model, home))
         return cache[host, model]
@@ -222,12 +248,12 @@ def test_host_agrees_with_fmpy(host_runs: Any, host: str, model: str) -> None:
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_ecos_command_line_runs_the_fmu(fmu_paths: dict[str, Path], tmp_path: Path, model: str) -> None:
-    """``ecos simulate --path X.fmu`` (C++, from the ecospy wheel) in a stripped environment:
+def test_ecos_command_line_runs_the_fmu(portable_fmus: Any, tmp_path: Path, model: str) -> None:
+    """``ecos simulate --path X.fmu`` (C++, from the ecospy wheel; the portable build) in a stripped environment:
     0.05 s of steps, a complete CSV, exit status 0.  The command line cannot set start values
     of a bare FMU nor print outputs in Initialization Mode; it runs the FMU as dropped in."""
     exe = _ecospy_binaries() / "ecos"
-    done = subprocess.run([str(exe), "simulate", "--path", str(fmu_paths[model]), "--stepSize", repr(STEP),
+    done = subprocess.run([str(exe), "simulate", "--path", str(portable_fmus()[model]), "--stepSize", repr(STEP),
                            "--stopTime", repr(N_STEPS * STEP), "-l", "warn"], capture_output=True, text=True,
                           env={**STRIPPED, "HOME": str(tmp_path), "MAGLEV_JIT": "0"}, cwd=tmp_path,
                           timeout=TIMEOUT, check=False)

@@ -25,7 +25,6 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
-import zipfile
 from importlib.metadata import version
 from pathlib import Path
 from typing import Any
