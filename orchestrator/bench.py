@@ -422,29 +422,30 @@ def format_table(res: Mapping[str, Any]) -> str:
         shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
         L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      {c['real_time_factor']:8.1f}x"
                  f"          {c['in_process_real_time_factor']:6.1f}x          {c['fmi_over_in_process']:5.2f}   {shares}")
-    cold = res.get("cold_start")
-    if cold:
-        L.append("")
-        L.append(f"cold start, fresh process, plant + controller, initialize, first 10 steps of Ta "
-                 f"(median of {cold['repeats']}) [s]:")
-        L.append("  host   mode      total   import  extract  instantiate  initialize  first step  "
-                 "steady step [us]  kernels compiled")
-        for c in cold["fmpy"]:
-            L.append(f"  FMPy   {c['mode']:<8} {c['total_s']:6.3f}   {c['import_s']:6.3f}   {c['extract_s']:6.3f}"
-                     f"       {c['instantiate_s']:6.3f}      {c['initialize_s']:6.3f}      "
-                     f"{c['first_step_s']:6.3f}     {c['steady_step_s'] * 1e6:8.0f}          {c['compiled']}")
-        for c in cold["c_host"]:
-            status = "" if not c["exit_status"] else f", exit status {c['exit_status']} after freeing"
-            L.append(f"  C host {c['mode']:<8} {c['total_s']:6.3f}            {c['extract_s']:6.3f}"
-                     f"       (host process {c['process_s']:.3f} s in total{status})")
-        if cold.get("c_host_error"):
-            L.append(f"  C host: {cold['c_host_error'].splitlines()[0]}")
     for c in res["closed_loop"]:
         ps = c.get("per_step_us")
         if ps:
             L.append(f"  {c['scenario']:<10} per step: FMI loop {ps['fmi_loop']:.0f} us, of which master "
                      f"{ps['master']:.0f} us; in process {ps['in_process']:.0f} us (FMI/in-process <= 1.25 "
                      f"leaves {0.25 * ps['in_process']:.0f} us for all FMI calls and adapters)")
+    cold = res.get("cold_start")
+    if cold:
+        L.append("")
+        L.append(f"cold start, fresh process, plant + controller, initialize, first 10 steps of Ta "
+                 f"(median of {cold['repeats']}) [s]:")
+        L.append("  host   mode      total   import  extract  instantiate  initialize  first step  "
+                 "steady step [us]  compiled  process (start + exit incl.)")
+        for c in cold["fmpy"]:
+            L.append(f"  FMPy   {c['mode']:<8} {c['total_s']:6.3f}   {c['import_s']:6.3f}   {c['extract_s']:6.3f}"
+                     f"       {c['instantiate_s']:6.3f}      {c['initialize_s']:6.3f}      "
+                     f"{c['first_step_s']:6.3f}     {c['steady_step_s'] * 1e6:8.0f}          {c['compiled']:<8}  "
+                     f"{c['process_s']:6.3f}")
+        for c in cold["c_host"]:
+            status = "" if not c["exit_status"] else f", exit status {c['exit_status']} after freeing"
+            L.append(f"  C host {c['mode']:<8} {c['total_s']:6.3f}            {c['extract_s']:6.3f}"
+                     f"       (host process {c['process_s']:.3f} s in total{status})")
+        if cold.get("c_host_error"):
+            L.append(f"  C host: {cold['c_host_error'].splitlines()[0]}")
     return "\n".join(L)
 
 

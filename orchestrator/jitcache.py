@@ -7,7 +7,9 @@ with and without the disturbance feedback, touchdown on the backup bearings, sen
 drop-outs, ...) through the master in a fresh Python process with ``NUMBA_CPU_NAME=generic``
 (a portable x86-64 target: ``magic_tuple`` is ``(triple, 'generic', '')``) and
 ``PYTHONHASHSEED=0``, compiling every kernel signature the FMUs use into an empty per-user
-cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`).  :func:`entries_for` then selects, per
+cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`); a second run loads them all, and only the
+files it loaded are kept (the kernels called from Python, not their inlined callees: a third
+of the size).  :func:`entries_for` then selects, per
 FMU, the files of the modules of the packages it bundles, as
 ``resources/maglev_numba_cache/<content key>/<module>/...`` (read at run time by
 :mod:`maglev_shaft._jit`).
@@ -54,8 +56,8 @@ from orchestrator.scenario import load_scenario
 fmu_dir = Path(sys.argv[1])
 for name, over in json.loads(sys.argv[2]):
     Master(load_scenario(name, fmu_dir, dict(over)), None).run()
-from maglev_shaft._jit import cache_stats
-print(json.dumps(cache_stats()))
+from maglev_shaft._jit import cache_stats, loaded_cache_files
+print(json.dumps({"stats": cache_stats(), "loaded": loaded_cache_files()}))
 """
 
 
@@ -74,15 +76,7 @@ def _sources_key(packages: Sequence[Path]) -> str:
     return h.hexdigest()[:32]
 
 
-def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
-    """Run :data:`EXERCISE_SCENARIOS` with the FMUs in ``fmu_dir`` in a fresh process that
-    compiles into ``cache_root``; returns its :func:`maglev_shaft._jit.cache_stats`.
-
-    Raises
-    ------
-    RuntimeError
-        If the process fails.
-    """
+def _exercise(fmu_dir: Path, cache_root: Path) -> dict:
     env = dict(os.environ, NUMBA_CPU_NAME="generic", PYTHONHASHSEED="0", MAGLEV_JIT="1",
                MAGLEV_NUMBA_CACHE_DIR=str(cache_root))
     env.pop("NUMBA_CPU_FEATURES", None)
@@ -93,6 +87,35 @@ def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
     if done.returncode != 0:
         raise RuntimeError(f"compiling the kernels failed: {done.stderr.strip()[-3000:]}")
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
+    """Compile every kernel signature the FMUs in ``fmu_dir`` use into ``cache_root``.
+
+    Runs :data:`EXERCISE_SCENARIOS` in a fresh process that compiles, then again in another
+    that loads everything from ``cache_root``; keeps only the files that second run loaded
+    (kernels called from Python; their callees are compiled into them), so the FMUs carry no
+    code they never load.  Returns the first run's ``compiled`` count and the files kept and
+    dropped.
+
+    Raises
+    ------
+    RuntimeError
+        If a process fails, or the second one still compiles (a signature that cannot be
+        cached).
+    """
+    first = _exercise(fmu_dir, cache_root)["stats"]
+    second = _exercise(fmu_dir, cache_root)
+    if second["stats"]["compiled"]:
+        raise RuntimeError(f"kernels compiled again from a complete cache: {second['stats']}")
+    keep = set(second["loaded"])
+    dropped = 0
+    for path in sorted(cache_root.rglob("*")):
+        if path.is_file() and path.relative_to(cache_root).as_posix() not in keep:
+            path.unlink()
+            dropped += 1
+    return {"compiled": first["compiled"], "shipped_hits": first["shipped_hits"],
+            "kept_files": len(keep), "dropped_files": dropped}
 
 
 def kernel_cache(packages: Sequence[Path]) -> Path | None:

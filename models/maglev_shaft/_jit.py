@@ -39,8 +39,8 @@ from typing import Any, Callable, TypeVar
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-__all__ = ["CACHE_FOLDER", "JIT_ENABLED", "cache_stats", "content_key", "njit", "register_cache_root",
-           "shipped_cache_roots", "user_cache_root"]
+__all__ = ["CACHE_FOLDER", "JIT_ENABLED", "cache_stats", "content_key", "loaded_cache_files", "njit",
+           "register_cache_root", "shipped_cache_roots", "user_cache_root"]
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +57,8 @@ _PACKAGE_DIGESTS: dict[str, str] = {}
 _REGISTERED_ROOTS: list[str] = []
 _STATS = {"shipped_hits": 0, "user_hits": 0, "compiled": 0, "not_saved": 0}
 _WARNED: list[str] = []
+#: ``<key>/<module>/<file>`` of the cache files loaded since import (:func:`loaded_cache_files`)
+_LOADED_FILES: set[str] = set()
 
 if os.environ.get("MAGLEV_JIT", "1").strip() == "0":
     _numba = None
@@ -99,9 +101,10 @@ def content_key(module: str) -> str | None:
     parts = [_package_digest(_BASE_PACKAGE)]
     if package != _BASE_PACKAGE:
         parts.append(_package_digest(package))
-    if any(p is None for p in parts):
+    known = [p for p in parts if p is not None]
+    if len(known) != len(parts):
         return None
-    return hashlib.sha256("/".join(f"{p}" for p in parts).encode()).hexdigest()
+    return hashlib.sha256("/".join(known).encode()).hexdigest()
 
 
 def user_cache_root() -> Path:
@@ -135,6 +138,12 @@ def cache_stats() -> dict[str, int]:
     """Counters since import: overloads loaded from a shipped cache (``shipped_hits``) and from
     the per-user cache (``user_hits``), compiled (``compiled``), compiled but not saved."""
     return dict(_STATS)
+
+
+def loaded_cache_files() -> list[str]:
+    """``<key>/<module>/<file>`` of every index and data file an overload was loaded from since
+    import (the build ships only those: kernels called from Python, not their inlined callees)."""
+    return sorted(_LOADED_FILES)
 
 
 def _warn_once(what: str, message: str, *args: Any) -> None:
@@ -197,10 +206,11 @@ if _numba is not None:
                 folder = os.path.join(root, self._locator.subpath)
                 if not os.path.isdir(folder):
                     continue
-                data = _caching.IndexDataCacheFile(folder, self._filename_base,
-                                                   self._source_stamp).load(key)
+                shipped = _caching.IndexDataCacheFile(folder, self._filename_base, self._source_stamp)
+                data = shipped.load(key)
                 if data is not None:
                     _STATS["shipped_hits"] += 1
+                    self._note_loaded(shipped, key)
                     return data
             self._follow_user_root()
             try:
@@ -209,7 +219,14 @@ if _numba is not None:
                 data = None
             if data is not None:
                 _STATS["user_hits"] += 1
+                self._note_loaded(self, key)
             return data
+
+        def _note_loaded(self, cache_file: Any, key: Any) -> None:
+            data_name = cache_file._load_index().get(key)
+            for name in (self._index_name, data_name):
+                if name:
+                    _LOADED_FILES.add(f"{self._locator.subpath}/{name}".replace(os.sep, "/"))
 
         def save(self, key: Any, data: Any) -> None:
             self._follow_user_root()
