@@ -74,7 +74,13 @@ def _write_plan(scenario: Scenario, folder: Path) -> tuple[Path, list[str]]:
 
 
 def _run_c_host(exe: Path, plan: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=_clean_env(),
+    env = _clean_env()
+    # Our native wrapper loads libpython by its soname before the build's recorded path, which
+    # here finds Debian's libpython3.11 (no numpy): choose the building runtime explicitly.
+    support = detect_host_support()
+    if support.libpython is not None:
+        env["MAGLEV_LIBPYTHON"] = str(support.libpython)
+    return subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=env,
                           timeout=600, check=False)
 
 
@@ -86,6 +92,11 @@ def fig2_short(fmu_dir: Path) -> tuple[Scenario, RunResult]:
 
 # ----------------------------------------------------------------------------- item 1: C host
 def test_built_binary_names_libpython(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
+    """Our native wrapper (a C compiler exists) needs neither a libpython entry nor a RUNPATH
+    (it finds the runtime itself: tests/test_native_wrapper.py); PythonFMU's binary, the
+    fallback, gets both from patchelf."""
+    from orchestrator.native_build import bridge_file_name, find_compiler
+
     support = detect_host_support()
     assert support.patches_binaries, f"this machine should support C hosts: {support}"
     for model, fmu in fmu_paths.items():
@@ -94,11 +105,16 @@ def test_built_binary_names_libpython(fmu_paths: dict[str, Path], tmp_path: Path
             binary.write_bytes(z.read(f"binaries/linux64/{model}.so"))
             slave = z.read("resources/slavemodule.txt").decode().strip()
             assert slave.startswith("fmuboot_") and f"resources/{slave}.py" in z.namelist()
+            native = f"binaries/linux64/{bridge_file_name(model)}" in z.namelist()
+        assert native == (find_compiler() is not None), model
         needed = subprocess.run([str(support.patchelf), "--print-needed", str(binary)],
                                 capture_output=True, text=True, check=True).stdout.split()
-        assert support.libpython is not None and support.libpython.name in needed, model
         rpath = subprocess.run([str(support.patchelf), "--print-rpath", str(binary)],
                                capture_output=True, text=True, check=True).stdout.strip()
+        if native:
+            assert not any(n.startswith("libpython") for n in needed) and rpath == "", model
+            continue
+        assert support.libpython is not None and support.libpython.name in needed, model
         assert rpath == str(support.libpython.parent)
 
 
@@ -108,7 +124,7 @@ def test_without_patchelf_the_binary_is_left_alone() -> None:
     support = HostSupport(libpython=Path("/nonexistent/libpython3.11.so.1.0"), patchelf=None,
                           site_dirs=("/somewhere/site-packages",), python_version=(3, 11))
     assert not support.patches_binaries
-    out = prepare_for_hosts(entries, "M", "m", "M", support)
+    out = prepare_for_hosts(entries, "M", "m", "M", support, native_wrapper=False)
     assert out["binaries/linux64/M.so"] == b"\x7fELF original"
     assert out["resources/slavemodule.txt"] == boot_module_name("m").encode()
     boot = out[f"resources/{boot_module_name('m')}.py"].decode()
