@@ -123,7 +123,10 @@ def test_bad_trajectory_refused_at_initialization(fmu_paths):
     inst = make(fmu_paths, "ShaftControllerCurrent", "bad", strings={"trajectory": '{"Y": {"movs": []}}'},
                 initialize=False)
     try:
-        inst.fmu.exitInitializationMode()
+        try:
+            inst.fmu.exitInitializationMode()        # fmi2OK with PythonFMU's binary ...
+        except FMICallException as exc:
+            assert exc.status == 3                   # ... fmi2Error with the native wrapper
         assert any(status >= 3 and "movs" in text for status, text in inst.messages)
         with pytest.raises(FMICallException):
             inst.fmu.doStep(0.0, 1e-3)

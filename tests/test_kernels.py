@@ -271,12 +271,14 @@ def test_master_shares_installed_package_only_when_identical(tmp_path: Path, mon
 
 
 def test_planned_bulk_access_equals_pythonfmu() -> None:
-    """The slaves' planned get_real/set_real give PythonFMU's results and errors."""
+    """The slaves' planned get_real/set_real give PythonFMU's results, and type errors (raised
+    with ``fmi_error_status``, see maglev_fmi; tests/test_fmi_conformance.py has the rest)."""
     from pythonfmu import Fmi2Slave, Real
 
     from maglev_plant.shaft_plant_current import ShaftPlantCurrent
 
-    s = ShaftPlantCurrent(instance_name="p", resources="/tmp", visible=False)
+    s = ShaftPlantCurrent(instance_name="p", resources="/tmp", visible=False, fmi_error_status=True)
+    s.enter_initialization_mode()
     s.exit_initialization_mode()
     reals = [vr for vr, v in s.vars.items() if isinstance(v, Real)]
     inputs = [vr for vr in reals if s.vars[vr].causality.name == "input"]

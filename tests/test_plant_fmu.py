@@ -318,19 +318,27 @@ def test_non_finite_input_is_discarded(fmu_paths: dict[str, Path], model: str, n
     ({"Y_0": 0.3e-3}, "Y_0"),
 ])
 def test_bad_parameter_fails_initialization(fmu_paths: dict[str, Path], params: dict, needle: str) -> None:
-    """The failure is logged with error status at initialization (PythonFMU 0.7 cannot return
-    an error status there without corrupting the host, see maglev_fmi) and every step is
-    refused with fmi2Discard."""
+    """The failure is logged with error status at initialization and every step is refused.
+
+    With the FMUs' own native wrapper fmi2ExitInitializationMode returns fmi2Error (and the
+    instance is in the Error state); with PythonFMU 0.7's binary it returns fmi2OK (that
+    binary cannot return an error status there without corrupting the host, see maglev_fmi)
+    and every step is refused with fmi2Discard."""
     path = fmu_paths["ShaftPlantCurrent"]
     fmu = FmuInstance(path, "bad", parameters=params, initialize=False)
     try:
-        fmu.exit_initialization()
+        try:
+            fmu.exit_initialization()
+            step_status = 2                          # PythonFMU's binary: fmi2Discard
+        except FMICallException as exc:
+            assert exc.status == 3                   # native wrapper: fmi2Error
+            step_status = 3
         errors = [text for status, text in fmu.messages if status >= 3]
         assert errors and "initialization failed" in errors[0]
         assert re.search(rf"\b{needle}\b", errors[0]), errors[0]
         with pytest.raises(FMICallException) as exc:
             fmu.step(TA)
-        assert exc.value.status == 2                 # fmi2Discard
+        assert exc.value.status == step_status
     finally:
         fmu.free()
     # the host keeps running and a new instance works
@@ -390,13 +398,19 @@ def test_failed_initialization_then_free_instance_keeps_host_alive(fmu_paths: di
         path = sys.argv[2]
         for n in range(4):
             bad = FmuInstance(path, f"bad{n}", parameters={"m": -1.0}, initialize=False)
-            bad.fmu.exitInitializationMode()
+            try:
+                bad.fmu.exitInitializationMode()     # fmi2Error with the native wrapper
+            except FMICallException:
+                pass
             try:
                 bad.fmu.doStep(0.0, 1e-3)
                 raise SystemExit("a step after a failed initialization was not refused")
             except FMICallException:
                 pass
-            bad.fmu.terminate()
+            try:
+                bad.fmu.terminate()                  # not allowed in the Error state
+            except FMICallException:
+                pass
             bad.fmu.freeInstance()
             gc.collect()
             junk = [dict(a=i) for i in range(50000)]

@@ -1,6 +1,7 @@
 """FMI adapter of the current controller: FMI variables <-> :class:`DiscreteFlatnessController`.
 
-Timing (DESIGN.md section 5): the master's communication step is ``h = Ta/N``.  In the step
+Timing (DESIGN.md section 5): the master's communication step is ``h = Ta/N``; ``fmi2DoStep``
+refuses any other step (an error, see :mod:`maglev_fmi`), so ``Ta`` bounds the step.  In the step
 that starts on a sample instant ``t_k = k Ta`` the controller samples its inputs and computes
 ``U_{k+1}``; the outputs switch to ``U_{k+1}`` at the end of the step that reaches
 ``t_{k+1}``, and hold until ``t_{k+2}``.  Steps in between only advance time and update the
@@ -14,7 +15,7 @@ from typing import Any, ClassVar
 from pythonfmu.enums import Fmi2Status
 
 from maglev_fmi import ModelSlave
-from maglev_shaft import COILS, MODEL_SHA256, ParameterError
+from maglev_shaft import COILS, MODEL_SHA256
 
 from .builder import build_controller, controller_parameters
 from .controller import ControllerOutput, DiscreteFlatnessController, Measurement
@@ -109,10 +110,6 @@ class ControllerSlaveBase(ModelSlave):
         Ta = ctl.settings.Ta
         rel = (current_time - self._start_time) / Ta
         k = round(rel)
-        n = Ta / step_size
-        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-            raise ParameterError(f"communication step {step_size!r} s does not divide Ta = {Ta!r} s "
-                                 "(it must be Ta/N for an integer N >= 1)")
         ctl.discretization = int(self.discretization)
         ctl.enabled = bool(self.levitation)
         if abs(rel - k) < 1e-6:
@@ -134,6 +131,17 @@ class ControllerSlaveBase(ModelSlave):
             self._pending = None
         else:
             self._show_reference(current_time + step_size)
+
+    def _step_size_problem(self, step_size: float) -> str | None:
+        """The communication step must be ``Ta/N`` for an integer ``N >= 1``: ``Ta`` is the
+        bound (DESIGN.md section 5)."""
+        assert self.ctl is not None
+        Ta = self.ctl.settings.Ta
+        n = Ta / step_size
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+            return (f"communication step {step_size!r} s does not divide Ta = {Ta!r} s "
+                    "(it must be Ta/N for an integer N >= 1, so at most Ta)")
+        return None
 
     def _show(self, out: ControllerOutput) -> None:
         assert self.ctl is not None

@@ -1,29 +1,69 @@
 """Generic FMI 2.0 co-simulation adapter on top of PythonFMU (no physics here).
 
 Every FMU of the project is a subclass of :class:`ModelSlave`.  The subclass declares its
-variables with units and descriptions and implements three hooks:
+variables with units and descriptions and implements these hooks:
 
 * ``_initialize()``: build the model objects from the parameters (raise on bad values);
 * ``_step_impl(t, h)``: advance the model over one communication step;
+* ``_step_size_problem(h)``: why a communication step size is refused (the slave's bound);
 * ``_internal_state()`` / ``_restore_internal_state(s)``: what ``fmi2GetFMUstate`` must keep
   beyond the FMI variables.
 
-The public ``do_step`` owns validation and error handling (the shape of scipy's
-``OdeSolver.step``/``_step_impl``), so no exception ever reaches the host as a crash.
+The public FMI methods own the FMI 2.0 state machine, validation and error handling (the
+shape of scipy's ``OdeSolver.step``/``_step_impl``), so no exception reaches PythonFMU's binary.
 
-Status mapping of PythonFMU 0.7 (measured here): a Python exception becomes ``fmi2Fatal``;
-``do_step`` returning ``False`` becomes ``fmi2Discard``; the return value of
-``exit_initialization_mode`` is ignored.  After an ``fmi2Fatal`` PythonFMU has already
-released its Python objects, and the ``fmi2FreeInstance`` that FMI requires then releases
-them again and corrupts the host's interpreter (seen as a segmentation fault later).
-Hence no exception ever leaves a slave:
+State machine (FMI 2.0 section 4.2.4, co-simulation): *instantiated* ->
+``fmi2EnterInitializationMode`` -> *Initialization Mode* -> ``fmi2ExitInitializationMode`` ->
+*step mode* (stepComplete) -> ``fmi2Terminate`` -> *terminated*.  A call outside its states is
+refused (``fmi2EnterInitializationMode`` or ``fmi2ExitInitializationMode`` out of order,
+``fmi2DoStep`` before initialization or after ``fmi2Terminate``, ``fmi2Terminate`` twice).
+``fmi2SetReal/Integer/Boolean/String`` follow the standard's table:
 
-* a failing step logs the message with its traceback under ``logStatusError`` and returns
-  ``False`` (``fmi2Discard``; the state is left at the last good communication point);
-* a failing initialization logs the message under ``logStatusError``; the instance is
-  then unusable and every ``fmi2DoStep`` returns ``fmi2Discard`` with the same message.
-  (``fmi2ExitInitializationMode`` itself returns ``fmi2OK``: PythonFMU 0.7 cannot report
-  an error there without the crash.  Our master fails on the logged error at once.)
+* parameters (``fixed`` or ``tunable``) and inputs may be set before
+  ``fmi2ExitInitializationMode``;
+* after it, only inputs and ``tunable`` parameters; a tunable parameter takes effect at the
+  next ``fmi2DoStep`` (the slaves read them in every step);
+* never: constants, outputs and locals (the outputs are declared ``initial="exact"`` only
+  because PythonFMU writes no ``InitialUnknowns``; their values are computed by the model),
+  and nothing after ``fmi2Terminate``.
+
+A refused set changes nothing (all value references of a call are checked before any is
+written).  An unknown value reference, or a variable of another type than the function's
+(``fmi2GetReal`` of an Integer), is refused the same way.  ``fmi2DoStep`` refuses a
+communication step that is not finite and positive or that exceeds the slave's bound
+(:meth:`ModelSlave._step_size_problem`).
+
+Outputs in Initialization Mode: FMI 2.0 lets a master read outputs between
+``fmi2EnterInitializationMode`` and ``fmi2ExitInitializationMode`` (PyFMI's ``Master`` does, to
+solve the initial algebraic loop).  The first output read there builds the model objects with
+``_initialize()`` from the parameters and inputs set so far, and builds them again whenever a
+parameter or input has changed since.  ``fmi2ExitInitializationMode`` always builds them once
+more and the run continues from that build, so reading outputs early changes no result.
+
+How a refusal or a failure reaches the host depends on the FMI wrapper the slave runs in:
+
+* ``fmi_error_status=True`` (a keyword argument of the constructor, passed by the project's
+  own native FMI wrapper, which maps an exception of any slave method to ``fmi2Error`` and
+  logs it with its traceback): refused calls, unknown value references, wrong types, refused
+  step sizes and a failed ``fmi2ExitInitializationMode`` log a one-line message under
+  ``logStatusError`` (so the host's first error line says what was refused, whatever the
+  wrapper does with long tracebacks) and raise a subclass of :class:`FmiCallError` with that
+  message.  A step that the model itself cannot
+  complete (non-finite inputs, a failure inside the model) still returns ``False``
+  (``fmi2Discard``): the state is kept at the last good communication point, which is what
+  ``fmi2Discard`` tells the master.
+* ``fmi_error_status=False`` (the default: PythonFMU's own binary, the fallback where no C
+  compiler exists).  That binary turns a Python exception into ``fmi2Fatal``; after it
+  PythonFMU has already released its Python objects, and the ``fmi2FreeInstance`` that FMI
+  requires then releases them again and corrupts the host's interpreter (seen as a
+  segmentation fault later).  Hence no exception leaves a slave there: every refusal is
+  logged under ``logStatusError`` and the call returns normally (the function's status is
+  ``fmi2OK``; a refused set changes nothing, a refused get returns NaN, 0, ``False`` or
+  ``""``, a refused ``fmi2DoStep`` returns ``False``, i.e. ``fmi2Discard``).  A failing
+  initialization logs the message with its traceback; the instance is then unusable and every
+  ``fmi2DoStep`` returns ``fmi2Discard`` with the same message (``fmi2ExitInitializationMode``
+  itself returns ``fmi2OK``: PythonFMU 0.7 ignores its return value; our master fails on the
+  logged error at once).
 
 PythonFMU 0.7 also releases one reference it does not own to the slave module's
 ``__dict__`` in every ``fmi2Instantiate``; :func:`pin_slave_module` (called by every slave
@@ -44,7 +84,9 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-__all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS", "pin_slave_module"]
+__all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
+           "FmiStateError", "VariableAccessError", "VariableTypeError", "StepSizeError",
+           "InitializationError"]
 
 
 def pin_slave_module(module_name: str) -> None:
@@ -106,11 +148,79 @@ _CAUSALITY = {
 }
 
 
+# ---------------------------------------------------------------------- errors
+class FmiCallError(RuntimeError):
+    """An FMI call the slave refuses (raised only with ``fmi_error_status=True``).
+
+    The project's native FMI wrapper maps it, like any exception, to ``fmi2Error`` and logs
+    its one-line message.
+    """
+
+
+class FmiStateError(FmiCallError):
+    """A function called in a state where FMI 2.0 (section 4.2.4) does not allow it."""
+
+
+class VariableAccessError(FmiCallError, ValueError):
+    """An unknown value reference, or a variable that may not be set in the current state."""
+
+
+class VariableTypeError(VariableAccessError, TypeError):
+    """A getter or setter of another type than the variable's (``fmi2GetReal`` of an Integer)."""
+
+
+class StepSizeError(FmiCallError, ValueError):
+    """A communication step size the slave refuses (not finite and positive, above its bound)."""
+
+
+class InitializationError(FmiCallError):
+    """The model could not be built from the parameters (``fmi2ExitInitializationMode``)."""
+
+
+# ---------------------------------------------------------------------- FMI states
+_INSTANTIATED = "instantiated"
+_INITIALIZATION = "initialization"
+_STEP = "step"
+_TERMINATED = "terminated"
+#: how a refusal names the state (after the function's name)
+_STATE_TEXT = {
+    _INSTANTIATED: "before fmi2EnterInitializationMode",
+    _INITIALIZATION: "in Initialization Mode",
+    _STEP: "after fmi2ExitInitializationMode",
+    _TERMINATED: "after fmi2Terminate",
+}
+_KIND_CLASS: dict[str, type] = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+#: what a refused get returns per value reference without ``fmi_error_status`` (see module doc)
+_PLACEHOLDER: dict[str, Any] = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
+_CONVERT: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+#: variables whose values the model computes (built on demand in Initialization Mode)
+_COMPUTED = (Fmi2Causality.output, Fmi2Causality.calculatedParameter)
+_FREE = (Fmi2Causality.parameter, Fmi2Causality.input)
+
+
+def _article(word: str) -> str:
+    return ("an " if word[:1] in "AEIOU" else "a ") + word
+
+
+def _one_line(text: str) -> str:
+    return " ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
 class ModelSlave(Fmi2Slave):
-    """Base class of all slaves: declared variables, guarded ``do_step``, FMU state.
+    """Base class of all slaves: declared variables, FMI state machine, guarded ``do_step``,
+    FMU state.
 
     Subclasses call :meth:`declare` in ``__init__`` and implement the hooks listed in the
     module docstring.
+
+    Parameters
+    ----------
+    fmi_error_status : bool, optional
+        Keyword argument, default ``False``.  ``True`` when the slave runs in the project's
+        native FMI wrapper, which maps exceptions to ``fmi2Error``: refusals then raise
+        :class:`FmiCallError` subclasses instead of being logged (see the module docstring).
+    **kwargs
+        PythonFMU's (``instance_name``, ``resources``, ``visible``, ``logger``).
     """
 
     #: Set by subclasses: short description written to ``modelDescription.xml``.
@@ -123,13 +233,19 @@ class ModelSlave(Fmi2Slave):
     license = "MIT"
 
     def __init__(self, **kwargs: Any) -> None:
+        fmi_error_status = bool(kwargs.pop("fmi_error_status", False))
         super().__init__(**kwargs)
         pin_slave_module(type(self).__module__)
+        #: refusals raise (native wrapper: fmi2Error) instead of being logged (PythonFMU's binary)
+        self.fmi_error_status = fmi_error_status
         self.variable_info: dict[str, VariableInfo] = {}
         self._input_names: list[str] = []
         self._plain_attributes: set[str] = set()   # variables held in plain attributes
         self._initialized = False
         self._failed_message: Optional[str] = None
+        self._state = _INSTANTIATED
+        self._accepted_step = math.nan             # last step size that passed the checks
+        self._initial_build: Optional[tuple[tuple[Any, ...], Optional[str]]] = None
 
     # ------------------------------------------------------------------ declaration
     def declare(self, name: str, causality: str, unit: Optional[str], description: str,
@@ -151,6 +267,8 @@ class ModelSlave(Fmi2Slave):
         kind : {"Real", "Integer", "Boolean", "String"}
         variability : {"fixed", "tunable", "constant", "continuous", "discrete"}, optional
             Defaults: ``fixed`` for parameters, ``continuous`` for Real inputs/outputs.
+            A ``tunable`` parameter may be set after initialization: the slave must then
+            read it in every step.
         """
         if unit is not None and unit not in UNIT_DEFINITIONS:
             raise ValueError(f"unit {unit!r} of {name} has no definition")
@@ -168,7 +286,7 @@ class ModelSlave(Fmi2Slave):
                                       getter=getter, setter=setter)
         if causality == "output" or (causality == "local" and variability == "constant"):
             var_kw["initial"] = Fmi2Initial.exact
-        cls = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}[kind]
+        cls = _KIND_CLASS[kind]
         self.register_variable(cls(name, **var_kw))
         self.variable_info[name] = VariableInfo(name, unit, causality)
         if causality == "input" and kind == "Real" and name not in self.nonfinite_inputs_ok:
@@ -182,10 +300,19 @@ class ModelSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ hooks
     def _initialize(self) -> None:
-        """Build the model from parameter values; raise ``ValueError`` on bad values."""
+        """Build the model from parameter (and input) values; raise ``ValueError`` on bad values.
+
+        Called on demand in Initialization Mode (possibly several times) and always once in
+        ``fmi2ExitInitializationMode``: it must build everything afresh from the variables.
+        """
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         raise NotImplementedError
+
+    def _step_size_problem(self, step_size: float) -> Optional[str]:
+        """Why a finite positive ``step_size`` is refused, or ``None`` (called after a
+        successful initialization, once per distinct step size).  Default: no bound."""
+        return None
 
     def _internal_state(self) -> dict[str, Any]:
         return {}
@@ -193,19 +320,60 @@ class ModelSlave(Fmi2Slave):
     def _restore_internal_state(self, state: dict[str, Any]) -> None:
         pass
 
+    # ------------------------------------------------------------------ reporting
+    def _refuse(self, message: str, error: type[FmiCallError]) -> None:
+        """Report a refused call: log it with status error, then, with ``fmi_error_status``,
+        raise ``error`` (see the module docstring)."""
+        text = _one_line(f"{self.modelName} '{self.instance_name}': {message}")
+        self.log(text, Fmi2Status.error)
+        if self.fmi_error_status:
+            raise error(text)
+
+    def _set_state(self, state: str) -> None:
+        self._state = state
+        self.__dict__.pop("_plans", None)          # plans depend on the state
+
     # ------------------------------------------------------------------ FMI entry points
+    def enter_initialization_mode(self) -> None:
+        if self._state != _INSTANTIATED:
+            self._refuse(f"fmi2EnterInitializationMode {_STATE_TEXT[self._state]} is not allowed",
+                         FmiStateError)
+            return
+        self._set_state(_INITIALIZATION)
+
     def exit_initialization_mode(self) -> None:
+        if self._state != _INITIALIZATION:
+            self._refuse(f"fmi2ExitInitializationMode {_STATE_TEXT[self._state]} is not allowed "
+                         "(call fmi2EnterInitializationMode first, once)", FmiStateError)
+            return
+        self._set_state(_STEP)
+        self._initial_build = None
         try:
-            self._initialize()
+            self._initialize()       # authoritative: the run continues from this build
         except Exception as exc:  # noqa: BLE001 - every failure must reach the log
-            msg = f"{self.modelName} '{self.instance_name}': initialization failed: {exc}"
-            self.log(msg + "\n" + traceback.format_exc(), Fmi2Status.error)
+            msg = _one_line(f"{self.modelName} '{self.instance_name}': initialization failed: {exc}")
             self._failed_message = msg
             self._initialized = False
+            if self.fmi_error_status:
+                self.log(msg, Fmi2Status.error)     # the wrapper adds the traceback
+                raise InitializationError(msg) from exc
+            self.log(msg + "\n" + traceback.format_exc(), Fmi2Status.error)
             return  # no raise: see the module docstring
         self._initialized = True
 
+    def terminate(self) -> None:
+        if self._state != _STEP:
+            self._refuse(f"fmi2Terminate {_STATE_TEXT[self._state]} is not allowed", FmiStateError)
+            return
+        self._set_state(_TERMINATED)
+
     def do_step(self, current_time: float, step_size: float) -> bool:
+        if step_size != self._accepted_step or self._state is not _STEP:
+            problem = self._step_problem(step_size)
+            if problem is not None:
+                self._refuse(problem[0], problem[1])
+                return False
+            self._accepted_step = step_size
         try:
             return self._guarded_step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - no exception may reach PythonFMU (fmi2Fatal)
@@ -213,12 +381,22 @@ class ModelSlave(Fmi2Slave):
                      f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
             return False
 
-    def _guarded_step(self, current_time: float, step_size: float) -> bool:
-        """Validation of :meth:`do_step`, then :meth:`_step_impl` (errors: see ``do_step``)."""
+    def _step_problem(self, step_size: float) -> Optional[tuple[str, type[FmiCallError]]]:
+        """Why ``fmi2DoStep`` with ``step_size`` is refused in the current state, or ``None``."""
+        if self._state != _STEP:
+            return f"fmi2DoStep {_STATE_TEXT[self._state]} is not allowed", FmiStateError
         if not self._initialized:
-            self.log(self._failed_message or "doStep called before a successful initialization",
-                     Fmi2Status.error)
-            return False
+            return (self._failed_message or "fmi2DoStep called before a successful initialization",
+                    FmiStateError)
+        if not (math.isfinite(step_size) and step_size > 0.0):
+            return f"communication step size {step_size!r} must be finite and > 0", StepSizeError
+        why = self._step_size_problem(step_size)
+        if why is not None:
+            return why, StepSizeError
+        return None
+
+    def _guarded_step(self, current_time: float, step_size: float) -> bool:
+        """Input checks of :meth:`do_step`, then :meth:`_step_impl` (errors: see ``do_step``)."""
         getter = self.__dict__.get("_inputs_getter")
         if getter is None:          # one C call for the values of the checked inputs
             names = self._input_names
@@ -233,61 +411,155 @@ class ModelSlave(Fmi2Slave):
                      f"non-finite input(s) {', '.join(f'{n} = {getattr(self, n)!r}' for n in bad)}; "
                      "step refused, state kept", Fmi2Status.error)
             return False
-        if not (math.isfinite(step_size) and step_size > 0.0):
-            self.log(f"communication step size {step_size!r} must be > 0", Fmi2Status.error)
-            return False
         self._step_impl(current_time, step_size)
         return True
 
-    # ------------------------------------------------------------------ bulk access
+    # ------------------------------------------------------------------ outputs in Initialization Mode
+    def _build_for_initialization_mode(self) -> bool:
+        """Build the model from the parameters and inputs set so far, unless they are those of
+        the last build; ``False`` (after reporting) if that build failed."""
+        key = tuple(v.getter() for v in self.vars.values() if v.causality in _FREE)
+        last = self._initial_build
+        if last is None or last[0] != key:
+            try:
+                self._initialize()
+                last = (key, None)
+            except Exception as exc:  # noqa: BLE001 - reported below
+                last = (key, f"outputs are not available in Initialization Mode: building the model "
+                             f"from the parameters set so far failed: {exc}")
+            self._initial_build = last
+        if last[1] is not None:
+            self._refuse(last[1], InitializationError)
+            return False
+        return True
+
+    # ------------------------------------------------------------------ variable access
     # PythonFMU's get_real/set_real look every variable up, check its type and call a getter
     # or setter lambda per value.  A master asks for the same value references every step, so
-    # for each list of references the work is planned once: attribute-backed Real variables
-    # (declared without getter/setter) are read with one operator.attrgetter and written with
-    # one __dict__.update; anything else goes through the variables' own getters/setters, and
-    # a reference that is not a Real gets PythonFMU's TypeError.
-    def _real_plan(self, vrs: list[int], setting: bool) -> Callable[..., Any]:
+    # for each function and list of references the work is planned once per FMI state: the
+    # checks (known value references, type, whether the state allows setting), then, for
+    # attribute-backed Real variables (declared without getter/setter), one
+    # operator.attrgetter to read and one __dict__.update to write; anything else goes through
+    # the variables' own getters/setters.  A refused call gets a plan that reports it.
+    def _set_refusal(self, var: Any) -> Optional[str]:
+        """Why the current state does not allow setting ``var`` (FMI 2.0, 4.2.4), or ``None``."""
+        caus, variability = var.causality, var.variability
+        what = f"{var.name} ({caus.name if caus else 'local'}, {variability.name if variability else 'continuous'})"
+        if variability == Fmi2Variability.constant:
+            return f"{what} is a constant"
+        if caus not in _FREE or var.setter is None:
+            return f"{what} is computed by the model: only parameters and inputs can be set"
+        if self._state == _TERMINATED:
+            return f"{what} cannot be set after fmi2Terminate"
+        if (self._state == _STEP and caus == Fmi2Causality.parameter
+                and variability != Fmi2Variability.tunable):
+            return (f"{what} cannot be set after fmi2ExitInitializationMode: only inputs and "
+                    "tunable parameters can")
+        return None
+
+    def _plan(self, kind: str, vrs: list[int], setting: bool) -> Callable[..., Any]:
         # plans take the instance as an argument: no reference cycle through the instance
-        cache = self.__dict__.setdefault("_real_plans", {})
-        key = (setting, tuple(vrs))
+        cache = self.__dict__.setdefault("_plans", {})
+        key = (kind, setting, tuple(vrs))
         plan = cache.get(key)
-        if plan is not None:
-            return plan
-        variables = [self.vars.get(vr) for vr in vrs]
-        if not all(isinstance(v, Real) for v in variables):
-            # not cached: PythonFMU's own method raises its TypeError
-            return (lambda obj, refs, values: Fmi2Slave.set_real(obj, refs, values)) if setting else (
-                lambda obj, refs: Fmi2Slave.get_real(obj, refs))
+        if plan is None:
+            plan = cache[key] = self._make_plan(kind, key[2], setting)
+        return plan
+
+    def _make_plan(self, kind: str, vrs: tuple[int, ...], setting: bool) -> Callable[..., Any]:
+        function = f"fmi2{'Set' if setting else 'Get'}{kind}"
+        cls = _KIND_CLASS[kind]
+        variables = []
+        for vr in vrs:
+            var = self.vars.get(vr) if isinstance(vr, int) else None
+            if var is None:
+                return self._refusal_plan(kind, setting, f"{function}: unknown value reference {vr!r}",
+                                          VariableAccessError)
+            if not isinstance(var, cls):
+                return self._refusal_plan(
+                    kind, setting, f"{function}: value reference {vr} ({var.name}) is "
+                    f"{_article(type(var).__name__)}, not {_article(kind)}", VariableTypeError)
+            if setting:
+                why = self._set_refusal(var)
+                if why is not None:
+                    return self._refusal_plan(kind, setting,
+                                              f"{function} refused: {why}",
+                                              VariableAccessError)
+            variables.append(var)
         names = tuple(v.name for v in variables)
-        plain = all(n in self._plain_attributes and "." not in n and n in self.__dict__
-                    and not hasattr(type(self), n) for n in names)
-        if setting:
-            plain = plain and all(v.setter is not None for v in variables)   # not constants
+        plain = kind == "Real" and all(
+            n in self._plain_attributes and "." not in n and n in self.__dict__
+            and not hasattr(type(self), n) for n in names)
+        convert = _CONVERT[kind]
         if setting and plain:
-            def plan(obj: Any, _vrs: list[int], values: list[float]) -> None:
+            def plan(obj: Any, _vrs: list[int], values: list[Any]) -> None:
                 obj.__dict__.update(zip(names, values))
         elif setting:
-            def plan(obj: Any, vrs_: list[int], values: list[float]) -> None:
+            def plan(obj: Any, vrs_: list[int], values: list[Any]) -> None:
                 for vr, value in zip(vrs_, values):
                     obj.vars[vr].setter(value)
         elif plain and len(names) > 1:
             get = operator.attrgetter(*names)
 
-            def plan(obj: Any, _vrs: list[int]) -> list[float]:
+            def plan(obj: Any, _vrs: list[int]) -> list[Any]:
                 return list(map(float, get(obj)))
         else:
-            def plan(obj: Any, vrs_: list[int]) -> list[float]:
-                return [float(obj.vars[vr].getter()) for vr in vrs_]
-        cache[key] = plan
+            def plan(obj: Any, vrs_: list[int]) -> list[Any]:
+                return [convert(obj.vars[vr].getter()) for vr in vrs_]
+        if (not setting and self._state == _INITIALIZATION
+                and any(v.causality in _COMPUTED for v in variables)):
+            read = plan
+
+            def plan(obj: Any, vrs_: list[int]) -> list[Any]:
+                obj._build_for_initialization_mode()
+                return read(obj, vrs_)
         return plan
 
+    @staticmethod
+    def _refusal_plan(kind: str, setting: bool, message: str,
+                      error: type[FmiCallError]) -> Callable[..., Any]:
+        placeholder = _PLACEHOLDER[kind]
+        if setting:
+            def refuse_set(obj: Any, _vrs: list[int], _values: list[Any]) -> None:
+                obj._refuse(message, error)
+            return refuse_set
+
+        def refuse_get(obj: Any, vrs_: list[int]) -> list[Any]:
+            obj._refuse(message, error)
+            return [placeholder] * len(vrs_)
+        return refuse_get
+
     def get_real(self, vrs: list[int]) -> list[float]:
-        """PythonFMU's ``get_real``, planned once per list of value references."""
-        return self._real_plan(vrs, False)(self, vrs)
+        """``fmi2GetReal``, planned once per list of value references (see above)."""
+        return self._plan("Real", vrs, False)(self, vrs)
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
-        """PythonFMU's ``set_real``, planned once per list of value references."""
-        self._real_plan(vrs, True)(self, vrs, values)
+        """``fmi2SetReal``, planned once per list of value references (see above)."""
+        self._plan("Real", vrs, True)(self, vrs, values)
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        """``fmi2GetInteger`` (checked like :meth:`get_real`)."""
+        return self._plan("Integer", vrs, False)(self, vrs)
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        """``fmi2SetInteger`` (checked like :meth:`set_real`)."""
+        self._plan("Integer", vrs, True)(self, vrs, values)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """``fmi2GetBoolean`` (checked like :meth:`get_real`)."""
+        return self._plan("Boolean", vrs, False)(self, vrs)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """``fmi2SetBoolean`` (checked like :meth:`set_real`)."""
+        self._plan("Boolean", vrs, True)(self, vrs, values)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        """``fmi2GetString`` (checked like :meth:`get_real`)."""
+        return self._plan("String", vrs, False)(self, vrs)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """``fmi2SetString`` (checked like :meth:`set_real`)."""
+        self._plan("String", vrs, True)(self, vrs, values)
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self) -> dict[str, Any]:

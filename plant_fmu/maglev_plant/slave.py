@@ -43,9 +43,20 @@ _OUTPUT_ORDER = ("Y", "Z", "psi", "theta", "phi", "omega", "X", "Y_mv", "Y_mh", 
 
 
 class ShaftPlantBase(ModelSlave):
-    """Common FMI interface of both plant FMUs (DESIGN.md section 6)."""
+    """Common FMI interface of both plant FMUs (DESIGN.md section 6).
+
+    Bound of the communication step: ``fmi2DoStep`` refuses a step longer than
+    :attr:`max_substeps_per_step` Runge-Kutta sub-steps of ``h_max``, i.e. 0.1 s with the
+    default ``h_max = 1 ms`` (an error, see :mod:`maglev_fmi`).  The cost of one call is
+    proportional to its step: without contact 100 sub-steps, while the shaft touches a backup
+    bearing ``contact_refinement`` times more; measured here about 0.6 s of wall time for a
+    0.1 s step spent on the bearing, against 69 s for an unbounded 10 s step.  The controller
+    steps at ``Ta/N`` (1 ms by default), so a closed loop never comes near the bound.
+    """
 
     mode: ClassVar[str] = "current"
+    #: longest communication step in sub-steps ``h_max`` (see the class docstring)
+    max_substeps_per_step: ClassVar[int] = 100
     #: unit, symbol and meaning of the coil inputs
     coil_input: ClassVar[tuple[str, str, str]] = ("i", "A", "current")
 
@@ -88,6 +99,15 @@ class ShaftPlantBase(ModelSlave):
         if self.mode == "current":
             self.sim.settle_amplifiers(self._inputs.coil)
         self._update_outputs()
+
+    def _step_size_problem(self, step_size: float) -> str | None:
+        assert self.sim is not None
+        bound = self.max_substeps_per_step * self.sim.h_max
+        if step_size > bound:
+            return (f"communication step {step_size!r} s refused: longer than the bound "
+                    f"{self.max_substeps_per_step} h_max = {bound!r} s of one fmi2DoStep (a call's "
+                    "cost grows with its step; use several steps)")
+        return None
 
     def _read_inputs(self) -> None:
         inputs = self._inputs
