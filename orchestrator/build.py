@@ -253,7 +253,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
         from .jitcache import entries_for
 
         _rewrite(spec, Path(raw), dest, portable=portable, build_site_packages=build_site_packages,
-                 extra=entries_for(kernel_cache, spec.bundled))
+                 extra=entries_for(kernel_cache, spec.bundled, spec.model_name))
     log.info("built %s", dest)
     return dest
 

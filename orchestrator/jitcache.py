@@ -39,14 +39,19 @@ __all__ = ["EXERCISE_SCENARIOS", "entries_for", "generate", "kernel_cache"]
 
 log = logging.getLogger(__name__)
 
-#: (built-in scenario, overrides) run at build time; together they call every kernel signature
-EXERCISE_SCENARIOS: tuple[tuple[str, Mapping[str, str]], ...] = (
-    ("fig2-mean", {}), ("fig2-quasi", {}), ("fig2", {}), ("fig3-mean", {}),
-    ("mismatch-nobeta", {}), ("mismatch", {}), ("drop", {}), ("plant-drop", {}),
-    ("dropout", {}), ("noise", {}), ("unbalance", {}), ("impulse", {}),
-    ("fig4", {}), ("fig4", {"controller.end_state": "1", "controller.flux_prediction": "1"}),
-    ("fig4", {"controller.n_sub": "2"}),
-)
+#: (built-in scenario, overrides) run at build time, per pair of FMUs; together they call every
+#: kernel signature the FMUs of that pair call
+EXERCISE_GROUPS: dict[str, tuple[tuple[str, Mapping[str, str]], ...]] = {
+    "current": (("fig2-mean", {}), ("fig2-quasi", {}), ("fig2", {}), ("fig3-mean", {}),
+                ("mismatch-nobeta", {}), ("mismatch", {}), ("drop", {}), ("plant-drop", {}),
+                ("dropout", {}), ("noise", {}), ("unbalance", {}), ("impulse", {})),
+    "voltage": (("fig4", {}), ("fig4", {"controller.end_state": "1", "controller.flux_prediction": "1"}),
+                ("fig4", {"controller.n_sub": "2"})),
+}
+EXERCISE_SCENARIOS = tuple(sc for group in EXERCISE_GROUPS.values() for sc in group)
+#: the exercise group whose loads an FMU ships (others: every file of its packages)
+FMU_GROUPS = {"ShaftPlantCurrent": "current", "ShaftControllerCurrent": "current",
+              "ShaftPlantVoltage": "voltage", "ShaftControllerVoltage": "voltage"}
 
 _EXERCISE = r"""
 import json, sys
@@ -76,13 +81,14 @@ def _sources_key(packages: Sequence[Path]) -> str:
     return h.hexdigest()[:32]
 
 
-def _exercise(fmu_dir: Path, cache_root: Path) -> dict:
+def _exercise(fmu_dir: Path, cache_root: Path,
+              scenarios: Sequence[tuple[str, Mapping[str, str]]] = EXERCISE_SCENARIOS) -> dict:
     env = dict(os.environ, NUMBA_CPU_NAME="generic", PYTHONHASHSEED="0", MAGLEV_JIT="1",
                MAGLEV_NUMBA_CACHE_DIR=str(cache_root))
     env.pop("NUMBA_CPU_FEATURES", None)
     with tempfile.TemporaryDirectory(prefix="maglev_jit_") as cwd:
         done = subprocess.run([sys.executable, "-c", _EXERCISE, str(fmu_dir),
-                               json.dumps(EXERCISE_SCENARIOS)], cwd=cwd, env=env,
+                               json.dumps(scenarios)], cwd=cwd, env=env,
                               capture_output=True, text=True, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"compiling the kernels failed: {done.stderr.strip()[-3000:]}")
@@ -92,11 +98,12 @@ def _exercise(fmu_dir: Path, cache_root: Path) -> dict:
 def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
     """Compile every kernel signature the FMUs in ``fmu_dir`` use into ``cache_root``.
 
-    Runs :data:`EXERCISE_SCENARIOS` in a fresh process that compiles, then again in another
-    that loads everything from ``cache_root``; keeps only the files that second run loaded
-    (kernels called from Python; their callees are compiled into them), so the FMUs carry no
-    code they never load.  Returns the first run's ``compiled`` count and the files kept and
-    dropped.
+    Runs :data:`EXERCISE_SCENARIOS` in a fresh process that compiles, then each group of
+    :data:`EXERCISE_GROUPS` in another that loads everything from ``cache_root``; keeps only
+    the files those runs loaded (kernels called from Python; their callees are compiled into
+    them), so the FMUs carry no code they never load, and lists each group's files in
+    ``loaded.json`` (:func:`entries_for`).  Returns the first run's ``compiled`` count and
+    the files kept and dropped.
 
     Raises
     ------
@@ -105,15 +112,19 @@ def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
         cached).
     """
     first = _exercise(fmu_dir, cache_root)["stats"]
-    second = _exercise(fmu_dir, cache_root)
-    if second["stats"]["compiled"]:
-        raise RuntimeError(f"kernels compiled again from a complete cache: {second['stats']}")
-    keep = set(second["loaded"])
+    loaded: dict[str, list[str]] = {}
+    for group, scenarios in EXERCISE_GROUPS.items():
+        again = _exercise(fmu_dir, cache_root, scenarios)
+        if again["stats"]["compiled"]:
+            raise RuntimeError(f"kernels compiled again from a complete cache: {again['stats']}")
+        loaded[group] = again["loaded"]
+    keep = {f for files in loaded.values() for f in files}
     dropped = 0
     for path in sorted(cache_root.rglob("*")):
         if path.is_file() and path.relative_to(cache_root).as_posix() not in keep:
             path.unlink()
             dropped += 1
+    (cache_root / "loaded.json").write_text(json.dumps(loaded, indent=1, sort_keys=True) + "\n")
     return {"compiled": first["compiled"], "shipped_hits": first["shipped_hits"],
             "kept_files": len(keep), "dropped_files": dropped}
 
@@ -153,16 +164,23 @@ def kernel_cache(packages: Sequence[Path]) -> Path | None:
     return final / "cache"
 
 
-def entries_for(cache: Path | None, bundled: Sequence[str]) -> dict[str, bytes]:
+def entries_for(cache: Path | None, bundled: Sequence[str], model_name: str | None = None
+                ) -> dict[str, bytes]:
     """``resources/maglev_numba_cache/...`` archive entries of the modules of the ``bundled``
-    packages (empty without a cache)."""
+    packages (empty without a cache); for a model of :data:`FMU_GROUPS`, only the files its
+    group loaded (a current controller carries no voltage kernels)."""
     from maglev_shaft._jit import CACHE_FOLDER
 
     out: dict[str, bytes] = {}
     if cache is None:
         return out
+    wanted: set[str] | None = None
+    listing = cache / "loaded.json"
+    if model_name in FMU_GROUPS and listing.is_file():
+        wanted = set(json.loads(listing.read_text())[FMU_GROUPS[model_name]])
     for path in sorted(cache.rglob("*")):
         rel = path.relative_to(cache)
-        if path.is_file() and len(rel.parts) == 3 and rel.parts[1].split(".", 1)[0] in bundled:
+        if (path.is_file() and len(rel.parts) == 3 and rel.parts[1].split(".", 1)[0] in bundled
+                and (wanted is None or rel.as_posix() in wanted)):
             out[f"resources/{CACHE_FOLDER}/{rel.as_posix()}"] = path.read_bytes()
     return out

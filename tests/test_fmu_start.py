@@ -259,7 +259,8 @@ def test_shipped_kernel_cache_is_deterministic(fmu_paths: dict[str, Path], tmp_p
     stats = generate(tmp_path / "fmu", tmp_path / "cache")
     assert stats["compiled"] > 0 and stats["shipped_hits"] == 0
     fresh = {p.relative_to(tmp_path / "cache").as_posix(): p.read_bytes()
-             for p in (tmp_path / "cache").rglob("*") if p.is_file()}
+             for p in (tmp_path / "cache").rglob("*")
+             if p.is_file() and len(p.relative_to(tmp_path / "cache").parts) == 3}
     import zipfile
 
     shipped: dict[str, bytes] = {}
