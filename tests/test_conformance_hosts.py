@@ -174,16 +174,18 @@ def portable_fmus(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
 
 @pytest.fixture(scope="module")
-def host_runs(fmu_paths: dict[str, Path], portable_fmus: Any, c_host: Path,
+def host_runs(fmu_paths: dict[str, Path], portable_fmus: Any, request: pytest.FixtureRequest,
               tmp_path_factory: pytest.TempPathFactory) -> Any:
-    """``run(host, model) -> HostRun``, each pair run once per module."""
+    """``run(host, model) -> HostRun``, each pair run once per module (the C host is compiled
+    only when asked for, so that a machine without a compiler still runs the other hosts)."""
     cache: dict[tuple[str, str], HostRun] = {}
 
     def run(host: str, model: str) -> HostRun:
         if (host, model) not in cache:
             home = tmp_path_factory.mktemp(f"{host}-{model}")
             fmu = portable_fmus()[model] if host in C_HOSTS else fmu_paths[model]
-            cache[host, model] = (_run_c_host(c_host, fmu, model, home) if host == "c-host"
+            cache[host, model] = (_run_c_host(request.getfixturevalue("c_host"), fmu, model, home)
+                                  if host == "c-host"
                                   else _run_python_host(host, fmu, model, home))
         return cache[host, model]
 
