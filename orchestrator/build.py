@@ -172,9 +172,13 @@ def portable_entries(packages: Sequence[str] = RUNTIME_PACKAGES) -> dict[str, by
 
     A portable FMU (``orchestrate build --portable``) carries numpy, numba and llvmlite (with
     the shared libraries their wheels ship, e.g. ``numpy.libs``) so that its only requirement
-    at the target is the Python runtime it was built for.  Test suites, caches and compiled
-    bytecode are left out.  The boot module puts the folder before the interpreter's own
-    packages; a package the host process has already imported is used as it is.
+    at the target is the Python runtime it was built for.  Test suites and the building
+    environment's caches are left out.  Every module gets a hash-checked bytecode file
+    (PEP 552, :func:`_hash_pyc`): an FMU is extracted to a fresh folder at every start, where
+    time-stamped bytecode would never be current, and compiling numba's and numpy's sources
+    again took about 0.8 s of each cold start.  The boot module puts the folder before the
+    interpreter's own packages; a package the host process has already imported is used as
+    it is.
 
     Raises
     ------
@@ -195,8 +199,26 @@ def portable_entries(packages: Sequence[str] = RUNTIME_PACKAGES) -> dict[str, by
                 if (not path.is_file() or path.is_symlink() or path.suffix == ".pyc"
                         or any(part in ("__pycache__", "tests") for part in rel.parts)):
                     continue
-                out[f"resources/site-packages/{rel.as_posix()}"] = path.read_bytes()
+                arc = f"resources/site-packages/{rel.as_posix()}"
+                data = out[arc] = path.read_bytes()
+                if path.suffix == ".py":
+                    pyc = _hash_pyc(data, arc)
+                    if pyc is not None:
+                        cached = Path(importlib.util.cache_from_source(arc))
+                        out[cached.as_posix()] = pyc
     return out
+
+
+def _hash_pyc(source: bytes, name: str) -> bytes | None:
+    """Bytecode of ``source`` as a checked-hash ``.pyc`` (valid wherever the file is extracted);
+    ``None`` for a file this interpreter cannot compile (left to the target)."""
+    from importlib._bootstrap_external import _code_to_hash_pyc  # type: ignore[attr-defined]
+
+    try:
+        code = compile(source, name, "exec", dont_inherit=True)
+    except (SyntaxError, ValueError):
+        return None
+    return bytes(_code_to_hash_pyc(code, importlib.util.source_hash(source), checked=True))
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
