@@ -521,3 +521,18 @@ def test_without_error_status_refusals_are_logged_not_raised() -> None:
     for inst, n in ((s, 3), (ok, 5)):
         msgs = [m for m in inst.log_queue if m.status == ERROR]
         assert len(msgs) >= n, [m.msg for m in inst.log_queue]
+
+
+def test_fmu_state_restores_the_fmi_state_in_process() -> None:
+    """fmi2SetFMUstate of a state taken in step mode, after fmi2Terminate: stepping again."""
+    s = initialized("ShaftPlantCurrent", fmi_error_status=True)
+    assert s.do_step(0.0, TA)
+    saved = s._get_fmu_state()
+    s.terminate()
+    with pytest.raises(FmiStateError):
+        s.do_step(TA, TA)
+    s._set_fmu_state(saved)
+    assert s.do_step(TA, TA)
+    s.set_real(vrs(s, "i_vy_p"), [1.0])                  # step-mode rules again
+    with pytest.raises(VariableAccessError):
+        s.set_real(vrs(s, "m"), [7.0])

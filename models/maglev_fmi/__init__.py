@@ -562,16 +562,24 @@ class ModelSlave(Fmi2Slave):
         self._plan("String", vrs, True)(self, vrs, values)
 
     # ------------------------------------------------------------------ FMU state
+    # fmi2GetFMUstate/fmi2SetFMUstate keep the FMI state too: FMI 2.0 lets a host restore a
+    # state taken in step mode after fmi2Terminate or an error, and the instance is then in
+    # step mode again.
     def _get_fmu_state(self) -> dict[str, Any]:
         state = super()._get_fmu_state()
         state["__internal__"] = self._internal_state()
         state["__initialized__"] = self._initialized
+        state["__fmi_state__"] = self._state
         return state
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
         state = dict(state)
         internal = state.pop("__internal__", {})
         self._initialized = bool(state.pop("__initialized__", self._initialized))
+        fmi_state = state.pop("__fmi_state__", self._state)
+        if fmi_state in _STATE_TEXT:
+            self._set_state(next(s for s in _STATE_TEXT if s == fmi_state))   # the module's string
+        self._accepted_step = math.nan
         by_name = {v.name: v for v in self.vars.values()}
         for name, value in state.items():
             var = by_name.get(name)
