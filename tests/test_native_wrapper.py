@@ -356,19 +356,24 @@ def test_forbidden_transitions_return_fmi2error_and_change_nothing(tiny: Tiny) -
     tiny.fmu.freeFMUstate(state)
     # unsupported functions are errors, not crashes
     assert tiny.status("getRealOutputDerivatives", x, [1]) == ERROR
-    # do_step returned False: fmi2Discard, stepFailed; FMPy's questions get answers
+    # do_step returned False: fmi2Discard, the slave kept its state at 0.75; FMPy's questions
+    # get answers; a retry must start at the same point
     tiny.fmu.setInteger([tiny.vr["fail"]], [2])
-    assert tiny.status("doStep", 0.5, 0.25) == DISCARD
+    assert tiny.status("doStep", 0.75, 0.25) == DISCARD
     assert "tiny: cannot step" in tiny.errors()[-1]
-    assert tiny.fmu.getBooleanStatus(3) is True or tiny.fmu.getBooleanStatus(3) == 1
-    assert tiny.fmu.getRealStatus(2) == pytest.approx(0.5)        # fmi2LastSuccessfulTime
-    assert tiny.status("doStep", 0.5, 0.25) == ERROR              # not in stepFailed
+    assert tiny.fmu.getBooleanStatus(3) in (True, 1)             # fmi2Terminated
+    assert tiny.fmu.getRealStatus(2) == pytest.approx(0.75)       # fmi2LastSuccessfulTime
+    assert tiny.status("doStep", 1.0, 0.25) == ERROR              # not the refused step's start
+    tiny.fmu.setInteger([tiny.vr["fail"]], [0])
+    assert tiny.status("doStep", 0.75, 0.25) == OK
+    assert tiny.fmu.getBooleanStatus(3) in (False, 0)
+    assert tiny.fmu.getReal(x) == pytest.approx([0.75])          # 0.5 restored, one step
     tiny.fmu.terminate()
     # Terminated
     assert tiny.status("terminate") == ERROR
-    assert tiny.status("doStep", 0.5, 0.25) == ERROR
+    assert tiny.status("doStep", 1.0, 0.25) == ERROR
     assert tiny.status("setReal", [tiny.vr["u"]], [2.0]) == ERROR
-    assert tiny.fmu.getReal(x) == pytest.approx([0.5])            # getters still allowed
+    assert tiny.fmu.getReal(x) == pytest.approx([0.75])           # getters still allowed
     assert all("not allowed in state" in e or "previous step" in e or "cannot step" in e
                or "not supported" in e
                for e in tiny.errors()), tiny.errors()
@@ -414,7 +419,8 @@ def test_import_error_is_logged_with_default_fmpy_logging(tiny_fmu: Path, tmp_pa
     assert done.returncode == 0, done.stderr[-2000:]
     assert "[ERROR]" in done.stdout, done.stdout
     assert "No module named 'maglev_no_such_package_for_test'" in done.stdout
-    assert "pip install" in done.stdout and "raised: Failed to instantiate" in done.stdout
+    assert "pip install maglev_no_such_package_for_test" in done.stdout
+    assert "raised: Failed to instantiate" in done.stdout
 
 
 # ----------------------------------------------------------------------------- exit

@@ -38,10 +38,15 @@
  * fmi2DoStep whose currentCommunicationPoint is not the end of the previous step (relative
  * tolerance 1e-9 of max(1, |t|); not checked for the first step after initialization or after
  * fmi2SetFMUstate).  A Python exception in any call is logged (message and traceback, status
- * fmi2Error) and the call returns fmi2Error; the instance is then in the Error state (the
- * standard's rule for fmi2Error), where only getters, the FMU-state functions, fmi2Reset and
- * fmi2FreeInstance are allowed.  do_step returning a falsy value gives fmi2Discard and the
- * stepFailed state (fmi2GetBooleanStatus(fmi2Terminated) is then true, as in PythonFMU).
+ * fmi2Error) and the call returns fmi2Error, never fmi2Fatal.  After an exception in a call
+ * that advances the model (fmi2SetupExperiment, fmi2Enter/ExitInitializationMode, fmi2DoStep,
+ * fmi2Terminate, fmi2Reset, fmi2SetFMUstate) the instance is in the Error state, where only
+ * getters, the FMU-state functions, fmi2Reset and fmi2FreeInstance are allowed; an exception
+ * in a getter or setter is the slave refusing the call (it changed nothing) and the state
+ * stays, so that e.g. a refused fixed parameter does not end the simulation.  do_step returning a falsy value gives fmi2Discard; the slave
+ * kept its state, so the instance stays usable and the next step must start at the same
+ * point (a relaxation of the standard's StepFailed state, see b_do_step);
+ * fmi2GetBooleanStatus(fmi2Terminated) is then true, as in PythonFMU.
  *
  * Logging: warnings and errors are always forwarded to the host; messages with status OK are
  * forwarded only with loggingOn (fmi2Instantiate / fmi2SetDebugLogging) and, if categories
@@ -255,22 +260,28 @@ static char *format_exception(void) {
     return out ? out : strdup("?");
 }
 
-/* A Python exception in `function`: slave messages first, then the traceback; Error state. */
-static fmi2Status python_error(Instance *in, const char *function) {
+/* A Python exception in `function`: the slave's messages first, then the exception with its
+ * traceback.  to_error_state: a call that advances the model (lifecycle, doStep, restoring a
+ * state) leaves it in an unknown condition, so the instance enters the Error state; a getter,
+ * setter or FMU-state query that raised is a refusal by the slave (maglev_fmi raises only
+ * after it changed nothing), so the state stays. */
+static fmi2Status python_error_in(Instance *in, const char *function, int to_error_state) {
     drain_log(in);
     char *text = format_exception();
-    size_t n = strlen(text) + strlen(function) + 64;
+    size_t n = strlen(text) + strlen(function) + 96;
     char *message = malloc(n);
     if (message) {
-        snprintf(message, n, "%s: Python exception (the instance is now in the Error state):\n%s",
-                 function, text);
+        snprintf(message, n, "%s: Python exception%s:\n%s", function,
+                 to_error_state ? " (the instance is now in the Error state)" : "", text);
         log_status(in, fmi2Error, "logStatusError", message);
     }
     free(message);
     free(text);
-    in->state = ST_ERROR;
+    if (to_error_state) in->state = ST_ERROR;
     return fmi2Error;
 }
+#define python_error(in, function) python_error_in((in), (function), 0)
+#define python_error_state(in, function) python_error_in((in), (function), 1)
 
 /* ------------------------------------------------------------------ the interpreter */
 /* The prefix of the libpython this process uses: the first parent p of the library's folder
@@ -522,6 +533,7 @@ static int python_gone(void) { return !Py_IsInitialized(); }
 
 #define LEAVE(status) do { drain_log(in); PyGILState_Release(gil); return (status); } while (0)
 #define FAIL(fn) do { fmi2Status st_ = python_error(in, (fn)); PyGILState_Release(gil); return st_; } while (0)
+#define FAIL_STATE(fn) do { fmi2Status st_ = python_error_state(in, (fn)); PyGILState_Release(gil); return st_; } while (0)
 
 /* ------------------------------------------------------------------ FMI: lifecycle */
 static fmi2Component b_instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
@@ -581,6 +593,22 @@ static fmi2Component b_instantiate(fmi2String instanceName, fmi2Type fmuType, fm
     }
     PyObject *module = PyImport_ImportModule(module_name);
     if (module == NULL) {
+        /* name the missing package of a ModuleNotFoundError in the advice */
+        char missing[256] = "<package>";
+        PyObject *et, *ev, *etb;
+        PyErr_Fetch(&et, &ev, &etb);
+        PyErr_NormalizeException(&et, &ev, &etb);
+        if (ev != NULL && PyErr_GivenExceptionMatches(ev, PyExc_ModuleNotFoundError)) {
+            PyObject *name = PyObject_GetAttrString(ev, "name");
+            const char *utf8 = (name && PyUnicode_Check(name)) ? PyUnicode_AsUTF8(name) : NULL;
+            if (utf8) {
+                const char *dot = strchr(utf8, '.');
+                snprintf(missing, sizeof missing, "%.*s", dot ? (int)(dot - utf8) : (int)strlen(utf8), utf8);
+            }
+            Py_XDECREF(name);
+            PyErr_Clear();
+        }
+        PyErr_Restore(et, ev, etb);
         char *text = format_exception();
         const char *exe = NULL;
         PyObject *prefix = PySys_GetObject("prefix");
@@ -593,9 +621,9 @@ static fmi2Component b_instantiate(fmi2String instanceName, fmi2Type fmuType, fm
                      "(module '%s' from %s): %s"
                      "What to do: install what is missing into the Python " PY_MAJOR_MINOR
                      " environment that runs this FMU (prefix %s), e.g. with "
-                     "'python" PY_MAJOR_MINOR " -m pip install <package>', or run the host with "
+                     "'python" PY_MAJOR_MINOR " -m pip install %s', or run the host with "
                      "the Python environment the FMU was built for.",
-                     module_name, in->resources, text, exe ? exe : "unknown");
+                     module_name, in->resources, text, exe ? exe : "unknown", missing);
             log_status(in, fmi2Error, "logStatusError", message);
         }
         free(message);
@@ -675,14 +703,14 @@ static fmi2Status b_setup_experiment(fmi2Component c, fmi2Boolean toleranceDefin
                          toleranceDefined ? PyFloat_FromDouble(tolerance) : Py_NewRef(Py_None)};
     PyObject *r = (args[0] && args[1] && args[2]) ? call_method(in, M_SETUP, args, 3) : NULL;
     for (int i = 0; i < 3; i++) Py_XDECREF(args[i]);
-    if (r == NULL) FAIL("fmi2SetupExperiment");
+    if (r == NULL) FAIL_STATE("fmi2SetupExperiment");
     Py_DECREF(r);
     LEAVE(fmi2OK);
 }
 
 static fmi2Status simple_call(Instance *in, int m, const char *function) {
     PyObject *r = call_method(in, m, NULL, 0);
-    if (r == NULL) return python_error(in, function);
+    if (r == NULL) return python_error_state(in, function);
     Py_DECREF(r);
     return fmi2OK;
 }
@@ -716,7 +744,7 @@ static fmi2Status b_reset(fmi2Component c) {
     ENTER("fmi2Reset", ANY_STATE);
     drain_log(in);
     clear_python_instance(in);          /* a new Python instance, as PythonFMU does */
-    if (create_python_instance(in) != 0) FAIL("fmi2Reset");
+    if (create_python_instance(in) != 0) FAIL_STATE("fmi2Reset");
     in->state = ST_INSTANTIATED;
     in->check_point = 0;
     in->wants_terminate = 0;
@@ -878,14 +906,22 @@ static fmi2Status b_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean
     Py_XDECREF(args[2]);
     int ok = r ? PyObject_IsTrue(r) : -1;
     Py_XDECREF(r);
-    if (ok < 0) FAIL("fmi2DoStep");
+    if (ok < 0) FAIL_STATE("fmi2DoStep");
     if (ok) {
         in->next_point = t + h;
         in->check_point = 1;
         in->last_successful = t + h;
+        in->wants_terminate = 0;
         LEAVE(fmi2OK);
     }
-    in->state = ST_STEP_FAILED;           /* do_step said no: the state stays at t */
+    /* do_step said no (fmi2Discard).  PythonFMU slaves, maglev_fmi's included, refuse a step
+     * without changing their state, so the instance is still at t: instead of the standard's
+     * StepFailed state (which would need fmi2SetFMUstate to go on) it stays in StepComplete
+     * with t as the next communication point, so the master may set inputs and retry from t,
+     * as it could with PythonFMU's binary.  fmi2GetBooleanStatus(fmi2Terminated) reports true
+     * until a step succeeds (FMPy then ends the run). */
+    in->next_point = t;
+    in->check_point = 1;
     in->wants_terminate = 1;
     in->last_successful = t;
     LEAVE(fmi2Discard);
@@ -979,7 +1015,7 @@ static fmi2Status b_set_fmu_state(fmi2Component c, fmi2FMUstate state) {
     }
     PyObject *args[2] = {NULL, st->py};
     PyObject *r = call_method(in, M_SET_STATE, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET);
-    if (r == NULL) FAIL("fmi2SetFMUstate");
+    if (r == NULL) FAIL_STATE("fmi2SetFMUstate");
     Py_DECREF(r);
     in->state = st->machine;
     in->check_point = 0;                 /* the next step may start at the restored point */
