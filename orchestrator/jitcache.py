@@ -7,10 +7,11 @@ with and without the disturbance feedback, touchdown on the backup bearings, sen
 drop-outs, ...) through the master in a fresh Python process with ``NUMBA_CPU_NAME=generic``
 (a portable x86-64 target: ``magic_tuple`` is ``(triple, 'generic', '')``) and
 ``PYTHONHASHSEED=0``, compiling every kernel signature the FMUs use into an empty per-user
-cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`); a second run loads them all, and only the
-files it loaded are kept (the kernels called from Python, not their inlined callees: a third
-of the size).  :func:`entries_for` then selects, per
-FMU, the files of the modules of the packages it bundles, as
+cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`).  Then each group of
+:data:`EXERCISE_GROUPS` (the current pair, the voltage pair) runs again in a process that loads
+everything from that cache; only the files loaded are kept (the kernels called from Python,
+not their inlined callees: 14 of 66 files).  :func:`entries_for` selects, per FMU, the files
+its group loaded from the modules of the packages it bundles, as
 ``resources/maglev_numba_cache/<content key>/<module>/...`` (read at run time by
 :mod:`maglev_shaft._jit`).
 
@@ -35,7 +36,7 @@ import tempfile
 from pathlib import Path
 from typing import Mapping, Sequence
 
-__all__ = ["EXERCISE_SCENARIOS", "entries_for", "generate", "kernel_cache"]
+__all__ = ["EXERCISE_GROUPS", "EXERCISE_SCENARIOS", "FMU_GROUPS", "entries_for", "generate", "kernel_cache"]
 
 log = logging.getLogger(__name__)
 
