@@ -20,9 +20,11 @@ warning and returns ``None``; the build then keeps PythonFMU's binary (see
 :func:`orchestrator.embedding.prepare_for_hosts`).  Set ``MAGLEV_NATIVE_WRAPPER=0`` to force
 that fallback.
 
-Per-call cost, measured in one process with ``ctypes`` (``docs/native_wrapper.md``, script
-``tests/c_host/percall.py``; FMPy host, ShaftPlantCurrent, median of 20000 calls each):
-see the table in ``docs/native_wrapper.md``.
+Per-call cost (``tests/c_host/percall.py``: ctypes like FMPy, ShaftPlantCurrent, both binaries
+in one process; full table and method in ``docs/native_wrapper.md``), PythonFMU 0.7 -> ours:
+``fmi2GetReal`` of 0 variables 1.6-1.9 -> 1.2 us, of 7 variables 2.1-2.3 -> 1.5-1.6 us,
+``fmi2SetReal`` of 14 variables 2.8-3.0 -> 1.9-2.1 us, ``fmi2DoStep`` of the plant
+12.6-12.9 -> 12.0-12.4 us (dominated by the model); a ctypes call itself costs 0.11 us.
 """
 from __future__ import annotations
 
