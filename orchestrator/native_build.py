@@ -80,7 +80,9 @@ def _compile(cc: str, folder: Path, source: str, output: str, flags: list[str]) 
         raise RuntimeError(f"compiling {source} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
 
 
-def build_native_binaries(model_identifier: str, support: "HostSupport") -> dict[str, bytes] | None:
+def build_native_binaries(model_identifier: str, support: "HostSupport", *,
+                          libpython_soname: str | None = None,
+                          recorded_libpython: str | None = None) -> dict[str, bytes] | None:
     """Compile loader and bridge for one FMU.
 
     Parameters
@@ -90,6 +92,9 @@ def build_native_binaries(model_identifier: str, support: "HostSupport") -> dict
     support : HostSupport
         What :func:`orchestrator.embedding.detect_host_support` found: the Python version and
         the building interpreter's ``libpython`` (recorded as the last fallback path).
+    libpython_soname, recorded_libpython : str, optional
+        Override the soname the loader searches for and the recorded absolute path (``""``:
+        none); for tests of the loader's search.
 
     Returns
     -------
@@ -121,7 +126,9 @@ def build_native_binaries(model_identifier: str, support: "HostSupport") -> dict
     soname = sysconfig.get_config_var("INSTSONAME") or ""
     if not (soname.startswith("libpython") and ".so" in soname):
         soname = f"libpython{version}.so.1.0"
+    soname = libpython_soname if libpython_soname is not None else soname
     recorded = str(support.libpython) if support.libpython is not None else ""
+    recorded = recorded_libpython if recorded_libpython is not None else recorded
     bridge = bridge_file_name(model_identifier)
     with tempfile.TemporaryDirectory(prefix="maglev_native_") as tmp:
         folder = Path(tmp)

@@ -10,6 +10,8 @@ failing with PythonFMU 0.7's binary:
   ``fmi2FreeInstance``/``fmi2Reset`` after it are safe;
 * every forbidden transition of the FMI 2.0 state machine returns ``fmi2Error``;
 * an FMU whose slave module cannot be imported says why with FMPy's default logging;
+* the loader's search for a Python runtime (``MAGLEV_LIBPYTHON``, soname, recorded path only
+  where it is safe) and its error when none is found;
 * a process that used our FMUs exits 0, run after run (PythonFMU's exit abort).
 
 A tiny stdlib-only slave (:data:`TINY_SOURCE`) is packaged like the project's FMUs
@@ -202,6 +204,60 @@ def test_c_host_with_a_stripped_environment(tiny_fmu: Path, native_c_host: Path,
         assert rows.shape == (21, 2)
         np.testing.assert_allclose(rows[:, 1], 2.5 * rows[:, 0], rtol=0, atol=1e-12)
         assert "|3|" not in done.stderr and "|4|" not in done.stderr, done.stderr[-2000:]
+
+
+def _with_loader(tiny_fmu: Path, folder: Path, **overrides: str) -> tuple[Path, Path]:
+    """The tiny FMU extracted into ``folder`` with a loader built with ``overrides``
+    (:func:`orchestrator.native_build.build_native_binaries`); returns (unzipdir, plan)."""
+    from orchestrator.embedding import detect_host_support
+    from orchestrator.native_build import build_native_binaries
+    from orchestrator.scenario import read_interface
+
+    binaries = build_native_binaries("TinyNative", detect_host_support(), **overrides)
+    assert binaries is not None
+    vr = {n: v.value_reference for n, v in read_interface(tiny_fmu).variables.items()}
+    plan = _c_host_plan(tiny_fmu, folder, [f"record tiny {vr['x']}", "run 3 0.1"])
+    unzip = folder / "unzipped"
+    for name, data in binaries.items():
+        (unzip / name).write_bytes(data)
+    return unzip, plan
+
+
+def test_loader_runtime_search_and_safe_path(tiny_fmu: Path, native_c_host: Path,
+                                             tmp_path: Path) -> None:
+    """With a soname that does not exist, the loader falls back to the recorded path only if
+    the file and its folders are safe; MAGLEV_LIBPYTHON comes first; if nothing is found the
+    error says what to install or set, with loggingOn false."""
+    from orchestrator.embedding import detect_host_support
+
+    real = detect_host_support().libpython
+    if real is None or str(real).startswith("/tmp/"):
+        pytest.skip("needs the building interpreter's shared libpython outside /tmp")
+    unsafe = tmp_path / "planted" / real.name        # under /tmp: world-writable parent
+    unsafe.parent.mkdir()
+    shutil.copyfile(real, unsafe)
+    soname = "libpython3.99.so.1.0"
+
+    def run(folder: str, recorded: str, **env: str) -> subprocess.CompletedProcess[str]:
+        _, plan = _with_loader(tiny_fmu, tmp_path / folder, libpython_soname=soname,
+                               recorded_libpython=recorded)
+        return subprocess.run(["env", "-i", "PATH=/usr/bin:/bin",
+                               *(f"{k}={v}" for k, v in env.items()), str(native_c_host), str(plan)],
+                              capture_output=True, text=True, timeout=300, check=False)
+
+    safe = run("safe", str(real))
+    assert safe.returncode == 0, safe.stderr[-2000:]
+    refused = run("unsafe", str(unsafe))
+    assert refused.returncode == 4, refused.stderr[-2000:]
+    assert "|1|" in refused.stderr and "writable by group or others" in refused.stderr
+    version = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    assert "|3|" in refused.stderr and f"no Python {version} runtime found" in refused.stderr
+    assert "MAGLEV_LIBPYTHON" in refused.stderr and soname in refused.stderr
+    chosen = run("chosen", str(unsafe), MAGLEV_LIBPYTHON=str(real))
+    assert chosen.returncode == 0, chosen.stderr[-2000:]
+    missing = run("missing", "", MAGLEV_LIBPYTHON="/nonexistent/libpython.so")
+    assert missing.returncode == 4
+    assert "MAGLEV_LIBPYTHON=/nonexistent/libpython.so" in missing.stderr
 
 
 # ----------------------------------------------------------------------------- FMI calls
