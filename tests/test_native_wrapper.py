@@ -147,6 +147,23 @@ def test_binaries_are_ours_loader_has_no_python_symbol(fmu_paths: dict[str, Path
             assert f" T {fn}\n" in exported, fn
 
 
+def test_without_a_compiler_the_build_keeps_pythonfmus_binary(monkeypatch: pytest.MonkeyPatch,
+                                                              caplog: pytest.LogCaptureFixture) -> None:
+    import orchestrator.native_build as nb
+    from orchestrator.embedding import HostSupport
+
+    monkeypatch.setattr(nb, "find_compiler", lambda: None)
+    support = HostSupport(libpython=None, patchelf=None, site_dirs=(), python_version=(3, 11))
+    entries = {"binaries/linux64/M.so": b"\x7fELF PythonFMU", "binaries/win64/M.dll": b"MZ",
+               "resources/m.py": b"class M: pass\n"}
+    with caplog.at_level("WARNING", logger="orchestrator.native_build"):
+        assert nb.build_native_binaries("M", support) is None
+        out = prepare_for_hosts(entries, "M", "m", "M", support)
+    assert out["binaries/linux64/M.so"] == b"\x7fELF PythonFMU" and out["binaries/win64/M.dll"] == b"MZ"
+    assert "binaries/linux64/M.python.so" not in out
+    assert "no C compiler" in caplog.text and "keeps PythonFMU's native binary" in caplog.text
+
+
 # ----------------------------------------------------------------------------- two FMUs
 _SIMULATE = """
     import sys
