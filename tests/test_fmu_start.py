@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+from orchestrator.bench import COLD_START_SCRIPT
+
 #: run the FMUs named in argv[2:] (from folder argv[1]) one after another with simulate_fmu
 _SEQUENCE = r"""
 import json, sys
@@ -27,8 +29,6 @@ jit = sys.modules["maglev_shaft._jit"]
 print(json.dumps({"runs": out, "stats": jit.cache_stats()}))
 """
 
-#: plain FMU2Slave: instantiate plant + controller, initialize, 10 steps of Ta; timed
-_COLD = r"""
 import time
 t0 = time.perf_counter()
 import json, sys
@@ -164,12 +164,12 @@ def test_cold_start_loads_shipped_kernels(fmu_paths: dict[str, Path], tmp_path: 
     """A fresh process (plain FMU2Slave: plant + controller, initialize, 10 steps of Ta) loads
     every kernel from the FMUs' shipped cache and compiles none; prints the measured times (the
     target is checked by ``orchestrate bench``, not here)."""
-    res = _json(_run(_COLD, [str(fmu_paths[f"ShaftPlant{mode}"]), str(fmu_paths[f"ShaftController{mode}"])],
+    res = _json(_run(COLD_START_SCRIPT, [str(fmu_paths[f"ShaftPlant{mode}"]), str(fmu_paths[f"ShaftController{mode}"])],
                      tmp_path))
     print(f"\ncold start {mode}: " + ", ".join(f"{k} {v:.3f}" for k, v in res.items() if k.endswith("_s")))
     assert res["connections"] > 0
     assert res["after_instantiate"]["compiled"] == 0
-    assert res["stats"]["compiled"] == 0 and res["stats"]["shipped_hits"] >= 2, res["stats"]
+    assert res["kernels"]["compiled"] == 0 and res["kernels"]["shipped_hits"] >= 2, res["kernels"]
     assert res["cpu_name"] == "generic"
     assert not (tmp_path / "user-cache").exists()        # nothing written per user either
 

@@ -32,23 +32,13 @@ from typing import Callable
 
 from fmpy import read_model_description
 
+from orchestrator.stdlib_host import LOGGER, Callbacks
+
 log = logging.getLogger("percall")
 
 PLANT_OUTPUTS = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
 PLANT_INPUTS = ("i_x_p", "i_x_n", "i_vy_p", "i_vy_n", "i_hy_p", "i_hy_n", "i_vz_p", "i_vz_n",
                 "i_hz_p", "i_hz_n", "D_phi", "F_dist_x", "F_dist_y", "F_dist_z")
-
-LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
-                          ctypes.c_char_p)
-
-
-class Callbacks(ctypes.Structure):
-    """fmi2CallbackFunctions."""
-
-    _fields_ = [("logger", LOGGER), ("allocateMemory", ctypes.c_void_p),
-                ("freeMemory", ctypes.c_void_p), ("stepFinished", ctypes.c_void_p),
-                ("componentEnvironment", ctypes.c_void_p)]
-
 
 @LOGGER
 def _print_log(_env: int, name: bytes, status: int, category: bytes, message: bytes) -> None:
