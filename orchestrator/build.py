@@ -21,6 +21,7 @@ import hashlib
 import importlib.util
 import io
 import logging
+import os
 import shutil
 import sys
 import tempfile
@@ -325,7 +326,17 @@ def _is_current(spec: FmuSpec, path: Path) -> bool:
             host = host_files(spec.model_name, Path(spec.script).stem, spec.model_name)
             if not all(arc in names and z.read(arc) == data for arc, data in host.items()):
                 return False
-            # post-processing of this checkout (an FMU built before it declared the flag true)
+            # parts an older build lacks: our native wrapper (where this machine can compile
+            # it), the shipped kernels (where numba is installed), the flag of the XML
+            from maglev_shaft._jit import JIT_ENABLED
+
+            from .native_build import bridge_file_name, find_compiler
+
+            if find_compiler() is not None and os.environ.get("MAGLEV_NATIVE_WRAPPER", "1") != "0" \
+                    and f"binaries/linux64/{bridge_file_name(spec.model_name)}" not in names:
+                return False
+            if JIT_ENABLED and not any(n.endswith(".nbc") for n in names):
+                return False
             return b'needsExecutionTool="false"' in z.read("modelDescription.xml")
     except (OSError, zipfile.BadZipFile, KeyError):
         return False
