@@ -111,10 +111,9 @@ def _exports_model_exchange(fmu: Path, model: str) -> bool:
 def _run_python_host(host: str, fmu: Path, model: str, home: Path) -> HostRun:
     if host == "fmuloader":
         pytest.importorskip("fmuloader", reason="fmuloader is in the test extra")
-        if not _exports_model_exchange(fmu, model):
-            pytest.skip("fmuloader 0.1.2rc0 binds every FMI 2.0 Model Exchange function at load; this "
-                        "co-simulation-only binary does not export them, which FMI 2.0 "
-                        "(section 2.3) asks only of FMUs that implement Model Exchange")
+        # fmuloader 0.1.2rc0 binds every FMI 2.0 Model Exchange function at load; FMI 2.0
+        # (section 2.3) asks them only of Model Exchange FMUs, our loader exports stubs
+        assert _exports_model_exchange(fmu, model), "the binary lacks the Model Exchange stubs"
     if host == "libcosim":
         pytest.importorskip("libcosimpy", reason="libcosimpy is in the test extra")
     if host.startswith("ecos"):

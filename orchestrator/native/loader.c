@@ -393,3 +393,51 @@ EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     BRIDGE_CALL(get_string_status(c, s, value));
 }
+
+/* ---- Model Exchange entry points ----------------------------------------------------------
+ * Our FMUs are co-simulation only (modelDescription.xml has no <ModelExchange>), and FMI 2.0
+ * (section 2.3) requires these functions only of Model Exchange FMUs.  Some importers
+ * (fmuloader) nevertheless resolve every fmi2 function when they load a binary; these stubs let
+ * them load it and answer fmi2Error with a log line if one is called. */
+EXPORT fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BRIDGE_CALL(unsupported(c, "fmi2EnterEventMode (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2NewDiscreteStates(fmi2Component c, void *eventInfo) {
+    (void)eventInfo;
+    BRIDGE_CALL(unsupported(c, "fmi2NewDiscreteStates (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    BRIDGE_CALL(unsupported(c, "fmi2EnterContinuousTimeMode (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                              fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                              fmi2Boolean *enterEventMode,
+                                              fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
+    BRIDGE_CALL(unsupported(c, "fmi2CompletedIntegratorStep (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    (void)time;
+    BRIDGE_CALL(unsupported(c, "fmi2SetTime (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    (void)x, (void)nx;
+    BRIDGE_CALL(unsupported(c, "fmi2SetContinuousStates (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    (void)derivatives, (void)nx;
+    BRIDGE_CALL(unsupported(c, "fmi2GetDerivatives (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    (void)eventIndicators, (void)ni;
+    BRIDGE_CALL(unsupported(c, "fmi2GetEventIndicators (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    (void)x, (void)nx;
+    BRIDGE_CALL(unsupported(c, "fmi2GetContinuousStates (co-simulation FMU)"));
+}
+EXPORT fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[],
+                                                    size_t nx) {
+    (void)x_nominal, (void)nx;
+    BRIDGE_CALL(unsupported(c, "fmi2GetNominalsOfContinuousStates (co-simulation FMU)"));
+}
