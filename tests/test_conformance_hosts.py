@@ -30,9 +30,8 @@ outputs", and outputs may be retrieved there; since no time passes and no input 
 before ``fmi2ExitInitializationMode``, an output read in Initialization Mode must equal the
 value read just after it.
 
-The FMUs run with ``MAGLEV_JIT=0`` here: numba compiles the kernels again in every fresh
-process (up to 40 s per FMU); the FMI interface is the same, and the compiled path is run by
-the closed loops below and by the rest of the suite.
+The FMUs run as shipped: their compiled kernels load from the cache inside each FMU
+(``maglev_shaft._jit``), so every fresh process starts without compiling.
 
 Run: ``python -m pytest tests/test_conformance_hosts.py``.  Needs ``ecospy`` and
 ``fmuloader`` (test extra), Debian's ``libtbb12`` (for Ecos) and a C compiler.
@@ -89,7 +88,7 @@ class HostRun:
 
 
 def _env(home: Path) -> dict[str, str]:
-    return {**STRIPPED, "HOME": str(home), "MAGLEV_JIT": "0"}
+    return {**STRIPPED, "HOME": str(home)}
 
 
 def _ecospy_binaries() -> Path:
@@ -139,7 +138,7 @@ def _run_c_host(exe: Path, fmu: Path, model: str, home: Path) -> HostRun:
     lines.append(f"run {N_STEPS} {STEP!r}")
     plan = home / "plan.txt"
     plan.write_text("\n".join(lines) + "\n")
-    done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env={**STRIPPED, "MAGLEV_JIT": "0"},
+    done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=dict(STRIPPED),
                           cwd=home, timeout=TIMEOUT, check=False)
     out = done.stdout.splitlines()
     init_lines = [ln.split(",") for ln in out if ln.startswith("#init,")]
@@ -256,7 +255,7 @@ def test_ecos_command_line_runs_the_fmu(portable_fmus: Any, tmp_path: Path, mode
     exe = _ecospy_binaries() / "ecos"
     done = subprocess.run([str(exe), "simulate", "--path", str(portable_fmus()[model]), "--stepSize", repr(STEP),
                            "--stopTime", repr(N_STEPS * STEP), "-l", "warn"], capture_output=True, text=True,
-                          env={**STRIPPED, "HOME": str(tmp_path), "MAGLEV_JIT": "0"}, cwd=tmp_path,
+                          env={**STRIPPED, "HOME": str(tmp_path)}, cwd=tmp_path,
                           timeout=TIMEOUT, check=False)
     assert done.returncode == 0, f"exit status {done.returncode}: ...{(done.stdout + done.stderr)[-1500:]}"
     with (tmp_path / f"{model}.csv").open() as f:
