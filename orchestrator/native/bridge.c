@@ -268,10 +268,16 @@ static char *format_exception(void) {
 static fmi2Status python_error_in(Instance *in, const char *function, int to_error_state) {
     drain_log(in);
     char *text = format_exception();
-    size_t n = strlen(text) + strlen(function) + 96;
+    /* first line: the exception itself ("Type: message", the last line of the traceback),
+     * so that a host that shows one line (our master, a sweep table) shows the reason */
+    size_t len = strlen(text);
+    while (len > 0 && (text[len - 1] == '\n' || text[len - 1] == '\r')) len--;
+    size_t start = len;
+    while (start > 0 && text[start - 1] != '\n') start--;
+    size_t n = 2 * len + strlen(function) + 96;
     char *message = malloc(n);
     if (message) {
-        snprintf(message, n, "%s: Python exception%s:\n%s", function,
+        snprintf(message, n, "%s: %.*s%s\n%s", function, (int)(len - start), text + start,
                  to_error_state ? " (the instance is now in the Error state)" : "", text);
         log_status(in, fmi2Error, "logStatusError", message);
     }
