@@ -353,12 +353,9 @@ def test_repeated_instantiation_in_one_process(fmu_paths: dict[str, Path]) -> No
     Runs in a fresh interpreter (the failure mode can be a segmentation fault) with plain
     ``fmpy.simulate_fmu``, the way a user would.  Every run must give the right result.
 
-    Known issue (README, "Known issues"), tolerated here and only here: after all six runs
-    have printed their results, the interpreter sometimes aborts while it shuts down
-    ("corrupted double-linked list"; about half of the runs on the development machine, only
-    with two different FMUs in one interpreter).  The root cause in PythonFMU 0.7 is not found
-    yet; the test still fails on any error before or during the runs, on a wrong result, and on
-    any other exit failure.
+    The process must also exit cleanly: PythonFMU 0.7's binary aborted some such processes at
+    exit ("corrupted double-linked list", a double destruction of a static object:
+    docs/native_wrapper.md); our native wrapper has no exit-time teardown.
     """
     script = textwrap.dedent("""
         import sys
@@ -374,10 +371,7 @@ def test_repeated_instantiation_in_one_process(fmu_paths: dict[str, Path]) -> No
                           timeout=120, cwd="/tmp")
     lines = proc.stdout.strip().splitlines()
     assert lines and lines[-1] == "ALL RUNS DONE", f"rc={proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr[-3000:]}"
-    if proc.returncode != 0:
-        # only the known abort at interpreter shutdown is tolerated
-        assert proc.returncode == -6 and proc.stderr.strip() == "corrupted double-linked list", (
-            f"rc={proc.returncode}\nstderr:\n{proc.stderr[-3000:]}")
+    assert proc.returncode == 0, f"rc={proc.returncode}\nstderr:\n{proc.stderr[-3000:]}"
     assert len(lines) == 7
     for line in lines[:-1]:
         assert float(line.split()[-1]) == pytest.approx(-G * 0.005 ** 2 / 2, abs=1e-12)
