@@ -243,7 +243,11 @@ if _numba is not None:
 
         def reduce(self, cres: Any) -> tuple[Any, ...]:
             data = tuple(super().reduce(cres))
-            return data[:6] + ("(type annotation not cached)",) + data[7:]
+            # numba 0.59-0.68: (library, fndesc, environment, signature, objectmode, lifted,
+            # type annotation text, ...); leave any other layout as numba wrote it
+            if len(data) > 7 and isinstance(data[6], str):
+                return data[:6] + ("(type annotation not cached)",) + data[7:]
+            return data
 
     class MaglevFunctionCache(_caching.FunctionCache):
         """numba's function cache with :class:`_LayeredCacheFile`; a save that fails (per-user
