@@ -29,52 +29,6 @@ jit = sys.modules["maglev_shaft._jit"]
 print(json.dumps({"runs": out, "stats": jit.cache_stats()}))
 """
 
-import time
-t0 = time.perf_counter()
-import json, sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-t_import = time.perf_counter()
-slaves = []
-for path, name in ((sys.argv[1], "plant"), (sys.argv[2], "controller")):
-    md = read_model_description(path)
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-    slaves.append((s, {v.name: v for v in md.modelVariables}))
-t_extract = time.perf_counter()
-for s, _ in slaves:
-    s.instantiate()
-t_inst = time.perf_counter()
-jit = sys.modules["maglev_shaft._jit"]
-after_instantiate = jit.cache_stats()
-for s, _ in slaves:
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-t_init = time.perf_counter()
-(p, pv), (c, cv) = slaves
-Ta = c.getReal([cv["Ta"].valueReference])[0]
-p2c = [(pv[n].valueReference, cv[n].valueReference) for n, v in pv.items()
-       if v.causality == "output" and n in cv and cv[n].causality == "input"]
-c2p = [(cv[n].valueReference, pv[n].valueReference) for n, v in cv.items()
-       if v.causality == "output" and n in pv and pv[n].causality == "input"]
-steps = []
-for k in range(10):
-    ts = time.perf_counter()
-    c.setReal([b for _, b in p2c], p.getReal([a for a, _ in p2c]))
-    p.setReal([b for _, b in c2p], c.getReal([a for a, _ in c2p]))
-    c.doStep(k * Ta, Ta)
-    p.doStep(k * Ta, Ta)
-    steps.append(time.perf_counter() - ts)
-t_end = time.perf_counter()
-print(json.dumps({"import_s": t_import - t0, "extract_s": t_extract - t_import,
-                  "instantiate_s": t_inst - t_extract, "initialize_s": t_init - t_inst,
-                  "first_step_s": steps[0], "steady_step_s": sorted(steps[2:])[len(steps[2:]) // 2],
-                  "total_s": t_end - t0, "connections": len(p2c) + len(c2p),
-                  "Y": p.getReal([pv["Y"].valueReference])[0],
-                  "after_instantiate": after_instantiate, "stats": jit.cache_stats(),
-                  "cpu_name": __import__("os").environ.get("NUMBA_CPU_NAME")}))
-"""
 
 
 def _run(script: str, args: list[str], tmp_path: Path, **env_extra: str) -> subprocess.CompletedProcess[str]:
