@@ -99,9 +99,10 @@ def test_plant_fmu_noise_is_seeded_and_part_of_the_fmu_state(fmu_paths):
             for _ in range(5):
                 f.step(1e-3)
                 out.append(f.get(["Y_mv", "Y"]))
-            s = f.fmu.getFMUstate()
+            s, t = f.fmu.getFMUstate(), f.time
             a = [f.get(["Y_mv"])] + [(f.step(1e-3), f.get(["Y_mv"]))[1] for _ in range(3)]
             f.fmu.setFMUstate(s)
+            f.time = t                   # the restored state goes on from its own time
             b = [f.get(["Y_mv"])] + [(f.step(1e-3), f.get(["Y_mv"]))[1] for _ in range(3)]
             assert a == b
             return np.array(out)

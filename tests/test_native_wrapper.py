@@ -429,15 +429,18 @@ def test_forbidden_transitions_return_fmi2error_and_change_nothing(tiny: Tiny) -
     tiny.fmu.freeFMUstate(state)
     # unsupported functions are errors, not crashes
     assert tiny.status("getRealOutputDerivatives", x, [1]) == ERROR
-    # do_step returned False: fmi2Discard, the slave kept its state at 0.75; FMPy's questions
-    # get answers; a retry must start at the same point
+    # do_step returned False: fmi2Discard and FMI 2.0's StepFailed state; FMPy's questions get
+    # answers, but inputs and steps are refused until an FMU state is restored
+    good = tiny.fmu.getFMUstate()
     tiny.fmu.setInteger([tiny.vr["fail"]], [2])
     assert tiny.status("doStep", 0.75, 0.25) == DISCARD
     assert "tiny: cannot step" in tiny.errors()[-1]
     assert tiny.fmu.getBooleanStatus(3) in (True, 1)             # fmi2Terminated
     assert tiny.fmu.getRealStatus(2) == pytest.approx(0.75)       # fmi2LastSuccessfulTime
-    assert tiny.status("doStep", 1.0, 0.25) == ERROR              # not the refused step's start
-    tiny.fmu.setInteger([tiny.vr["fail"]], [0])
+    assert tiny.status("doStep", 0.75, 0.25) == ERROR             # StepFailed: no step
+    assert tiny.status("setInteger", [tiny.vr["fail"]], [0]) == ERROR   # nor inputs
+    tiny.fmu.setFMUstate(good)                                    # back to StepComplete at 0.75
+    tiny.fmu.freeFMUstate(good)
     assert tiny.status("doStep", 0.75, 0.25) == OK
     assert tiny.fmu.getBooleanStatus(3) in (False, 0)
     assert tiny.fmu.getReal(x) == pytest.approx([0.75])          # 0.5 restored, one step

@@ -295,13 +295,20 @@ def test_non_finite_input_is_discarded(fmu_paths: dict[str, Path], model: str, n
         for _ in range(3):
             fmu.step(TA)
         before = fmu.get(OUTPUTS)
+        saved = fmu.fmu.getFMUState()
         fmu.set({name: value})
         with pytest.raises(FMICallException) as exc:
             fmu.step(TA)
         assert exc.value.status == 2                 # fmi2Discard
         assert fmu.get(OUTPUTS) == before
         assert name in fmu.log_text()
-        # the instance keeps working from the same communication point
+        # FMI 2.0 StepFailed: no more inputs or steps until a state is restored
+        with pytest.raises(FMICallException) as refused:
+            fmu.set({name: 0.0})
+        assert refused.value.status == 3             # fmi2Error
+        fmu.fmu.setFMUState(saved)
+        fmu.fmu.freeFMUState(saved)
+        # restored to the last good point, it goes on from there
         fmu.set({name: 0.0})
         fmu.step(TA)
         assert all(math.isfinite(v) for v in fmu.get(OUTPUTS))

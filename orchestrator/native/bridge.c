@@ -43,10 +43,10 @@
  * fmi2Terminate, fmi2Reset, fmi2SetFMUstate) the instance is in the Error state, where only
  * getters, the FMU-state functions, fmi2Reset and fmi2FreeInstance are allowed; an exception
  * in a getter or setter is the slave refusing the call (it changed nothing) and the state
- * stays, so that e.g. a refused fixed parameter does not end the simulation.  do_step returning a falsy value gives fmi2Discard; the slave
- * kept its state, so the instance stays usable and the next step must start at the same
- * point (a relaxation of the standard's StepFailed state, see b_do_step);
- * fmi2GetBooleanStatus(fmi2Terminated) is then true, as in PythonFMU.
+ * stays, so that e.g. a refused fixed parameter does not end the simulation.  do_step
+ * returning a falsy value gives fmi2Discard and the StepFailed state, in which only getters,
+ * status queries, fmi2Terminate, fmi2Reset, fmi2FreeInstance and fmi2SetFMUstate are
+ * allowed (see b_do_step); fmi2GetBooleanStatus(fmi2Terminated) is then true, as in PythonFMU.
  *
  * Logging: warnings and errors are always forwarded to the host; messages with status OK are
  * forwarded only with loggingOn (fmi2Instantiate / fmi2SetDebugLogging) and, if categories
@@ -143,6 +143,8 @@ typedef struct {
 typedef struct {
     unsigned magic;
     int machine;         /* our state when it was taken */
+    int check_point;     /* whether next_point is known (not for a deserialized state) */
+    double next_point;   /* the communication point the next step must start at */
     PyObject *py;        /* what _get_fmu_state returned */
 } FmuState;
 
@@ -920,16 +922,16 @@ static fmi2Status b_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean
         in->wants_terminate = 0;
         LEAVE(fmi2OK);
     }
-    /* do_step said no (fmi2Discard).  PythonFMU slaves, maglev_fmi's included, refuse a step
-     * without changing their state, so the instance is still at t: instead of the standard's
-     * StepFailed state (which would need fmi2SetFMUstate to go on) it stays in StepComplete
-     * with t as the next communication point, so the master may set inputs and retry from t,
-     * as it could with PythonFMU's binary.  fmi2GetBooleanStatus(fmi2Terminated) reports true
-     * until a step succeeds (FMPy then ends the run). */
+    /* do_step said no (fmi2Discard): the standard's StepFailed state (FMI 2.0, section
+     * 4.2.4).  The slave kept its state at t (maglev_fmi refuses a step without changing
+     * anything), but a master may only read variables and statuses there, terminate, reset,
+     * or restore an FMU state (fmi2SetFMUstate, which sets the state it was saved in);
+     * fmi2GetBooleanStatus(fmi2Terminated) reports true (FMPy then ends the run). */
     in->next_point = t;
     in->check_point = 1;
     in->wants_terminate = 1;
     in->last_successful = t;
+    in->state = ST_STEP_FAILED;
     LEAVE(fmi2Discard);
 }
 
@@ -1008,6 +1010,8 @@ static fmi2Status b_get_fmu_state(fmi2Component c, fmi2FMUstate *state) {
     }
     Py_XSETREF(st->py, py);
     st->machine = in->state;
+    st->check_point = in->check_point;
+    st->next_point = in->next_point;
     *state = st;
     LEAVE(fmi2OK);
 }
@@ -1024,7 +1028,8 @@ static fmi2Status b_set_fmu_state(fmi2Component c, fmi2FMUstate state) {
     if (r == NULL) FAIL_STATE("fmi2SetFMUstate");
     Py_DECREF(r);
     in->state = st->machine;
-    in->check_point = 0;                 /* the next step may start at the restored point */
+    in->check_point = st->check_point;   /* a deserialized state: the next step sets the point */
+    in->next_point = st->next_point;
     in->wants_terminate = st->machine == ST_STEP_FAILED;
     LEAVE(fmi2OK);
 }
