@@ -276,11 +276,26 @@ if _numba is not None:
         _caching.CacheImpl._locator_classes.insert(0, MaglevCacheLocator)
 
 
+def _relative_file_name(fn: Callable[..., Any]) -> None:
+    """Give ``fn``'s code the file name ``<package>/<file>.py`` instead of an absolute path.
+
+    numba writes the source location of every ``raise`` in a kernel into the compiled code (for
+    the error message), so with absolute paths the shipped cache would depend on where the
+    sources lay when it was compiled: a checkout, an installed copy or an extraction folder.
+    Tracebacks through a kernel then show ``maglev_shaft/kernels.py`` and the line.
+    """
+    path = fn.__code__.co_filename
+    parts = path.replace(os.sep, "/").rsplit("/", 2)
+    if len(parts) == 3 and parts[1].startswith("maglev_"):
+        fn.__code__ = fn.__code__.replace(co_filename=f"{parts[1]}/{parts[2]}")
+
+
 def njit(fn: F) -> F:
     """Compile ``fn`` in nopython mode when numba is available (see the module docstring)."""
     if _numba is None:
         fn.py_func = fn  # type: ignore[attr-defined]
         return fn
+    _relative_file_name(fn)
     disp = _numba.njit(nogil=True)(fn)
     try:
         disp._cache = MaglevFunctionCache(fn)            # what cache=True does, with our cache
