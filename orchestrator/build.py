@@ -9,7 +9,10 @@ in every one).  The build then post-processes ``modelDescription.xml``:
 * replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
   generation time, and writes the archive with sorted entries and fixed time stamps,
 
-so that building twice from the same sources gives byte-identical FMUs.  Every FMU also ships
+so that building twice from the same sources in the same environment gives byte-identical FMUs
+(the voltage controller's compiled kernels hold the path of numba's installation in error
+messages of numba's own array code, so two environments at different paths give different
+bytes there; the numbers are the same).  Every FMU also ships
 the compiled kernels of its packages (numba's cache for a portable CPU target, built once per
 content by :mod:`orchestrator.jitcache`), so that it starts without compiling.  Before that,
 :func:`orchestrator.embedding.prepare_for_hosts` makes each FMU loadable in hosts that are not

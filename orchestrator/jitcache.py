@@ -72,7 +72,10 @@ def _sources_key(packages: Sequence[Path]) -> str:
     import numba
 
     h = hashlib.sha256()
-    for v in (sys.version, numba.__version__, llvmlite.__version__, json.dumps(EXERCISE_SCENARIOS)):
+    # numba's folder too: compiled code holds the source paths of numba's own functions that
+    # can raise (their error messages), so caches made from two installations differ in bytes
+    for v in (sys.version, numba.__version__, llvmlite.__version__, json.dumps(EXERCISE_SCENARIOS),
+              str(Path(numba.__file__).resolve().parent)):
         h.update(v.encode())
     h.update(Path(__file__).read_bytes())
     for pkg in packages:
