@@ -15,6 +15,8 @@ timed events, what to record and (free-form) metrics::
     Y_0 = -1e-4
     [fmus.plant.map]              # optional: present a foreign FMU under our names and units
     Y_mv = { variable = "y_A_um", unit = "m", sign = -1, offset = 0.0 }   # orchestrator.mapping
+    # inputs deliberately left at their start values (see "No open loop" below)
+    # unconnected = ["F_dist_x", "F_dist_y", "F_dist_z"]    # also glob patterns: ["F_dist_*"], ["*"]
 
     [connections]
     auto = true                   # connect every input to the unique same-named output
@@ -35,6 +37,13 @@ timed events, what to record and (free-form) metrics::
 the FMUs' ``modelDescription.xml`` (read with :func:`fmpy.read_model_description`) before
 anything is instantiated.  Every problem raises one :class:`~orchestrator.errors.ScenarioError`
 with a one-line message naming the offending item (and close matches for misspellings).
+
+No open loop: every input of every instance must be connected, given a start value
+(``[fmus.<name>.parameters]``), set by an event, or declared in ``[fmus.<name>] unconnected``
+(names or glob patterns of inputs left at their start values).  Any other input is an error
+naming it, with a close match where another instance has an output of a similar name (a
+missing connection or ``map`` entry, the usual cause).  Declared names must be inputs of the
+instance and not connected; each pattern must match at least one input.
 """
 from __future__ import annotations
 
@@ -276,12 +285,16 @@ class InstanceSpec:
     mapping : Mapping[str, VariableMap]
         ``[fmus.<name>.map]``: scenario name -> the FMU's variable, unit, sign, offset
         (:mod:`orchestrator.mapping`); empty for an FMU used under its own names.
+    unconnected : tuple[str, ...]
+        ``[fmus.<name>] unconnected`` as written: names or glob patterns of inputs that are
+        deliberately left at their start values.
     """
 
     name: str
     fmu: Path
     parameters: Mapping[str, Value] = field(default_factory=lambda: MappingProxyType({}))
     mapping: Mapping[str, "VariableMap"] = field(default_factory=lambda: MappingProxyType({}))
+    unconnected: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -726,7 +739,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                             f"than {', '.join(sorted(_RESERVED_INSTANCES))}")
         if not isinstance(inst, dict):
             raise ctx.error(f"{where} must be a table, not {_type_name(inst)}")
-        ctx.check_keys(inst, ("fmu", "parameters", "map"), where)
+        ctx.check_keys(inst, ("fmu", "parameters", "map", "unconnected"), where)
         ref = ctx.string(inst, "fmu", where)
         fmu_path, is_name = _fmu_file(ref, base, fdir)
         if not fmu_path.is_file():
@@ -761,8 +774,9 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                 params[pname] = coerce_value(var, pvalue, pwhere)
             except ScenarioError as exc:
                 raise ctx.error(str(exc)) from None
+        unconnected = _unconnected_list(ctx, inst.get("unconnected", []), iface, where)
         instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params),
-                                      MappingProxyType(mapping)))
+                                      MappingProxyType(mapping), unconnected))
 
     try:
         check_mapped_causality({i.name: i.mapping for i in instances if i.mapping}, interfaces)
@@ -876,6 +890,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
             raise ctx.error(str(exc)) from None
         events.append(Event(time=step * step_size, step=step, variable=ref, value=value))
     events.sort(key=lambda e: e.step)
+    _check_closed_loop(ctx, instances, interfaces, connections, events)
 
     # [record]
     rec = ctx.table(data, "record", "[record]")
@@ -923,6 +938,86 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     return scenario
 
 
+def _is_pattern(text: str) -> bool:
+    return any(ch in text for ch in "*?[")
+
+
+def _unconnected_list(ctx: _Ctx, raw: object, iface: FmuInterface, where: str) -> tuple[str, ...]:
+    """Validate ``[fmus.<name>] unconnected``: input names or glob patterns matching inputs."""
+    import fnmatch
+
+    if isinstance(raw, str):
+        raw = [raw]
+    if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
+        raise ctx.error(f"{where} unconnected must be an array of input names (or glob patterns), "
+                        f"not {_type_name(raw)} {raw!r}")
+    inputs = [v.name for v in iface.inputs]
+    for name in raw:
+        if _is_pattern(name):
+            if not fnmatch.filter(inputs, name):
+                raise ctx.error(f"{where} unconnected: pattern '{name}' matches no input of "
+                                f"{iface.model_name}; inputs: {', '.join(inputs) or '(none)'}")
+            continue
+        if name not in inputs:
+            var = iface.variables.get(name)
+            what = (f"'{name}' is {_describe(var)}, not an input" if var is not None
+                    else f"{iface.model_name} has no input '{name}'{_close(name, inputs)}")
+            raise ctx.error(f"{where} unconnected: {what}")
+    return tuple(dict.fromkeys(raw))
+
+
+def _check_closed_loop(ctx: _Ctx, instances: Sequence[InstanceSpec],
+                       interfaces: Mapping[str, FmuInterface], connections: Sequence[Connection],
+                       events: Sequence[Event]) -> None:
+    """Refuse inputs that nothing sets: not connected, no start value, no event, not declared.
+
+    Raises
+    ------
+    ScenarioError
+        Naming every such input (with a close match among the other instances' outputs), or
+        an input declared ``unconnected`` that is connected.
+    """
+    import fnmatch
+
+    fed = {c.target: c for c in connections}
+    by_event = {ev.variable for ev in events}
+    open_inputs: list[VariableRef] = []
+    for inst in instances:
+        where = f"[fmus.{inst.name}] unconnected"
+        for name in inst.unconnected:
+            ref = VariableRef(inst.name, name)
+            if not _is_pattern(name) and ref in fed:
+                raise ctx.error(f"{where}: input {ref} is connected (from {fed[ref].source}); "
+                                "remove it from the list")
+        for var in interfaces[inst.name].inputs:
+            ref = VariableRef(inst.name, var.name)
+            if (ref in fed or ref in by_event or var.name in inst.parameters
+                    or any(fnmatch.fnmatchcase(var.name, pat) for pat in inst.unconnected)):
+                continue
+            open_inputs.append(ref)
+    if not open_inputs:
+        return
+    hints: list[str] = []
+    for ref in open_inputs:
+        outputs = {f"{other.name}.{v.name}": v.name.lower() for other in instances
+                   if other.name != ref.instance for v in interfaces[other.name].outputs}
+        by_lower: dict[str, str] = {}
+        for full, low in outputs.items():
+            by_lower.setdefault(low, full)
+        match = difflib.get_close_matches(ref.name.lower(), list(by_lower), n=1, cutoff=0.8)
+        if match:
+            hints.append(f"{ref} ~ {by_lower[match[0]]}")
+    names = ", ".join(map(str, open_inputs))
+    insts = sorted({r.instance for r in open_inputs}, key=[i.name for i in instances].index)
+    declare = "; ".join(f"[fmus.{n}] unconnected = ["
+                        + ", ".join(f'"{r.name}"' for r in open_inputs if r.instance == n) + "]"
+                        for n in insts)
+    hint = f"; close matches among the outputs: {', '.join(hints)}" if hints else ""
+    raise ctx.error(f"open loop: input(s) {names} not connected, not given a start value and not "
+                    f"set by an event{hint}; connect them (or map them to their sources' names) "
+                    f"or declare them left at their start values: {declare}")
+
+
 def _describe(var: VariableInfo) -> str:
     return f"a {var.type} with causality {var.causality} and variability {var.variability}"
 
@@ -942,7 +1037,7 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
       value) needs ``Ta / step_size`` to be an integer (relative tolerance :data:`GRID_RTOL`);
     * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
       declare the same value (FMUs in one process share one Python interpreter, so their
-      bundled model modules must be identical; DESIGN.md section 8);
+      bundled model modules must be identical; docs/design.md section 10);
     * units: connected variables have the same unit (:func:`orchestrator.mapping.check_connection_units`).
 
     Raises

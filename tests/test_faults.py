@@ -214,7 +214,7 @@ def test_same_scenario_twice_gives_byte_identical_csv(tmp_path, fmu_dir):
 def test_two_plants_side_by_side_do_not_share_state(fmu_dir):
     def scenario(instances):
         raw = {"scenario": {"name": "two", "stop_time": 0.01, "step_size": 0.001},
-               "fmus": {n: {"fmu": "ShaftPlantCurrent", "parameters": p} for n, p in instances.items()},
+               "fmus": {n: {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": p} for n, p in instances.items()},
                "connections": {"auto": False}}
         return scenario_from_dict(raw, fmu_dir=fmu_dir)
     both = run_scenario(scenario({"a": {"Y_0": -1e-4}, "b": {"Z_0": 1e-4, "noise_std": 1e-6}}), None).data
@@ -259,6 +259,7 @@ stop_time = 0.02
 step_size = 0.001
 [fmus.plant]
 fmu = "{fmu_dir / 'ShaftPlantCurrent.fmu'}"
+unconnected = ["*"]
 [[events]]
 time = 0.005
 variable = "plant.F_dist_y"

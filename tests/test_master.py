@@ -142,8 +142,8 @@ def _plant_and_source(test_fmus: dict[str, Path], *, stop_time: float = 0.025,
     raw: dict[str, Any] = {
         "scenario": {"name": "pair", "stop_time": stop_time, "step_size": H},
         "fmus": {
-            "plant": {"fmu": "ShaftPlantCurrent"},
-            "source": {"fmu": str(test_fmus["source"]), "parameters": {"amplitude": amplitude}},
+            "plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]},
+            "source": {"fmu": str(test_fmus["source"]), "unconnected": ["offset"], "parameters": {"amplitude": amplitude}},
         },
         "record": {"variables": ["plant.Y", "plant.F_dist_y", "source.F_dist_y",
                                  "source.last_t", "source.n_done"]},
@@ -203,8 +203,8 @@ def test_matlab_names_are_safe_and_unique() -> None:
 # ----------------------------------------------------------------------------- connections, events
 def test_two_instances_of_one_fmu_are_independent(fmu_dir: Path) -> None:
     raw = {"scenario": {"name": "two", "stop_time": 0.005, "step_size": H},
-           "fmus": {"plant": {"fmu": "ShaftPlantCurrent"},
-                    "plant2": {"fmu": "ShaftPlantCurrent", "parameters": {"Y_0": -1e-4}}},
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]},
+                    "plant2": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": {"Y_0": -1e-4}}},
            "record": {"variables": ["plant.Y", "plant2.Y"]}}
     sc = scenario_from_dict(raw, fmu_dir=fmu_dir)
     assert sc.connections == ()  # plant inputs and outputs share no name
@@ -241,7 +241,7 @@ def test_connection_by_name_and_event_on_tunable_parameter(fmu_dir: Path,
 
 def test_event_on_input_applies_at_its_step(fmu_dir: Path) -> None:
     raw = {"scenario": {"name": "evt", "stop_time": 0.025, "step_size": H},
-           "fmus": {"plant": {"fmu": "ShaftPlantCurrent",
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"],
                               "parameters": {"F_dist_y": HOVER_FORCE}}},
            "events": [{"time": 0.02, "variable": "plant.F_dist_y", "value": 0}],
            "record": {"variables": ["plant.Y", "plant.F_dist_y"]}}
@@ -256,7 +256,7 @@ def test_event_on_input_applies_at_its_step(fmu_dir: Path) -> None:
 def test_explicit_connection_resolves_ambiguous_sources(fmu_dir: Path,
                                                         test_fmus: dict[str, Path]) -> None:
     raw = _plant_and_source(test_fmus, stop_time=0.003)
-    raw["fmus"]["source2"] = {"fmu": str(test_fmus["source"])}
+    raw["fmus"]["source2"] = {"fmu": str(test_fmus["source"]), "unconnected": ["offset"]}
     with pytest.raises(ScenarioError, match=r"plant\.F_dist_y has several same-named sources"):
         scenario_from_dict(raw, fmu_dir=fmu_dir)
     raw["connections"] = {"explicit": [["source2.F_dist_y", "plant.F_dist_y"]]}
@@ -305,7 +305,7 @@ def test_failure_mid_run_keeps_results(fmu_dir: Path, test_fmus: dict[str, Path]
 
 def test_failed_initialization_is_reported(fmu_dir: Path) -> None:
     raw = {"scenario": {"name": "badinit", "stop_time": 0.002, "step_size": H},
-           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "parameters": {"m": -1.0}}}}
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": {"m": -1.0}}}}
     with pytest.raises(FmuCallError, match=r"instance plant \(ShaftPlantCurrent\) failed during "
                                            r"initialization: fmi2ExitInitializationMode"):
         run_scenario(scenario_from_dict(raw, fmu_dir=fmu_dir))
@@ -322,7 +322,7 @@ def test_repeated_runs_and_failures_keep_the_interpreter_intact(fmu_dir: Path) -
         from orchestrator.scenario import scenario_from_dict
         fmu_dir = sys.argv[1]
         def scenario(params, n=2):
-            fmus = {f"p{i}": {"fmu": "ShaftPlantCurrent", "parameters": params} for i in range(n)}
+            fmus = {f"p{i}": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": params} for i in range(n)}
             return scenario_from_dict({"scenario": {"name": "s", "stop_time": 0.003,
                                                     "step_size": 0.001}, "fmus": fmus},
                                       fmu_dir=fmu_dir)
@@ -352,14 +352,14 @@ def test_repeated_runs_and_failures_keep_the_interpreter_intact(fmu_dir: Path) -
 
 def test_fingerprint_mismatch_is_refused(fmu_dir: Path, test_fmus: dict[str, Path]) -> None:
     raw = {"scenario": {"name": "fp", "stop_time": 0.002, "step_size": H},
-           "fmus": {"plant": {"fmu": "ShaftPlantCurrent"},
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]},
                     "other": {"fmu": str(test_fmus["foreign"])}}}
     with pytest.raises(ScenarioError, match="model_sha256") as info:
         scenario_from_dict(raw, fmu_dir=fmu_dir)
     assert "plant (ShaftPlantCurrent.fmu)" in str(info.value)
     assert "other (MtForeign.fmu): different" in str(info.value)
     # same FMU twice: same fingerprint, accepted
-    raw["fmus"]["other"] = {"fmu": "ShaftPlantCurrent"}
+    raw["fmus"]["other"] = {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]}
     scenario_from_dict(raw, fmu_dir=fmu_dir)
 
 
@@ -444,7 +444,7 @@ def test_scenario_errors_name_the_offending_item(fmu_dir: Path, test_fmus: dict[
 
 def test_metrics_and_plot_tables_are_kept_uninterpreted(fmu_dir: Path) -> None:
     raw = {"scenario": {"name": "m", "stop_time": 0.002, "step_size": H},
-           "fmus": {"plant": {"fmu": "ShaftPlantCurrent"}},
+           "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]}},
            "metrics": {"anything": [1, 2], "nested": {"x": "y"}}, "plot": {"kind": "fig2"}}
     sc = scenario_from_dict(raw, fmu_dir=fmu_dir)
     assert dict(sc.metrics) == {"anything": [1, 2], "nested": {"x": "y"}}
@@ -461,8 +461,10 @@ def test_overrides_are_applied_before_validation(fmu_dir: Path, test_fmus: dict[
         step_size = 0.001
         [fmus.plant]
         fmu = "ShaftPlantCurrent"
+        unconnected = ["*"]
         [fmus.source]
         fmu = "{test_fmus['source'].name}"
+        unconnected = ["offset"]
     """))
     (tmp_path / test_fmus["source"].name).write_bytes(test_fmus["source"].read_bytes())
     sc = load_scenario(path, fmu_dir, {"scenario.stop_time": "0.005", "plant.Y_0": "-1e-4",
@@ -500,7 +502,7 @@ def test_cli_bad_scenario_prints_one_error_line(fmu_dir: Path, tmp_path: Path,
                                                 capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text('[scenario]\nname = "bad"\nstop_time = 0.01\nstep_sise = 0.001\n'
-                   '[fmus.plant]\nfmu = "ShaftPlantCurrent"\n')
+                   '[fmus.plant]\nfmu = "ShaftPlantCurrent"\nunconnected = ["*"]\n')
     rc = cli.main(["run", str(bad), "--fmu-dir", str(fmu_dir), "--out", str(tmp_path)])
     assert rc != 0
     err = capsys.readouterr().err.strip().splitlines()
@@ -523,8 +525,10 @@ def test_cli_run_failure_keeps_files(fmu_dir: Path, test_fmus: dict[str, Path], 
         step_size = 0.001
         [fmus.plant]
         fmu = "ShaftPlantCurrent"
+        unconnected = ["*"]
         [fmus.source]
         fmu = "{test_fmus['source']}"
+        unconnected = ["offset"]
         [fmus.source.parameters]
         amplitude = {HOVER_FORCE!r}
         fail_time = 0.004

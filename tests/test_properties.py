@@ -94,7 +94,7 @@ def test_valid_move_sequences_end_at_their_last_set_point(moves, initial):
 
 
 BASE = {"scenario": {"name": "p", "stop_time": 0.002, "step_size": 0.001},
-        "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "parameters": {"Y_0": 0.0}}},
+        "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": {"Y_0": 0.0}}},
         "connections": {"auto": True},
         "record": {"variables": ["plant.Y"]}}
 TABLES = [(), ("scenario",), ("fmus", "plant"), ("connections",), ("record",)]
