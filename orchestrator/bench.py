@@ -62,7 +62,7 @@ def _scenario_parts(name: str, fmu_dir: Path, overrides: Mapping[str, str]) -> t
 def in_process_loop(plant_values: Mapping[str, Any], ctl_values: Mapping[str, Any], mode: str,
                     stop_time: float, step_timer: Callable[[float], None] | None = None
                     ) -> tuple[float, np.ndarray]:
-    """Closed loop without FMI at communication step ``Ta`` (timing of DESIGN.md section 5).
+    """Closed loop without FMI at communication step ``Ta`` (timing of docs/design.md section 7).
 
     Returns the wall time [s] and the plant positions ``Y`` at the samples.
     """

@@ -1,4 +1,4 @@
-"""Make the PythonFMU FMUs load in hosts that are not Python processes (DESIGN.md section 8).
+"""Make the PythonFMU FMUs load in hosts that are not Python processes (docs/design.md section 10).
 
 A PythonFMU 0.7 binary on Linux does not link the Python runtime: it works only where a Python
 interpreter is already in the process (FMPy, libcosimpy).  C hosts (fmusim, OMSimulator,

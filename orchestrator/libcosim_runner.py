@@ -6,7 +6,8 @@ nanoseconds; libcosim's fixed-step algorithm feeds every input with the outputs 
 previous communication point (Jacobi), as our master does.  The recorded variables are
 taken from a time-series observer, one sample per communication point from ``t = 0``.
 
-Needs the optional dependency ``libcosimpy`` (``pip install 'maglev-shaft-fmi[libcosim]'``).
+Needs the optional dependency ``libcosimpy`` (from a checkout: ``pip install -e '.[libcosim]'``;
+the package is not on a package index).
 Not supported here: events (libcosim applies them through its own scenario files).
 """
 from __future__ import annotations

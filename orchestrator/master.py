@@ -18,7 +18,7 @@ With ``h = step_size`` and ``K = n_steps``, for ``k = 0, 1, ..., K`` at ``t_k = 
 5. if ``k < K``: ``doStep(t_k, h)`` on every instance, in scenario order.
 
 So every input sees the outputs of the previous communication point (Jacobi), as the
-timing contract of DESIGN.md section 5 needs.  The run ends at ``t_K = K * h`` exactly,
+timing contract of docs/design.md section 7 needs.  The run ends at ``t_K = K * h`` exactly,
 after recording it.  Any FMI call returning a status worse than ``warning`` raises
 :class:`~orchestrator.errors.FmuCallError` naming the instance, the time and the FMU's last
 logged error; every instance is terminated and freed in ``finally``, and the recorder closed

@@ -1,6 +1,6 @@
 """Result recorder: CSV written as the run goes, MATLAB ``.mat`` file at the end.
 
-CSV (DESIGN.md section 6): header ``time,<instance>.<variable>,...``, one row per
+CSV (docs/design.md section 8): header ``time,<instance>.<variable>,...``, one row per
 communication point, every value written with ``repr(float)`` (shortest text that reads
 back to the same double).  The file is flushed every ``flush_every`` rows (default: every
 row) and on close, so a failure or Ctrl-C keeps everything computed up to the last

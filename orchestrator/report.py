@@ -107,7 +107,7 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     add("Reproduction of Figs. 2-4 of J. von Löwis, J. Rudolph, F. Woittennek, *Discrete-time "
         "flatness-based control of an electromagnetically levitated rotating shaft*, by FMI 2.0 "
         "co-simulation (plant and controller FMUs built with PythonFMU, stepped by the FMPy master "
-        "of this project).  The paper gives no parameter values: the defaults (DESIGN.md section 4) "
+        "of this project).  The paper gives no parameter values: the defaults (docs/design.md section 6) "
         "are estimates that reproduce the magnitudes of its figures.  Every number below is measured "
         "from the recorded runs (files next to this report).")
     add("")

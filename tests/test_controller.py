@@ -32,7 +32,7 @@ def fig2_moves(n: int = 10) -> list[dict[str, float]]:
 
 def closed_loop(traj, q0=None, omega0=0.0, T=0.1, settings=None, plant_params=None,
                 disc=lambda t: MEAN_VALUE, controller_params=None):
-    """In-process loop: ShaftSimulator + DiscreteFlatnessController, Ta = 1 ms, timing of DESIGN 5."""
+    """In-process loop: ShaftSimulator + DiscreteFlatnessController, Ta = 1 ms, timing of docs/design.md section 7."""
     settings = settings or ControllerSettings()
     ref = Reference(traj)
     ctl = DiscreteFlatnessController(ShaftModel(controller_params or P), ref, settings)
@@ -79,7 +79,7 @@ def test_corrected_continuous_gains_give_designed_polynomial(omega):
 
 @pytest.mark.parametrize("omega", [0.0, 500.0])
 def test_printed_eq28_does_not_give_designed_polynomial(omega):
-    """Regression test for the erratum (DESIGN.md section 7)."""
+    """Regression test for the erratum (docs/design.md section 5)."""
     poles = np.array([-800.0, -1000.0, -1200.0])
     c = _designed(poles)
     phi = 1j * omega * RATIO

@@ -28,7 +28,7 @@ def make(fmu_paths, name, instance, params=None, strings=None, initialize=True):
 
 
 def cosim(fmu_paths, traj, T, N=1, plant_params=None, ctl_params=None, events=None):
-    """Plant + controller, Jacobi stepping on t_k = k h with h = Ta/N (DESIGN.md section 5)."""
+    """Plant + controller, Jacobi stepping on t_k = k h with h = Ta/N (docs/design.md section 7)."""
     plant = make(fmu_paths, "ShaftPlantCurrent", "plant", plant_params)
     ctl = make(fmu_paths, "ShaftControllerCurrent", "controller", ctl_params, {"trajectory": json.dumps(traj)})
     h = 1e-3 / N

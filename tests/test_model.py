@@ -1,6 +1,6 @@
 """Unit tests of the pure shaft model (maglev_shaft): eqs. (1)-(5), (8), (31)-(33).
 
-Expected values are derived by hand in this file from DESIGN.md section 3 (the equations)
+Expected values are derived by hand in this file from docs/design.md section 3 (the equations)
 and section 4 (the default parameters), never from running the code under test.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ def model() -> ShaftModel:
 
 # ---------------------------------------------------------------------- hand-written equations
 def hand_displacements(q: np.ndarray) -> dict[str, float]:
-    """Eq. (3) of DESIGN.md section 3, coil by coil."""
+    """Eq. (3) of docs/design.md section 3, coil by coil."""
     X, Y, Z, psi, theta = q[:5]
     s = {
         "x_p": X, "x_n": -X,

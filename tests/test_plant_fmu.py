@@ -40,7 +40,7 @@ def hover_by_hand() -> tuple[float, float]:
 
 
 def design_defaults() -> dict[str, float]:
-    """DESIGN.md section 4 (written out by hand)."""
+    """docs/design.md section 6 (written out by hand)."""
     d = {"m": 6.0, "Theta1": 3.0e-3, "Theta2": 5.5e-2, "l_fv": 0.11, "l_fh": 0.13,
          "l_mv": 0.135, "l_mh": 0.155, "g_x": 0.0, "g_y": -9.81, "g_z": 0.0,
          "clearance_radial": 0.25e-3, "clearance_axial": 0.30e-3}

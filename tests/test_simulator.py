@@ -313,7 +313,7 @@ def test_closing_air_gap_raises_simulation_error_and_keeps_state() -> None:
 def test_backup_bearing_holds_the_shaft_for_admissible_currents(current: float) -> None:
     """backup.py: "the shaft cannot pass the touchdown clearance"; a simulation that loses
     levitation must keep running instead of reaching a closed air gap.  A constant current
-    up to the current limit (8 A, DESIGN.md section 4) on one upper coil pulls the shaft onto
+    up to the current limit (8 A, docs/design.md section 6) on one upper coil pulls the shaft onto
     the backup bearing; it must rest there with the magnet air gap still open.
 
     Hand estimate: with a stop of stiffness k_td the force balance k_td d = k i^2/(g0 - d)^2

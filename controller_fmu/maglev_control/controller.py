@@ -1,6 +1,6 @@
 """The discrete flatness-based controller with observer (paper sections 3, 4, 5), no FMI.
 
-Timing (DESIGN.md section 5)
+Timing (docs/design.md section 7)
 ----------------------------
 At ``t_k = k Ta`` the controller samples the measurements ``y_k``.  With the input ``U_k``
 applied on ``[t_k, t_{k+1})`` (known, with its mean accelerations ``nu_k`` of (30)) the
@@ -56,7 +56,7 @@ QUASI_CONTINUOUS = 1
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """Tuning of the discrete controller (defaults of DESIGN.md section 4).
+    """Tuning of the discrete controller (defaults of docs/design.md section 6).
 
     Attributes
     ----------

@@ -21,7 +21,7 @@ recomputed whenever the measured ``omega`` changes (a few microseconds of scalar
 arithmetic).
 
 Also here, for the erratum of (28): the continuous-time gains that make the error dynamics
-(27) time-invariant, as corrected in DESIGN.md section 7, and the gains as printed.
+(27) time-invariant, as corrected in docs/design.md section 5, and the gains as printed.
 """
 from __future__ import annotations
 
@@ -142,7 +142,7 @@ def continuous_observer_gains(c: Sequence[complex], phi: complex, phi_dot: compl
 
     For the characteristic polynomial ``lambda^3 + c2 lambda^2 + c1 lambda + c0``
     (``c = (c0, c1, c2)``): ``l1 = c2 + phi``, ``l2 = c1 - phi' + phi l1``, ``l3 = c0``
-    (DESIGN.md section 7: eq. (28) as printed does not give this polynomial).
+    (docs/design.md section 5: eq. (28) as printed does not give this polynomial).
     """
     c0, c1, c2 = c
     l1 = c2 + phi

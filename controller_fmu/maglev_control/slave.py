@@ -1,6 +1,6 @@
 """FMI adapter of the current controller: FMI variables <-> :class:`DiscreteFlatnessController`.
 
-Timing (DESIGN.md section 5): the master's communication step is ``h = Ta/N``; ``fmi2DoStep``
+Timing (docs/design.md section 7): the master's communication step is ``h = Ta/N``; ``fmi2DoStep``
 refuses any other step (an error, see :mod:`maglev_fmi`), so ``Ta`` bounds the step.  In the step
 that starts on a sample instant ``t_k = k Ta`` the controller samples its inputs and computes
 ``U_{k+1}``; the outputs switch to ``U_{k+1}`` at the end of the step that reaches
@@ -134,7 +134,7 @@ class ControllerSlaveBase(ModelSlave):
 
     def _step_size_problem(self, step_size: float) -> str | None:
         """The communication step must be ``Ta/N`` for an integer ``N >= 1``: ``Ta`` is the
-        bound (DESIGN.md section 5)."""
+        bound (docs/design.md section 7)."""
         assert self.ctl is not None
         Ta = self.ctl.settings.Ta
         n = Ta / step_size

@@ -1,6 +1,6 @@
 """Voltage control via flux prediction (paper section 6), no FMI.
 
-Per sampling period, with the timing of DESIGN.md section 5 (``V_k`` applied on
+Per sampling period, with the timing of docs/design.md section 7 (``V_k`` applied on
 ``[t_k, t_{k+1})`` is known at ``t_k``; ``V_{k+1}`` is computed from the samples at ``t_k``):
 
 1. From the currents measured at ``t_k`` and the measured positions, the flux linkages

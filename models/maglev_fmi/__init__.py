@@ -294,7 +294,7 @@ class ModelSlave(Fmi2Slave):
 
     def declare_fingerprint(self, sha256: str) -> None:
         """Declare ``model_sha256``: String, local, constant; the master refuses to couple FMUs
-        whose bundled models differ (DESIGN.md section 8)."""
+        whose bundled models differ (docs/design.md section 10)."""
         self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
                      sha256, kind="String", variability="constant")
 

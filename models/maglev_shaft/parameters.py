@@ -1,4 +1,4 @@
-"""Parameter set of the levitated-shaft model (paper section 2, DESIGN.md section 4).
+"""Parameter set of the levitated-shaft model (paper section 2, docs/design.md section 6).
 
 The paper gives no numbers.  The defaults below are *estimates* chosen so that the
 simulations reproduce the magnitudes of the paper's figures (hover current about

@@ -43,7 +43,7 @@ _OUTPUT_ORDER = ("Y", "Z", "psi", "theta", "phi", "omega", "X", "Y_mv", "Y_mh", 
 
 
 class ShaftPlantBase(ModelSlave):
-    """Common FMI interface of both plant FMUs (DESIGN.md section 6).
+    """Common FMI interface of both plant FMUs (docs/design.md section 8).
 
     Bound of the communication step: ``fmi2DoStep`` refuses a step longer than
     :attr:`max_substeps_per_step` Runge-Kutta sub-steps of ``h_max``, i.e. 0.1 s with the

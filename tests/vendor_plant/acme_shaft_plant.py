@@ -6,7 +6,7 @@ offset from the bearing centre, coil currents in milliamperes, torque in mN.m, s
 angle in degrees.  The physics is the project's one shaft model (:mod:`maglev_shaft`, through
 :class:`maglev_plant.simulator.ShaftSimulator`); this file only converts units.
 
-Vendor conventions (``ours`` = the project's SI quantities of DESIGN.md section 6):
+Vendor conventions (``ours`` = the project's SI quantities of docs/design.md section 8):
 
 * ``gap_{A,B}_vert_um = VERT_ZERO_UM - 1e6 * Y_m{v,h}``  (down positive, zero 250 um above)
 * ``gap_{A,B}_horiz_um = HORIZ_ZERO_UM + 1e6 * Z_m{v,h}``
