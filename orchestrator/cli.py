@@ -125,10 +125,35 @@ def _cmd_run(args: argparse.Namespace) -> int:
     overrides = _parse_sets(args.set)
     fmu_dir = _ensure_fmus(args.fmu_dir)
     run = _run_one(args.scenario, Path(args.out), fmu_dir, overrides)
-    for path in (run.result.csv_path, run.result.mat_path, run.metrics_path, run.plot_path):
+    for path in (run.result.csv_path, run.result.mat_path, run.result.provenance_path,
+                 run.metrics_path, run.plot_path):
         if path is not None:
             print(path)
     return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .provenance import replot
+
+    print(replot(Path(args.run_dir)))
+    return 0
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print :func:`orchestrator.provenance.version_text` and exit (git is only
+    asked when the option is given)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str = argparse.SUPPRESS,
+                 default: str = argparse.SUPPRESS, help: str | None = None) -> None:  # noqa: A002
+        super().__init__(option_strings=option_strings, dest=dest, default=default, nargs=0,
+                         help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        from .provenance import version_text
+
+        sys.stdout.write(version_text() + "\n")  # on stdout, as argparse's own version action
+        parser.exit()
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -192,6 +217,8 @@ def _parser() -> argparse.ArgumentParser:
         prog="orchestrate",
         description="Build and co-simulate the FMUs of the levitated-shaft project.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the project's version (and git commit) and exit")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build all FMUs (default into ./build/fmu)")
     p.add_argument("--out", help="output folder for the .fmu files")
@@ -220,7 +247,10 @@ def _parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "run", help="run a scenario (built-in name or path to a .toml file)",
-        description="Co-simulate a scenario; writes <out>/<name>/<name>.csv and .mat.")
+        description="Co-simulate a scenario; writes <out>/<name>/<name>.csv and .mat, and next "
+                    "to them <name>.scenario.toml (the scenario as it ran, --set included; run "
+                    "it again with `orchestrate run`), <name>.units.csv (unit of every column) "
+                    "and <name>.provenance.json (version, FMU GUIDs and hashes).")
     p.add_argument("scenario", help="built-in scenario name (see `orchestrate list`) or a .toml file")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
@@ -230,6 +260,14 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a start value, instance.name=VALUE, or scenario.stop_time=VALUE "
                         "(repeatable)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "plot", help="redraw a run's PNG from its saved results (no simulation)",
+        description="Reads <RUN_DIR>/<name>.csv, .units.csv, .scenario.toml and .provenance.json "
+                    "(written by `orchestrate run` and `orchestrate paper`) and writes "
+                    "<RUN_DIR>/<name>.png again with the scenario's [plot] layout.")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run's result folder, e.g. results/fig2")
+    p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser(
         "bench", help="measure controller, plant and closed-loop cost (a benchmark, not a test)",

@@ -51,6 +51,7 @@ from numpy.typing import NDArray
 
 from .errors import FmuCallError, MasterError
 from .mapping import connection_transform, fmu_value, mapped_interface
+from .provenance import column_units, write_run_files
 from .recorder import Recorder
 from .scenario import (FmuInterface, Scenario, Value, VariableInfo, VariableRef,
                        check_compatibility, read_interface)
@@ -88,6 +89,9 @@ class RunResult:
         The recorded columns (``time`` and ``instance.variable``), one value per point.
     completed : bool
         True if the run reached its stop time.
+    provenance_path : Path or None
+        ``<name>.provenance.json`` next to the CSV (:mod:`orchestrator.provenance`; with it
+        ``<name>.scenario.toml`` and ``<name>.units.csv``); ``None`` for an in-memory run.
     """
 
     scenario: str
@@ -98,6 +102,7 @@ class RunResult:
     wall_time: float
     data: dict[str, NDArray[np.float64]] = field(repr=False)
     completed: bool = True
+    provenance_path: Path | None = None
 
 
 def result_paths(out_dir: Path | str, scenario_name: str) -> tuple[Path, Path]:
@@ -458,6 +463,7 @@ class Master:
             self.csv_path, self.mat_path = result_paths(out_dir, scenario.name)
         self.progress = progress
         self.flush_every = flush_every
+        self.provenance_path: Path | None = None
 
     # ------------------------------------------------------------------ public
     def run(self) -> RunResult:
@@ -501,8 +507,12 @@ class Master:
                     target = tmp / f"{len(unzipped)}_{spec.fmu.stem}"
                     unzipped[spec.fmu] = Path(extract(str(spec.fmu), unzipdir=str(target)))
                 instances.append(_Instance(spec.name, interfaces[spec.name], unzipped[spec.fmu]))
+            units = column_units(sc, interfaces)
             recorder = Recorder([str(r) for r in sc.record], self.csv_path, self.mat_path,
-                                capacity=sc.n_steps + 1, flush_every=self.flush_every)
+                                capacity=sc.n_steps + 1, flush_every=self.flush_every,
+                                units=[u for _, u, _ in units])
+            if self.csv_path is not None:  # next to the CSV: resolved scenario, units, provenance
+                self.provenance_path = write_run_files(sc, interfaces, self.csv_path.parent).provenance
             self._initialize(instances)
             self._loop(instances, recorder)
         except BaseException as exc:
@@ -527,7 +537,7 @@ class Master:
                 csv_path=self.csv_path, mat_path=self.mat_path,
                 wall_time=_time.perf_counter() - wall0,
                 data=recorder.as_dict() if recorder is not None else {},
-                completed=failure is None)
+                completed=failure is None, provenance_path=self.provenance_path)
             if isinstance(failure, MasterError):
                 failure.result = result
         log.info("scenario %s: reached t = %g s in %d steps, %.3f s wall time", sc.name,

@@ -7,8 +7,11 @@ row) and on close, so a failure or Ctrl-C keeps everything computed up to the la
 communication point.
 
 MAT (:func:`scipy.io.savemat`): one column vector per CSV column, named MATLAB-safe
-(``plant.Y`` -> ``plant_Y``, see :func:`matlab_name`), plus ``time``.  Written by
+(``plant.Y`` -> ``plant_Y``, see :func:`matlab_name`), plus ``time``; with ``units``, also a
+struct ``units`` (one field per column variable: its unit, ``''`` if none is declared; in MATLAB
+``units.plant_Y``) and a struct ``columns`` (the CSV column name of each variable).  Written by
 :meth:`Recorder.close`, which the master calls in ``finally`` (also after a failure).
+The CSV's units are in the sidecar ``<name>.units.csv`` (:mod:`orchestrator.provenance`).
 """
 from __future__ import annotations
 
@@ -64,6 +67,8 @@ class Recorder:
         Expected number of rows (pre-allocation; grows if exceeded).
     flush_every : int
         Flush the CSV every this many rows (1: every row).
+    units : sequence of str, optional
+        Unit of every column, ``time`` first (``""``: none); stored in the MAT file.
 
     Notes
     -----
@@ -72,10 +77,13 @@ class Recorder:
 
     def __init__(self, columns: Sequence[str], csv_path: Path | None = None,
                  mat_path: Path | None = None, *, capacity: int = 1024,
-                 flush_every: int = 1) -> None:
+                 flush_every: int = 1, units: Sequence[str] | None = None) -> None:
         self.columns: list[str] = ["time", *columns]
         if len(set(self.columns)) != len(self.columns):
             raise ValueError("duplicate column names")
+        if units is not None and len(units) != len(self.columns):
+            raise ValueError(f"{len(units)} units for {len(self.columns)} columns (time included)")
+        self.units: list[str] | None = None if units is None else [str(u) for u in units]
         self.csv_path = Path(csv_path) if csv_path is not None else None
         self.mat_path = Path(mat_path) if mat_path is not None else None
         self.flush_every = max(1, int(flush_every))
@@ -129,8 +137,12 @@ class Recorder:
         path.parent.mkdir(parents=True, exist_ok=True)
         data = self._data[: self._n]
         names = matlab_names(self.columns)
-        savemat(str(path), {name: np.ascontiguousarray(data[:, j]) for j, name in enumerate(names)},
-                oned_as="column", do_compression=True)
+        content: dict[str, object] = {name: np.ascontiguousarray(data[:, j])
+                                      for j, name in enumerate(names)}
+        if self.units is not None and not {"units", "columns"} & set(names):
+            content["units"] = dict(zip(names, self.units))
+            content["columns"] = dict(zip(names, self.columns))
+        savemat(str(path), content, oned_as="column", do_compression=True)
 
     def __enter__(self) -> "Recorder":
         return self

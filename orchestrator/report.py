@@ -59,6 +59,8 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
         metrics["run"] = {"scenario": scenario.name, "stop_time_s": result.reached_time,
                           "steps": result.n_steps, "step_size_s": scenario.step_size,
                           "wall_time_s": result.wall_time}
+        if result.provenance_path is not None:  # settings, versions, FMUs, units of this run
+            metrics["run"]["provenance"] = result.provenance_path.name
         if folder is not None:
             metrics_path = write_metrics(metrics, folder / f"{scenario.name}.metrics.json")
     plot = dict(scenario.plot) if getattr(scenario, "plot", None) else {}
