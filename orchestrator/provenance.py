@@ -314,6 +314,8 @@ def _from_fields(scenario: "Scenario") -> dict[str, Any]:
         entry: dict[str, Any] = {"fmu": str(spec.fmu)}
         if spec.parameters:
             entry["parameters"] = dict(spec.parameters)
+        if getattr(spec, "unconnected", ()):
+            entry["unconnected"] = list(spec.unconnected)
         if spec.mapping:
             entry["map"] = {
                 name: {k: v for k, v in (("variable", m.variable), ("unit", m.unit),

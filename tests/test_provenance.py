@@ -145,11 +145,13 @@ def test_version_without_git(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_plot_redraws_png_from_saved_results(run: RunFiles, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     png = run.folder / f"{NAME}.png"
+    drawn_after_the_run = png.read_bytes()
     png.unlink()
     assert cli.main(["plot", str(run.folder)]) == 0
     assert capsys.readouterr().out.strip() == str(png)
     data = png.read_bytes()
     assert len(data) > 1000 and data.startswith(PNG_SIGNATURE)
+    assert data == drawn_after_the_run  # the same figure: same layout, data, events and units
 
     # a folder that is not a run's result folder: one line, exit status 1
     (tmp_path / "x.csv").write_text("time\n0.0\n", encoding="utf-8")
@@ -182,3 +184,46 @@ def test_toml_writer_round_trips_awkward_values() -> None:
     assert math.isnan(tomllib.loads(with_nan)["t"]["v"])
     with pytest.raises(TypeError):
         toml_dumps({"t": {"v": object()}})
+
+
+def test_scenario_given_as_dict_is_written_out_and_runs_again(fmu_dir: Path, tmp_path: Path) -> None:
+    from orchestrator.master import run_scenario
+    from orchestrator.scenario import builtin_scenarios, scenario_from_dict
+
+    with builtin_scenarios()[NAME].open("rb") as f:
+        raw = tomllib.load(f)
+    raw["scenario"]["stop_time"] = 0.005
+    first = run_scenario(scenario_from_dict(raw, fmu_dir=fmu_dir), tmp_path / "a")
+    files = RunFiles.of(tmp_path / "a" / NAME, NAME)
+    assert first.provenance_path == files.provenance
+    resolved = tomllib.loads(files.scenario.read_text(encoding="utf-8"))
+    assert resolved["connections"]["auto"] is False  # every connection written out
+    again = run_scenario(load_scenario(files.scenario, fmu_dir), tmp_path / "b")
+    assert again.csv_path is not None and first.csv_path is not None
+    assert again.csv_path.read_bytes() == first.csv_path.read_bytes()
+
+
+def test_user_file_with_relative_fmu_path_runs_again_from_elsewhere(fmu_dir: Path,
+                                                                   tmp_path: Path) -> None:
+    import shutil
+
+    from orchestrator.scenario import builtin_scenarios
+
+    user = tmp_path / "user"
+    (user / "fmus").mkdir(parents=True)
+    for model in ("ShaftPlantCurrent", "ShaftControllerCurrent"):
+        shutil.copy(fmu_dir / f"{model}.fmu", user / "fmus" / f"{model}.fmu")
+    text = builtin_scenarios()[NAME].read_text(encoding="utf-8")
+    text = text.replace('fmu = "ShaftPlantCurrent"', 'fmu = "fmus/ShaftPlantCurrent.fmu"')
+    text = text.replace('fmu = "ShaftControllerCurrent"', 'fmu = "fmus/ShaftControllerCurrent.fmu"')
+    (user / "mine.toml").write_text(text, encoding="utf-8")
+    out = tmp_path / "out"
+    assert cli.main(["run", str(user / "mine.toml"), "--out", str(out), "--fmu-dir",
+                     str(tmp_path / "nowhere"), "--set", "scenario.stop_time=0.005"]) == 0
+    files = RunFiles.of(out / NAME, NAME)
+    resolved = tomllib.loads(files.scenario.read_text(encoding="utf-8"))
+    assert resolved["fmus"]["plant"]["fmu"] == str((user / "fmus" / "ShaftPlantCurrent.fmu").resolve())
+    assert _prov(files)["scenario"]["builtin"] is None
+    assert cli.main(["run", str(files.scenario), "--out", str(tmp_path / "again"), "--fmu-dir",
+                     str(tmp_path / "nowhere")]) == 0
+    assert (tmp_path / "again" / NAME / f"{NAME}.csv").read_bytes() == files.csv.read_bytes()
