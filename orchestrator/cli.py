@@ -129,7 +129,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
                  run.metrics_path, run.plot_path):
         if path is not None:
             print(path)
-    return 0
+    # the last line: the run's status (orchestrator/status.py); exit status 1 unless ok
+    print(f"{run.scenario.name}: {run.status.message()}")
+    return 0 if run.status.ok else 1
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -196,9 +198,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     level = logging.getLogger().getEffectiveLevel()
     res = run_sweep(sweep, Path(args.out), workers=args.workers, scheduler=args.scheduler,
                     retry_failed=args.retry_failed, log_level=max(level, logging.WARNING))
-    log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped, %d of %d not ok",
-             sweep.name, res.ran, res.runs_per_second, res.backend, res.skipped, res.failed,
-             len(res.rows))
+    log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped; %s", sweep.name,
+             res.ran, res.runs_per_second, res.backend, res.skipped, res.summary())
     print(res.table)
     return 0
 
@@ -246,7 +247,8 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser(
-        "run", help="run a scenario (built-in name or path to a .toml file)",
+        "run", help="run a scenario (built-in name or path to a .toml file); exit status 1 unless "
+               "the run's status is ok",
         description="Co-simulate a scenario; writes <out>/<name>/<name>.csv and .mat, and next "
                     "to them <name>.scenario.toml (the scenario as it ran, --set included; run "
                     "it again with `orchestrate run`), <name>.units.csv (unit of every column) "

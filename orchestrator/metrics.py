@@ -4,6 +4,8 @@ Schema (every key optional, unknown keys are an error)::
 
     [metrics]
     sample_period = 0.001          # Ta [s]: rows on this grid are the controller's samples
+    expect = "touchdown"           # outcomes the scenario intends (orchestrator.status)
+    max_abs_error_m = 5e-5         # [m] tracking errors above it make the run "unstable"
     phases = [["mean-value", 0.0, 0.04], ["quasi-continuous", 0.04, 0.1]]   # [name, start, stop)
 
     [[metrics.tracking]]           # scalar tracking error signal - reference
@@ -61,7 +63,8 @@ __all__ = ["compute_metrics", "lag_by_cross_correlation", "transition_delays", "
 
 Array = NDArray[np.float64]
 
-_TOP = ("sample_period", "phases", "tracking", "orbit", "coils", "excursion", "jitter", "health")
+_TOP = ("sample_period", "phases", "tracking", "orbit", "coils", "excursion", "jitter", "health",
+        "expect", "max_abs_error_m")
 _EXCURSION = ("name", "signal", "reference", "after", "threshold")
 _JITTER = ("name", "signals", "windows")
 _HEALTH = ("touchdown", "allow_nonfinite")
@@ -86,7 +89,10 @@ def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
     ScenarioError
         Naming the offending key or column.
     """
+    from .status import validate_status_spec
+
     _keys(spec, _TOP, "[metrics]")
+    validate_status_spec(spec)
 
     def col(name: Any, where: str) -> None:
         if not isinstance(name, str) or name not in columns:

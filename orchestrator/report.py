@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import logging
 import platform
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -12,6 +12,7 @@ from .master import RunResult, run_scenario
 from .metrics import compute_metrics, validate_metrics_spec, write_metrics
 from .plots import plot_fig3, plot_run
 from .scenario import Scenario, load_scenario
+from .status import RunStatus, classify_run
 
 __all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "analyse_run", "robustness_section",
            "run_and_analyse", "write_paper_report"]
@@ -27,13 +28,14 @@ FAULT_SCENARIOS: tuple[str, ...] = ("unbalance", "noise", "mismatch", "mismatch-
 
 @dataclass
 class AnalysedRun:
-    """A finished run with its metrics and files."""
+    """A finished run with its metrics, files and status (:mod:`orchestrator.status`)."""
 
     scenario: Scenario
     result: RunResult
     metrics: dict[str, Any]
     metrics_path: Path | None
     plot_path: Path | None
+    status: RunStatus = field(default_factory=lambda: RunStatus("ok", "ok"))
 
 
 def _units(scenario: Scenario) -> dict[str, str]:
@@ -49,7 +51,14 @@ def _units(scenario: Scenario) -> dict[str, str]:
 
 
 def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> AnalysedRun:
-    """Compute the scenario's metrics and plot; write ``<name>.metrics.json`` and ``<name>.png``."""
+    """Compute the scenario's metrics, status and plot; write ``<name>.metrics.json`` and ``<name>.png``.
+
+    The status (:func:`orchestrator.status.classify_run`) is also written to the metrics as
+    ``run.status`` and ``run.status_message``.
+    """
+    status = classify_run(result.data, scenario.metrics, completed=result.completed)
+    if not status.ok:
+        log.warning("scenario %s: %s", scenario.name, status.message())
     metrics: dict[str, Any] = {}
     metrics_path = plot_path = None
     folder = Path(out_dir) / scenario.name if out_dir is not None else None
@@ -58,7 +67,8 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
         metrics = compute_metrics(result.data, scenario.metrics)
         metrics["run"] = {"scenario": scenario.name, "stop_time_s": result.reached_time,
                           "steps": result.n_steps, "step_size_s": scenario.step_size,
-                          "wall_time_s": result.wall_time}
+                          "wall_time_s": result.wall_time, "status": status.status,
+                          "status_message": status.message()}
         if result.provenance_path is not None:  # settings, versions, FMUs, units of this run
             metrics["run"]["provenance"] = result.provenance_path.name
         if folder is not None:
@@ -69,7 +79,7 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
         events = [ev.time for ev in scenario.events]
         plot_path = plot_run(kind, result.data, folder / f"{scenario.name}.png", title=scenario.name,
                              events=events, units=_units(scenario), columns=plot.get("columns"))
-    return AnalysedRun(scenario, result, metrics, metrics_path, plot_path)
+    return AnalysedRun(scenario, result, metrics, metrics_path, plot_path, status)
 
 
 def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
@@ -227,7 +237,7 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     for name, r in runs.items():
         files = [p for p in (r.result.csv_path, r.result.mat_path, r.metrics_path, r.plot_path) if p]
         add(f"- `{name}`: " + ", ".join(f"[{p.name}]({p.relative_to(out_dir)})" for p in files)
-            + f" ({r.result.n_steps} steps in {r.result.wall_time:.2f} s wall time)")
+            + f" (status {r.status.message()}; {r.result.n_steps} steps in {r.result.wall_time:.2f} s wall time)")
     add("")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines))
@@ -286,10 +296,11 @@ def robustness_section(runs: Mapping[str, AnalysedRun], out_dir: Path) -> str:
             result = "the shaft lands on the backup bearing and rests there"
         else:  # pragma: no cover - FAULT_SCENARIOS and this list are kept together
             result = ""
-        rows.append(f"| [{name}]({name}/{name}.png) | {r.scenario.description} | {result} | {_touch(h)} | "
-                    f"{'yes' if not bad else 'NO: ' + ', '.join(bad)} |")
-    L.append("| scenario | what | result | touchdown | all signals finite |")
-    L.append("|---|---|---|---|---|")
+        status = r.status.status + (f" ({r.status.outcome}, expected)" if r.status.expected else "")
+        rows.append(f"| [{name}]({name}/{name}.png) | {r.scenario.description} | {result} | {status} | "
+                    f"{_touch(h)} | {'yes' if not bad else 'NO: ' + ', '.join(bad)} |")
+    L.append("| scenario | what | result | status | touchdown | all signals finite |")
+    L.append("|---|---|---|---|---|---|")
     L.extend(rows)
     L.append("")
     for name in present:

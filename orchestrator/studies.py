@@ -81,13 +81,30 @@ def _um(x: float) -> str:
 
 
 def _status(row: Mapping[str, Any]) -> str:
-    if row.get("status") != "ok":
+    """The row's status (:mod:`orchestrator.status`); ``touchdown`` also for a table of runs
+    from before the status was judged (status ok, summary column touchdown > 0)."""
+    status = str(row.get("status") or "unknown")
+    if status == "ok" and (row.get("touchdown") or 0) > 0:
+        return "touchdown"
+    return status
+
+
+def _status_note(row: Mapping[str, Any]) -> str:
+    """:func:`_status`, with the short error of a failed or crashed run."""
+    status = _status(row)
+    if status in ("failed", "crashed"):
         err = str(row.get("error") or "")
         short = err.split(": ")[-1][:60] if err else ""
-        return f"{row.get('status')}" + (f" ({short})" if short else "")
-    if (row.get("touchdown") or 0) > 0:
-        return "touchdown"
-    return "ok"
+        return status + (f" ({short})" if short else "")
+    return status
+
+
+def _status_counts(rows: Sequence[Mapping[str, Any]]) -> str:
+    """``"7 touchdown, 1 failed"`` for the rows that are not ok (``"0"`` if none)."""
+    from .status import count_statuses
+
+    counts = count_statuses(_status(r) for r in rows if not _ok(r))
+    return ", ".join(f"{n} {s}" for s, n in counts.items()) or "0"
 
 
 # ----------------------------------------------------------------------------- sampling period
@@ -124,10 +141,10 @@ def plot_ta_study(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
         a1.semilogy(ta[ok], err[ok], "o-", color=color, label=f"{_LABEL.get(disc, disc)}: max")
         a1.semilogy(ta[ok], rms[ok], "s--", color=color, ms=4, alpha=0.7, label=f"{_LABEL.get(disc, disc)}: RMS")
         a2.plot(ta[ok], peak[ok], "o-", color=color, label=_LABEL.get(disc, disc))
-        for t in ta[~ok]:
+        for t, r in zip(ta[~ok], [r for r, good in zip(series, ok) if not good]):
             for ax in (a1, a2):
                 ax.axvline(t, color=color, ls=":", lw=1.2)
-            a1.annotate("failed", (t, 0.98), xycoords=("data", "axes fraction"), rotation=90,
+            a1.annotate(_status(r), (t, 0.98), xycoords=("data", "axes fraction"), rotation=90,
                         va="top", ha="right", color=color, fontsize=8)
     a1.axhline(BREAKDOWN_FRACTION * _STEP_M * 1e6, color="0.4", lw=0.8, ls="--",
                label=f"break-down level ({BREAKDOWN_FRACTION:.0%} of the step)")
@@ -168,7 +185,7 @@ def ta_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str]:
         for r in (mv, qc):
             cells += [_um(_num(r, _ERR)), _um(_num(r, _RMS)),
                       "n/a" if not math.isfinite(_num(r, _PEAK)) else f"{_num(r, _PEAK):.2f}"]
-        cells.append(_status(qc) if qc else "n/a")
+        cells.append(_status_note(qc) if qc else "n/a")
         out.append("| " + " | ".join(cells) + " |")
     out.append("")
     qb, mb = breakdown_ta(rows, 1), breakdown_ta(rows, 0)
@@ -205,13 +222,13 @@ def _grid(rows: Sequence[Mapping[str, Any]], beta: bool, key: str
     ms = sorted({float(r["m_factor"]) for r in sel})
     ks = sorted({float(r["k_factor"]) for r in sel})
     val = np.full((len(ms), len(ks)), np.nan)
-    bad = np.zeros((len(ms), len(ks)), dtype=bool)
+    bad = np.full((len(ms), len(ks)), "", dtype=object)   # the status of a run that is not ok
     for r in sel:
         i, j = ms.index(float(r["m_factor"])), ks.index(float(r["k_factor"]))
         if _ok(r):
             val[i, j] = _num(r, key)
         else:
-            bad[i, j] = True
+            bad[i, j] = _status(r)
     return ms, ks, val, bad
 
 
@@ -242,7 +259,7 @@ def plot_mismatch_study(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
             for i in range(len(ms)):
                 for j in range(len(ks)):
                     if bad[i, j]:
-                        ax.text(j, i, "failed", ha="center", va="center", color="red", fontsize=8)
+                        ax.text(j, i, bad[i, j], ha="center", va="center", color="red", fontsize=8)
                     elif math.isfinite(val[i, j]):
                         text = _um(val[i, j]) if key == _HOLD else f"{val[i, j]:.2g}"
                         ax.text(j, i, text, ha="center", va="center", color="white", fontsize=7)
@@ -274,7 +291,7 @@ def mismatch_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str
            "realized with the gain (m^/m)/(k^/k), so equal factors reproduce the nominal loop.  "
            "Steady error: max abs(Y - Y_ref) over 100-120 ms (the hold after the last move).  Sweep "
            "`model-mismatch`.", ""]
-    out += ["| beta feedback | runs | failed or touchdown | steady error, nominal [um] | largest steady error of the runs that hold [um] | at (m^/m, k^/k) | largest peak current [A] | loop gains that fail |",
+    out += ["| beta feedback | runs | not ok (by status) | steady error, nominal [um] | largest steady error of the runs that hold [um] | at (m^/m, k^/k) | largest peak current [A] | loop gains that fail |",
             "|---|---|---|---|---|---|---|---|"]
     stats: dict[bool, dict[str, Any]] = {}
     for beta in (True, False):
@@ -289,7 +306,7 @@ def mismatch_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str
         fail_gains = sorted({round(_gain(r), 2) for r in bad})
         stats[beta] = {"good": good, "bad": bad, "worst": worst}
         out.append(
-            f"| {'on' if beta else 'off'} | {len(sel)} | {len(bad)} | "
+            f"| {'on' if beta else 'off'} | {len(sel)} | {_status_counts(sel)} | "
             f"{_um(_num(nominal[0], _HOLD)) if nominal else 'n/a'} | "
             f"{_um(_num(worst, _HOLD)) if worst else 'n/a'} | "
             f"{'(%.2f, %.2f)' % (float(worst['m_factor']), float(worst['k_factor'])) if worst else 'n/a'} | "

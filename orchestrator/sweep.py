@@ -46,9 +46,12 @@ Each run is identified by a hash of what it sets, the base scenario and the FMU 
 (``run_id``, ``index``, ``status``, ``error``, times, the variables, the targets' values, the
 summary columns and the flattened metrics of the base scenario's ``[metrics]``, e.g.
 ``tracking_Y.all.max_abs_error_m``), appended and flushed as runs finish; running the sweep
-again skips the runs already in the table.  A run that fails is a row with ``status`` =
-``failed`` (or ``crashed`` if it killed its worker process) and the error, never an
-exception of the sweep.
+again skips the runs already in the table.  Every row's ``status`` is one of
+:data:`orchestrator.status.STATUSES`: ``ok``, ``touchdown``, ``unstable`` (judged from the
+recorded columns and the base scenario's ``[metrics]``, which may declare an outcome
+expected), ``failed`` (the run raised; the error is in ``error``) or ``crashed`` (it killed
+its worker process); a row that is not ok says why in ``error``.  A failing run is a row,
+never an exception of the sweep; :meth:`SweepResult.summary` counts the statuses.
 
 Execution
 ---------
@@ -826,6 +829,7 @@ def execute_point(job: _Job, point: RunPoint) -> dict[str, Any]:
     from .master import run_scenario
     from .metrics import compute_metrics, validate_metrics_spec
     from .scenario import scenario_from_dict
+    from .status import classify_run
 
     row: dict[str, Any] = {"run_id": point.run_id, "index": point.index, "status": "ok",
                            "error": "", "wall_time_s": None, "reached_time_s": None,
@@ -854,6 +858,10 @@ def execute_point(job: _Job, point: RunPoint) -> dict[str, Any]:
             if scenario.metrics:
                 validate_metrics_spec(scenario.metrics, list(result.data))
                 row.update(flatten_metrics(compute_metrics(result.data, scenario.metrics)))
+            status = classify_run(result.data, scenario.metrics, completed=result.completed)
+            row["status"] = status.status
+            if not status.ok:
+                row["error"] = status.detail
         except Exception as exc:  # noqa: BLE001 - a failed run is a row
             row["status"] = "failed"
             row["error"] = f"{type(exc).__name__}: {_one_line(str(exc))}"
@@ -1000,6 +1008,8 @@ class SweepResult:
     runs_per_second : float
         ``ran / wall_time`` (start-up of the workers included).
     backend : str
+    counts : dict[str, int]
+        Rows (of this sweep) per status (:func:`orchestrator.status.count_statuses`).
     """
 
     sweep: Sweep
@@ -1011,6 +1021,13 @@ class SweepResult:
     wall_time: float
     runs_per_second: float
     backend: str
+    counts: dict[str, int] = field(default_factory=dict)
+
+    def summary(self) -> str:
+        """The status counts as one line, e.g. ``"50 runs: 43 ok, 7 touchdown"``."""
+        from .status import format_counts
+
+        return format_counts(self.counts)
 
 
 RowCallback = Callable[[dict[str, Any]], None]
@@ -1268,6 +1285,8 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
     rows = [table.rows[r] for r in ids if r in table.rows]
     failed = sum(1 for r in rows if r.get("status") != "ok")
     ran = len(todo)
+    from .status import count_statuses
+
     return SweepResult(sweep=sweep, table=table.path, rows=rows, ran=ran, skipped=skipped,
                        failed=failed, wall_time=wall, runs_per_second=ran / wall if wall > 0 else 0.0,
-                       backend=backend)
+                       backend=backend, counts=count_statuses(r.get("status") for r in rows))
