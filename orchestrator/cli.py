@@ -101,30 +101,27 @@ def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
 
 
 def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):  # noqa: ANN202
-    from .errors import MasterError
-    from .master import run_scenario
-    from .report import analyse_run
+    """Load (every section and --set checked), run and analyse into ``<out>/<name>/``; a run
+    that fails or is interrupted keeps its rows in ``<out>/<name>.incomplete/``
+    (:func:`orchestrator.report.run_into`)."""
+    from .report import run_into
     from .scenario import load_scenario
 
     scenario = load_scenario(name, fmu_dir, overrides)
     progress = _Progress()
     try:
-        result = run_scenario(scenario, out, progress=progress)
-    except MasterError as exc:
-        progress.close()
-        if exc.result is not None and exc.result.csv_path is not None:
-            log.info("results up to t = %g s kept in %s", exc.result.reached_time,
-                     exc.result.csv_path.parent)
-        raise
+        return run_into(scenario, out, progress=progress)
     finally:
         progress.close()
-    return analyse_run(scenario, result, out)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .results import check_writable_dir
+
     overrides = _parse_sets(args.set)
+    out = check_writable_dir(Path(args.out))
     fmu_dir = _ensure_fmus(args.fmu_dir)
-    run = _run_one(args.scenario, Path(args.out), fmu_dir, overrides)
+    run = _run_one(args.scenario, out, fmu_dir, overrides)
     for path in (run.result.csv_path, run.result.mat_path, run.result.provenance_path,
                  run.metrics_path, run.plot_path):
         if path is not None:
@@ -160,7 +157,10 @@ class _VersionAction(argparse.Action):
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from .bench import format_table, run_benchmarks, write_json
+    from .results import check_writable_file
 
+    if args.json:  # before the benchmark, not after it
+        check_writable_file(Path(args.json), "--json")
     fmu_dir = _ensure_fmus(args.fmu_dir)
     res = run_benchmarks(fmu_dir, samples=args.samples, repeats=args.repeats,
                          progress=lambda what: log.info("benchmark: %s", what))
@@ -172,11 +172,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_paper(args: argparse.Namespace) -> int:
     from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
+    from .results import check_writable_dir
 
+    from .scenario import load_scenario
+
+    out = check_writable_dir(Path(args.out))
     fmu_dir = _ensure_fmus(args.fmu_dir)
-    out = Path(args.out)
+    names = PAPER_SCENARIOS + (() if args.no_robustness else FAULT_SCENARIOS)
+    for name in names:  # every scenario checked before the first runs
+        load_scenario(name, fmu_dir, {})
     runs = {}
-    for name in PAPER_SCENARIOS + (() if args.no_robustness else FAULT_SCENARIOS):
+    for name in names:
         log.info("running %s", name)
         runs[name] = _run_one(name, out, fmu_dir, {})
     extra = []
@@ -191,16 +197,30 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import load_sweep, run_sweep
+    from .results import check_writable_dir
+    from .status import expected_outcomes
+    from .sweep import check_scheduler, load_sweep, run_sweep
 
+    out = check_writable_dir(Path(args.out))
+    if args.scheduler is not None:  # before building FMUs or loading anything
+        check_scheduler(args.scheduler)
     fmu_dir = _ensure_fmus(args.fmu_dir)
     sweep = load_sweep(args.spec, fmu_dir)
     level = logging.getLogger().getEffectiveLevel()
-    res = run_sweep(sweep, Path(args.out), workers=args.workers, scheduler=args.scheduler,
+    res = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
                     retry_failed=args.retry_failed, log_level=max(level, logging.WARNING))
     log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped; %s", sweep.name,
              res.ran, res.runs_per_second, res.backend, res.skipped, res.summary())
     print(res.table)
+    # exit status 1 if any row is not ok (an outcome the base scenario's [metrics] expect
+    # declares is already reported as ok, orchestrator/status.py)
+    expected = expected_outcomes(sweep.base_raw.get("metrics") or {})
+    bad = sum(1 for r in res.rows if r.get("status") != "ok" and r.get("status") not in expected)
+    if bad:
+        print(f"orchestrate: sweep {sweep.name}: {bad} of {len(res.rows)} run(s) not ok "
+              f"({res.summary()}); see the status and error columns of {res.table}",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -53,6 +53,7 @@ from .errors import FmuCallError, MasterError
 from .mapping import connection_transform, fmu_value, mapped_interface
 from .provenance import column_units, write_run_files
 from .recorder import Recorder
+from .results import ResultStage
 from .scenario import (FmuInterface, Scenario, Value, VariableInfo, VariableRef,
                        check_compatibility, read_interface)
 
@@ -128,7 +129,12 @@ class _LogSink:
         if self.logger.isEnabledFor(level):
             label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
             prefix = f"[{label}{'/' + category if category else ''}] "
-            self.logger.log(level, "%s%s", prefix, message)
+            # a Python traceback the FMU appends to its message: only at debug level (-v)
+            head, sep, trace = message.partition("\nTraceback (most recent call last):")
+            if sep and not self.logger.isEnabledFor(logging.DEBUG):
+                self.logger.log(level, "%s%s (traceback with -v)", prefix, head.rstrip())
+            else:
+                self.logger.log(level, "%s%s", prefix, message)
 
     def error_text(self) -> str | None:
         """The last error message (else the last message), or None."""
@@ -446,11 +452,20 @@ class Master:
         Called as ``progress(k, K)`` (see :data:`ProgressCallback`).
     flush_every : int
         CSV flush interval in rows (default 1: every row).
+    folder : Path or str, optional
+        Write the files into this existing folder as they are (the caller stages them, e.g.
+        :func:`orchestrator.report.run_into`); instead of ``out_dir``.
+
+    With ``out_dir`` the files are written into a temporary folder next to
+    ``<out_dir>/<name>`` and moved there when the run is complete
+    (:class:`orchestrator.results.ResultStage`); a failed or interrupted run leaves the previous
+    results as they were and its own, if it recorded any row, in ``<out_dir>/<name>.incomplete``.
     """
 
     def __init__(self, scenario: Scenario, out_dir: Path | str | None = None, *,
                  progress: ProgressCallback | None = None, flush_every: int = 1,
-                 timing: bool = False, step_samples: bool = False) -> None:
+                 timing: bool = False, step_samples: bool = False,
+                 folder: Path | str | None = None) -> None:
         self.scenario = scenario
         #: with ``timing``: seconds spent in each instance's doStep and in the whole loop
         self.timing = timing or step_samples
@@ -459,8 +474,15 @@ class Master:
         self.step_samples: dict[str, list[float]] | None = {} if step_samples else None
         self.csv_path: Path | None = None
         self.mat_path: Path | None = None
-        if out_dir is not None:
+        self._stage_dest: Path | None = None
+        if folder is not None:
+            if out_dir is not None:
+                raise ValueError("give out_dir or folder, not both")
+            self.csv_path = Path(folder) / f"{scenario.name}.csv"
+            self.mat_path = Path(folder) / f"{scenario.name}.mat"
+        elif out_dir is not None:
             self.csv_path, self.mat_path = result_paths(out_dir, scenario.name)
+            self._stage_dest = self.csv_path.parent
         self.progress = progress
         self.flush_every = flush_every
         self.provenance_path: Path | None = None
@@ -492,6 +514,11 @@ class Master:
         log.info("scenario %s: %d instance(s), %d steps of %g s to t = %g s", sc.name,
                  len(sc.instances), sc.n_steps, sc.step_size, sc.final_time)
 
+        csv_path, mat_path = self.csv_path, self.mat_path
+        stage = None
+        if self._stage_dest is not None and csv_path is not None and mat_path is not None:
+            stage = ResultStage(self._stage_dest, csv_path.name)
+            csv_path, mat_path = stage.path / csv_path.name, stage.path / mat_path.name
         tmp = Path(tempfile.mkdtemp(prefix="orchestrate-"))
         instances: list[_Instance] = []
         recorder: Recorder | None = None
@@ -508,11 +535,11 @@ class Master:
                     unzipped[spec.fmu] = Path(extract(str(spec.fmu), unzipdir=str(target)))
                 instances.append(_Instance(spec.name, interfaces[spec.name], unzipped[spec.fmu]))
             units = column_units(sc, interfaces)
-            recorder = Recorder([str(r) for r in sc.record], self.csv_path, self.mat_path,
+            recorder = Recorder([str(r) for r in sc.record], csv_path, mat_path,
                                 capacity=sc.n_steps + 1, flush_every=self.flush_every,
                                 units=[u for _, u, _ in units])
-            if self.csv_path is not None:  # next to the CSV: resolved scenario, units, provenance
-                self.provenance_path = write_run_files(sc, interfaces, self.csv_path.parent).provenance
+            if csv_path is not None:  # next to the CSV: resolved scenario, units, provenance
+                self.provenance_path = write_run_files(sc, interfaces, csv_path.parent).provenance
             self._initialize(instances)
             self._loop(instances, recorder)
         except BaseException as exc:
@@ -530,16 +557,25 @@ class Master:
                     failure = MasterError(f"writing the results failed: {exc}")
             _cleanup_sys_path([inst.unzipdir for inst in instances])
             shutil.rmtree(tmp, ignore_errors=True)
+            if stage is not None:
+                if failure is None:
+                    stage.commit()
+                else:
+                    stage.abandon(failure_reason(failure))
+                csv_path, mat_path = stage.relocate(csv_path), stage.relocate(mat_path)
+                self.provenance_path = stage.relocate(self.provenance_path)
             result = RunResult(
                 scenario=sc.name,
                 reached_time=self._last_time,
                 n_steps=self._steps_done,
-                csv_path=self.csv_path, mat_path=self.mat_path,
+                csv_path=csv_path, mat_path=mat_path,
                 wall_time=_time.perf_counter() - wall0,
                 data=recorder.as_dict() if recorder is not None else {},
                 completed=failure is None, provenance_path=self.provenance_path)
             if isinstance(failure, MasterError):
                 failure.result = result
+        if failure is not None:  # writing the results failed after a complete run
+            raise failure
         log.info("scenario %s: reached t = %g s in %d steps, %.3f s wall time", sc.name,
                  result.reached_time, result.n_steps, result.wall_time)
         return result
@@ -752,6 +788,13 @@ class Master:
                               f"its stop time {K * h!r} s")
 
 
+def failure_reason(exc: BaseException) -> str:
+    """One line on why a run ended early, for ``INCOMPLETE.txt``."""
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted (Ctrl-C)"
+    return f"failed: {' '.join(str(exc).split()) or type(exc).__name__}"
+
+
 def _timed(call: Callable[[float, float], None], acc: dict[str, float], key: str,
            samples: list[float] | None = None) -> Callable[[float, float], None]:
     """``call`` with its run time accumulated in ``acc[key]`` (and appended to ``samples``)."""
@@ -777,7 +820,8 @@ def _cleanup_sys_path(unzipdirs: Sequence[Path]) -> None:
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | str | None = None, *,
-                 progress: ProgressCallback | None = None, flush_every: int = 1) -> RunResult:
+                 progress: ProgressCallback | None = None, flush_every: int = 1,
+                 folder: Path | str | None = None) -> RunResult:
     """Run ``scenario``; shorthand for ``Master(scenario, out_dir, ...).run()``.
 
     Parameters
@@ -788,6 +832,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | str | None = None, *,
     progress : ProgressCallback, optional
     flush_every : int
         CSV flush interval in rows.
+    folder : Path or str, optional
+        Write into this folder as it is, no staging (see :class:`Master`).
 
     Returns
     -------
@@ -798,4 +844,4 @@ def run_scenario(scenario: Scenario, out_dir: Path | str | None = None, *,
     ScenarioError, FmuCallError, MasterError
         See :meth:`Master.run`.
     """
-    return Master(scenario, out_dir, progress=progress, flush_every=flush_every).run()
+    return Master(scenario, out_dir, progress=progress, flush_every=flush_every, folder=folder).run()

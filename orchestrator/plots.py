@@ -7,7 +7,8 @@ from typing import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PLOT_KINDS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_timeseries"]
+__all__ = ["PLOT_KINDS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_timeseries",
+           "validate_plot_spec"]
 
 Array = NDArray[np.float64]
 Data = Mapping[str, Array]
@@ -162,3 +163,50 @@ def plot_run(kind: str, data: Data, path: Path, title: str = "", events: Sequenc
     if kind == "timeseries":
         return plot_timeseries(data, path, title, units, columns=columns, events=events)
     raise ValueError(f"unknown plot kind {kind!r}; known: {', '.join(PLOT_KINDS)}")
+
+
+#: Keys of a scenario's ``[plot]`` table.
+PLOT_KEYS = ("kind", "columns")
+#: The recorded columns each fixed layout draws (``timeseries`` draws any).
+_LAYOUT_COLUMNS: dict[str, tuple[str, ...]] = {
+    "fig2": ("controller.Y_ref", "plant.Y", "controller.i_vy_p", "controller.i_vy_n"),
+    "fig3": ("controller.Z_ref", "controller.Y_ref", "plant.Z_mv", "plant.Y_mv",
+             "controller.i_vy_p", "controller.i_vy_n"),
+    "fig4": ("controller.X_ref", "plant.X", "plant.i_x_p", "plant.i_x_n", "controller.u_x_p",
+             "controller.u_x_n"),
+}
+
+
+def validate_plot_spec(spec: Mapping[str, object], columns: Sequence[str]) -> None:
+    """Check a scenario's ``[plot]`` table before the run (keys, ``kind``, ``columns``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the unknown key or kind (with close matches) or the column that is not recorded.
+    """
+    import difflib
+
+    from .errors import ScenarioError
+
+    def close(word: str, words: Sequence[str]) -> str:
+        found = difflib.get_close_matches(word, list(words), n=3)
+        return f"; did you mean {', '.join(found)}?" if found else ""
+
+    for key in spec:
+        if key not in PLOT_KEYS:
+            raise ScenarioError(f"unknown key '{key}' in [plot]{close(key, PLOT_KEYS) or '; allowed: ' + ', '.join(PLOT_KEYS)}")
+    kind = spec.get("kind", "timeseries")
+    if not isinstance(kind, str) or kind not in PLOT_KINDS:
+        raise ScenarioError(f"[plot] kind {kind!r} is not a plot kind"
+                            f"{close(str(kind), PLOT_KINDS) or '; kinds: ' + ', '.join(PLOT_KINDS)}")
+    wanted = spec.get("columns")
+    if wanted is not None:
+        if not isinstance(wanted, list) or not wanted or not all(isinstance(c, str) for c in wanted):
+            raise ScenarioError("[plot] columns must be a non-empty array of recorded column names")
+        if kind != "timeseries":
+            raise ScenarioError(f"[plot] columns selects the panels of kind 'timeseries', not of {kind!r}")
+    for c in list(wanted or ()) + list(_LAYOUT_COLUMNS.get(kind, ())):
+        if c not in columns:
+            why = "" if wanted and c in wanted else f" (drawn by [plot] kind {kind!r})"
+            raise ScenarioError(f"[plot] column '{c}'{why} is not recorded{close(c, columns)}")

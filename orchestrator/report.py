@@ -8,14 +8,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
+from .errors import MasterError
 from .master import RunResult, run_scenario
 from .metrics import compute_metrics, validate_metrics_spec, write_metrics
 from .plots import plot_fig3, plot_run
+from .results import ResultStage
 from .scenario import Scenario, load_scenario
 from .status import RunStatus, classify_run
 
 __all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "analyse_run", "robustness_section",
-           "run_and_analyse", "write_paper_report"]
+           "run_and_analyse", "run_into", "write_paper_report"]
 
 log = logging.getLogger(__name__)
 
@@ -50,10 +52,13 @@ def _units(scenario: Scenario) -> dict[str, str]:
     return units
 
 
-def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> AnalysedRun:
+def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None, *,
+                folder: Path | None = None) -> AnalysedRun:
     """Compute the scenario's metrics, status and plot; write ``<name>.metrics.json`` and ``<name>.png``.
 
-    The status (:func:`orchestrator.status.classify_run`) is also written to the metrics as
+    The files go to ``<out_dir>/<name>/`` (or into ``folder``, e.g. a
+    :class:`~orchestrator.results.ResultStage`; neither: nothing is written).  The status
+    (:func:`orchestrator.status.classify_run`) is also written to the metrics as
     ``run.status`` and ``run.status_message``.
     """
     status = classify_run(result.data, scenario.metrics, completed=result.completed)
@@ -61,7 +66,8 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
         log.warning("scenario %s: %s", scenario.name, status.message())
     metrics: dict[str, Any] = {}
     metrics_path = plot_path = None
-    folder = Path(out_dir) / scenario.name if out_dir is not None else None
+    if folder is None and out_dir is not None:
+        folder = Path(out_dir) / scenario.name
     if scenario.metrics:
         validate_metrics_spec(scenario.metrics, list(result.data))
         metrics = compute_metrics(result.data, scenario.metrics)
@@ -82,13 +88,47 @@ def analyse_run(scenario: Scenario, result: RunResult, out_dir: Path | None) -> 
     return AnalysedRun(scenario, result, metrics, metrics_path, plot_path, status)
 
 
+def run_into(scenario: Scenario, out_dir: Path,
+             progress: Callable[[int, int], None] | None = None) -> AnalysedRun:
+    """Run and analyse ``scenario`` into ``<out_dir>/<name>/``, which only complete results replace.
+
+    Every file (CSV, MAT, scenario, units, provenance, metrics, PNG) is written into a
+    :class:`~orchestrator.results.ResultStage` and moved into place once the analysis is done.
+    A run that fails or is interrupted (also in its metrics or plot) leaves the previous
+    results as they were, and its own, if it recorded a row, in ``<out_dir>/<name>.incomplete/``
+    with ``INCOMPLETE.txt`` (``MasterError.result`` then names those files).
+    """
+    from .master import failure_reason
+
+    stage = ResultStage(Path(out_dir) / scenario.name, f"{scenario.name}.csv")
+    result: RunResult | None = None
+    try:
+        result = run_scenario(scenario, progress=progress, folder=stage.path)
+        run = analyse_run(scenario, result, None, folder=stage.path)
+    except BaseException as exc:
+        stage.abandon(failure_reason(exc))
+        partial = exc.result if isinstance(exc, MasterError) else result
+        if partial is not None:
+            _relocate(partial, stage)
+        raise
+    stage.commit()
+    _relocate(run.result, stage)
+    run.metrics_path, run.plot_path = stage.relocate(run.metrics_path), stage.relocate(run.plot_path)
+    return run
+
+
+def _relocate(result: RunResult, stage: ResultStage) -> None:
+    result.csv_path = stage.relocate(result.csv_path)
+    result.mat_path = stage.relocate(result.mat_path)
+    result.provenance_path = stage.relocate(result.provenance_path)
+
+
 def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
                     overrides: Mapping[str, Any] | None = None,
                     progress: Callable[[int, int], None] | None = None) -> AnalysedRun:
-    """Load, run and analyse one scenario."""
+    """Load, run and analyse one scenario (:func:`run_into`)."""
     scenario = load_scenario(name, fmu_dir, dict(overrides or {}))
-    result = run_scenario(scenario, out_dir, progress=progress)
-    return analyse_run(scenario, result, out_dir)
+    return run_into(scenario, out_dir, progress=progress)
 
 
 # ----------------------------------------------------------------------------- the report

@@ -574,17 +574,32 @@ def _default_fmu_dir() -> Path:
 
 
 # ----------------------------------------------------------------------------- overrides
+#: Keys of the ``[scenario]`` table.
+_SCENARIO_KEYS = ("name", "description", "stop_time", "step_size")
+
+
 def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] | None,
-                     ctx: _Ctx) -> dict[tuple[str, str], str]:
-    """Apply ``--set`` overrides in place; returns the raw texts of string-valued overrides."""
+                     ctx: _Ctx) -> tuple[dict[tuple[str, str], str], dict[tuple[str, str], str]]:
+    """Apply ``--set`` overrides in place.
+
+    Returns
+    -------
+    texts : dict
+        ``{(instance, name): text}``: the raw texts of string-valued overrides.
+    labels : dict
+        ``{(instance or "scenario", name): "--set key=value"}``: how errors name each
+        override (as the argument the user typed, not as a key of the file).
+    """
     texts: dict[tuple[str, str], str] = {}
+    labels: dict[tuple[str, str], str] = {}
     if not overrides:
-        return texts
+        return texts, labels
     fmus = raw.get("fmus") if isinstance(raw.get("fmus"), dict) else {}
     for key, value in overrides.items():
         target, dot, name = str(key).partition(".")
         if not dot or not target or not name:
             raise ctx.error(f"--set {key}: expected instance.name=VALUE or scenario.key=VALUE")
+        label = f"--set {key}={value}"
         parsed: Value
         if isinstance(value, str):
             try:
@@ -594,6 +609,10 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
         else:
             parsed = value
         if target == "scenario":
+            if name not in _SCENARIO_KEYS:
+                raise ctx.error(f"{label}: [scenario] has no key '{name}'"
+                                f"{_close(name, _SCENARIO_KEYS)}; keys: {', '.join(_SCENARIO_KEYS)}")
+            labels[(target, name)] = label
             table = raw.setdefault("scenario", {})
             if not isinstance(table, dict):
                 raise ctx.error("[scenario] must be a table")
@@ -601,7 +620,7 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
             table[name] = value if name in ("name", "description") and isinstance(value, str) else parsed
             continue
         if target not in fmus:
-            raise ctx.error(f"--set {key}: unknown instance '{target}'{_close(target, fmus)}; "
+            raise ctx.error(f"{label}: unknown instance '{target}'{_close(target, fmus)}; "
                             f"instances: {', '.join(fmus) or '(none)'}")
         inst = fmus[target]
         if not isinstance(inst, dict):
@@ -609,9 +628,10 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
         params = inst.setdefault("parameters", {})
         if isinstance(params, dict):
             params[name] = parsed
+            labels[(target, name)] = label
             if isinstance(value, str):
                 texts[(target, name)] = value
-    return texts
+    return texts, labels
 
 
 # ----------------------------------------------------------------------------- loading
@@ -697,7 +717,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     if not isinstance(raw, Mapping):
         raise ctx.error("a scenario must be a table")
     data: dict[str, Any] = copy.deepcopy(dict(raw))
-    override_texts = _apply_overrides(data, overrides, ctx)
+    override_texts, set_labels = _apply_overrides(data, overrides, ctx)
     fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
     base = Path(base_dir)
 
@@ -706,24 +726,30 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
 
     # [scenario]
     sc = ctx.table(data, "scenario", "[scenario]", required=True)
-    ctx.check_keys(sc, ("name", "description", "stop_time", "step_size"), "[scenario]")
-    name = ctx.string(sc, "name", "[scenario]")
+    ctx.check_keys(sc, _SCENARIO_KEYS, "[scenario]")
+
+    def sc_where(key: str) -> str:
+        """How messages name ``[scenario] key``: as the ``--set`` argument if it came from one."""
+        label = set_labels.get(("scenario", key))
+        return f"{label}: [scenario]" if label else "[scenario]"
+
+    name = ctx.string(sc, "name", sc_where("name"))
     if not _NAME.match(name):
         raise ctx.error(f"[scenario] name '{name}' must consist of letters, digits and _ . + - "
                         "(it names the result files)")
     description = ctx.string(sc, "description", "[scenario]", required=False)
-    stop_time = ctx.number(sc, "stop_time", "[scenario]")
-    step_size = ctx.number(sc, "step_size", "[scenario]")
+    stop_time = ctx.number(sc, "stop_time", sc_where("stop_time"))
+    step_size = ctx.number(sc, "step_size", sc_where("step_size"))
     if step_size <= 0.0:
-        raise ctx.error(f"[scenario] step_size = {step_size!r} must be > 0")
+        raise ctx.error(f"{sc_where('step_size')} step_size = {step_size!r} must be > 0")
     if stop_time <= 0.0:
-        raise ctx.error(f"[scenario] stop_time = {stop_time!r} must be > 0")
+        raise ctx.error(f"{sc_where('stop_time')} stop_time = {stop_time!r} must be > 0")
     n_steps = on_grid(stop_time, step_size)
     if n_steps is None or n_steps < 1:
-        raise ctx.error(f"[scenario] stop_time = {stop_time!r} s is not a multiple of "
+        raise ctx.error(f"{sc_where('stop_time')} stop_time = {stop_time!r} s is not a multiple of "
                         f"step_size = {step_size!r} s (ratio {stop_time / step_size!r})")
     if n_steps > MAX_STEPS:
-        raise ctx.error(f"[scenario] stop_time / step_size = {n_steps} communication steps; more than "
+        raise ctx.error(f"{sc_where('stop_time')} stop_time / step_size = {n_steps} communication steps; more than "
                         f"{MAX_STEPS} is surely a unit mistake (step_size is in seconds)")
 
     # [fmus.*]
@@ -757,7 +783,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         params_raw = ctx.table(inst, "parameters", f"[fmus.{inst_name}.parameters]")
         params: dict[str, Value] = {}
         for pname, pvalue in params_raw.items():
-            pwhere = f"[fmus.{inst_name}.parameters] {pname}"
+            pwhere = set_labels.get((inst_name, pname)) or f"[fmus.{inst_name}.parameters] {pname}"
             var = iface.variables.get(pname)
             if var is None:
                 settable = [v.name for v in iface.variables.values()
@@ -774,6 +800,9 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                 params[pname] = coerce_value(var, pvalue, pwhere)
             except ScenarioError as exc:
                 raise ctx.error(str(exc)) from None
+            problem = _sampling_period_problem(inst_name, var, params[pname], step_size)
+            if problem:
+                raise ctx.error(f"{pwhere}: {problem}")
         unconnected = _unconnected_list(ctx, inst.get("unconnected", []), iface, where)
         instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params),
                                       MappingProxyType(mapping), unconnected))
@@ -921,9 +950,18 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                           for v in interfaces[inst.name].outputs if v.numeric)
     record = list(dict.fromkeys(record))
 
-    # [metrics]
+    # [metrics], [plot]: checked here against the recorded columns, before any simulation
+    from .metrics import validate_metrics_spec
+    from .plots import validate_plot_spec
+
     metrics = ctx.table(data, "metrics", "[metrics]")
     plot = ctx.table(data, "plot", "[plot]")
+    columns = ["time"] + [str(r) for r in record]
+    try:
+        validate_metrics_spec(metrics, columns)
+        validate_plot_spec(plot, columns)
+    except ScenarioError as exc:
+        raise ctx.error(str(exc)) from None
 
     scenario = Scenario(
         name=name, description=description, stop_time=stop_time, step_size=step_size,
@@ -1029,6 +1067,26 @@ def _check_kinds(ctx: _Ctx, where: str, src: VariableRef, svar: VariableInfo,
                         "types differ or are not numeric")
 
 
+def _sampling_period_problem(instance: str, var: VariableInfo, value: Value | None,
+                             h: float) -> str | None:
+    """What is wrong with the sampling period ``Ta`` of an instance, or None.
+
+    Applies to a numeric parameter named ``Ta``: it must be a finite number > 0 and an
+    integer multiple of the communication step ``h`` (docs/design.md section 7).
+    """
+    if (var.name != "Ta" or var.causality != "parameter" or var.kind not in ("float", "int")
+            or value is None or isinstance(value, (bool, str))):
+        return None
+    ta = float(value)
+    if not (math.isfinite(ta) and ta > 0.0):
+        return f"the sampling period Ta = {ta!r} s of instance {instance} must be > 0"
+    n = on_grid(ta, h)
+    if n is None or n < 1:
+        return (f"communication step h = {h!r} s does not divide Ta = {ta!r} s of instance "
+                f"{instance} (Ta/h = {ta / h!r}); choose step_size = Ta/N for an integer N >= 1")
+    return None
+
+
 def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterface]) -> None:
     """Checks that need the FMUs of every instance (also run by the master before it starts).
 
@@ -1053,19 +1111,12 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
             raise ScenarioError(f"event {ev.variable} at step {ev.step} lies outside the run "
                                 f"(0..{scenario.n_steps})")
     for inst in scenario.instances:
-        iface = interfaces[inst.name]
-        var = iface.variables.get("Ta")
-        if var is None or var.causality != "parameter" or var.kind not in ("float", "int"):
+        var = interfaces[inst.name].variables.get("Ta")
+        if var is None:
             continue
-        ta = inst.parameters.get("Ta", var.start_value())
-        if ta is None:
-            continue
-        ta = float(ta)
-        n = on_grid(ta, h) if ta > 0 else None
-        if n is None or n < 1:
-            raise ScenarioError(f"communication step h = {h!r} s does not divide Ta = {ta!r} s "
-                                f"of instance {inst.name} (Ta/h = {ta / h!r}); choose "
-                                f"step_size = Ta/N for an integer N >= 1")
+        problem = _sampling_period_problem(inst.name, var, inst.parameters.get("Ta", var.start_value()), h)
+        if problem:
+            raise ScenarioError(problem)
     hashes: dict[str, str] = {}
     for inst in scenario.instances:
         var = interfaces[inst.name].variables.get("model_sha256")

@@ -73,7 +73,9 @@ Execution
 * ``scheduler``: a Dask distributed scheduler address (or a ``distributed.Client`` or a
   cluster object).  The FMU files are sent once to every worker (``scatter``, broadcast)
   and written to the worker's local directory on its first run; runs in one worker process
-  are serialized (FMUs in one process share one interpreter).
+  are serialized (FMUs in one process share one interpreter).  A scheduler address is
+  checked before anything starts: one that does not accept a connection within
+  :data:`SCHEDULER_TIMEOUT` seconds is an error (:func:`check_scheduler`).
 """
 from __future__ import annotations
 
@@ -113,7 +115,7 @@ from .scenario import _close, _one_line, _type_name
 __all__ = [
     "SWEEP_DIR", "Sweep", "RunPoint", "SweepResult", "Table", "builtin_sweeps", "sweep_path",
     "load_sweep", "sweep_from_dict", "run_sweep", "execute_point", "read_table", "table_path",
-    "flatten_metrics", "FIXED_COLUMNS",
+    "flatten_metrics", "FIXED_COLUMNS", "SCHEDULER_TIMEOUT", "check_scheduler",
 ]
 
 log = logging.getLogger(__name__)
@@ -1162,12 +1164,57 @@ def _dask_task(job: _Job, point: RunPoint) -> dict[str, Any]:
     return execute_point(job, point)
 
 
-def _run_dask(job: _Job, points: list[RunPoint], scheduler: Any, on_row: RowCallback) -> None:
+#: [s] How long a scheduler address may take to accept a connection (and Dask to connect).
+SCHEDULER_TIMEOUT = 5.0
+
+
+def _require_distributed() -> None:
     try:
-        from distributed import Client, as_completed
+        import distributed  # noqa: F401
     except ImportError:
-        raise SweepError("--scheduler needs Dask distributed: pip install "
-                         "'maglev-shaft-fmi[dask]'") from None
+        raise SweepError("--scheduler needs Dask distributed; in the project's checkout: "
+                         "pip install -e '.[dask]'") from None
+
+
+def check_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Check that a Dask scheduler address accepts a TCP connection within ``timeout`` s.
+
+    ``tcp://host:port``, ``tls://host:port`` or ``host:port`` (default port 8786); other
+    protocols (``inproc://``, ``ucx://``, ...) are left to Dask.
+
+    Raises
+    ------
+    SweepError
+        With a one-line message naming the address and why it cannot be reached.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    text = address.strip()
+    scheme = text.split("://", 1)[0].lower() if "://" in text else "tcp"
+    if scheme not in ("tcp", "tls"):
+        return
+    try:
+        parts = urlsplit(text if "://" in text else f"tcp://{text}")
+        host, port = parts.hostname, parts.port or 8786
+    except ValueError as exc:
+        raise SweepError(f"--scheduler {address!r}: not an address of the form tcp://host:port "
+                         f"({exc})") from None
+    if not host:
+        raise SweepError(f"--scheduler {address!r}: not an address of the form tcp://host:port")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise SweepError(f"--scheduler {address}: cannot reach the Dask scheduler at "
+                         f"{host}:{port} within {timeout:g} s ({why}); is it running?") from None
+
+
+def _run_dask(job: _Job, points: list[RunPoint], scheduler: Any, on_row: RowCallback) -> None:
+    _require_distributed()
+    from distributed import Client, as_completed
+
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
     try:
@@ -1234,6 +1281,10 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
         raise SweepError("give either workers (local pool) or a scheduler (Dask), not both")
     if workers is not None and workers < 0:
         raise SweepError(f"workers = {workers} must be >= 0")
+    if scheduler is not None:
+        _require_distributed()
+        if isinstance(scheduler, str):
+            check_scheduler(scheduler)
     table = Table(table_path(out_dir, sweep.name), sweep.columns)
     ids = [p.run_id for p in sweep.points]
     others = len(set(table.rows) - set(ids))
