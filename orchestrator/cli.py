@@ -272,7 +272,9 @@ def _parser() -> argparse.ArgumentParser:
         description="Co-simulate a scenario; writes <out>/<name>/<name>.csv and .mat, and next "
                     "to them <name>.scenario.toml (the scenario as it ran, --set included; run "
                     "it again with `orchestrate run`), <name>.units.csv (unit of every column) "
-                    "and <name>.provenance.json (version, FMU GUIDs and hashes).")
+                    "and <name>.provenance.json (version, FMU GUIDs and hashes). The folder is "
+                    "replaced only by a complete run; a failed or interrupted one keeps its rows "
+                    "in <out>/<name>.incomplete/ (README, 'What a run writes').")
     p.add_argument("scenario", help="built-in scenario name (see `orchestrate list`) or a .toml file")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
@@ -321,7 +323,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Runs every point of a sweep file (grid and/or random samples over any "
                     "instance.parameter, see orchestrator/sweep.py) on a local pool of spawned "
                     "processes or on a Dask cluster; writes <out>/<name>/<name>.csv, one row per "
-                    "run, and skips the runs already in it.")
+                    "run, and skips the runs already in it; exit status 1 if a row is not ok.")
     p.add_argument("spec", help="built-in sweep name (orchestrator/sweeps/) or a .toml file")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, metavar="N",

@@ -36,7 +36,9 @@ class MasterError(RuntimeError):
     ----------
     result : RunResult or None
         What was computed up to the failure (set by the master when it raises; the CSV and
-        .mat files named there exist and end at the last good communication point).
+        .mat files named there exist and end at the last good communication point, in the
+        ``<name>.incomplete`` folder of :mod:`orchestrator.results`; ``None`` paths if the
+        run recorded no row).
     """
 
     def __init__(self, message: str) -> None:

@@ -232,18 +232,23 @@ def test_ctrl_c_stops_cleanly_and_keeps_results(tmp_path, fmu_dir):
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", "fig2", "--out", str(tmp_path),
                              "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, cwd=str(tmp_path))
-    csv = tmp_path / "fig2" / "fig2.csv"
+    def growing() -> bool:  # while running, the files are in fig2.incomplete-XXXXXXXX/
+        return any(p.stat().st_size >= 20000 for p in tmp_path.glob("fig2.incomplete-*/fig2.csv"))
+
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and (not csv.exists() or csv.stat().st_size < 20000):
+    while time.monotonic() < deadline and not growing():
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "interrupted" in err.strip().splitlines()[-1]
-    lines = csv.read_text().splitlines()
+    kept = tmp_path / "fig2.incomplete"  # kept, marked incomplete; no fig2/ presented as results
+    assert not (tmp_path / "fig2").exists() and not list(tmp_path.glob("fig2.incomplete-*"))
+    assert "interrupted" in (kept / "INCOMPLETE.txt").read_text()
+    lines = (kept / "fig2.csv").read_text().splitlines()
     assert lines[0].startswith("time,") and 10 < len(lines) < 1002
     assert all(len(line.split(",")) == len(lines[0].split(",")) for line in lines)
-    assert (tmp_path / "fig2" / "fig2.mat").exists()
+    assert (kept / "fig2.mat").exists()
 
 
 def test_fmu_failing_mid_run_keeps_csv_and_names_fmu_time_and_message(tmp_path, fmu_dir, capsys):
@@ -269,5 +274,5 @@ value = nan
     err = capsys.readouterr().err.strip().splitlines()
     assert rc != 0
     assert "plant" in err[-1] and "0.005" in err[-1] and "F_dist_y" in err[-1]
-    rows = (tmp_path / "out" / "bad" / "bad.csv").read_text().splitlines()
+    rows = (tmp_path / "out" / "bad.incomplete" / "bad.csv").read_text().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(0.005)
