@@ -114,6 +114,13 @@ def _replace_dir(src: Path, dest: Path) -> None:
     shutil.rmtree(hold, ignore_errors=True)
 
 
+def _usual_mode(folder: Path) -> None:
+    """Give a folder made by ``mkdtemp`` (private, 0o700) the mode of any new folder."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(folder, 0o777 & ~umask)
+
+
 def _last_time(csv: Path) -> float | None:
     """The ``time`` of the last data row of a result CSV, or None if it has none."""
     try:
@@ -179,9 +186,7 @@ class ResultStage:
     def commit(self) -> Path:
         """Move the complete results into place as ``dest``; returns ``dest``."""
         (self.path / INCOMPLETE_MARKER).unlink(missing_ok=True)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.path, 0o777 & ~umask)  # mkdtemp made it private
+        _usual_mode(self.path)
         _replace_dir(self.path, self.dest)
         if self.incomplete.is_dir() and not self.incomplete.is_symlink():
             shutil.rmtree(self.incomplete, ignore_errors=True)  # superseded
@@ -205,9 +210,7 @@ class ResultStage:
         self._marker(f"{reason}\nresults up to t = {t:g} s (the run did not reach its stop time "
                      f"or was not analysed); the last complete results, if any, are in "
                      f"{self.dest.name}/")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(self.path, 0o777 & ~umask)
+        _usual_mode(self.path)
         _replace_dir(self.path, self.incomplete)
         self.where = self.incomplete
         log.info("results up to t = %g s kept in %s (marked incomplete: %s)", t, self.incomplete,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import re
 import subprocess
 import sys
 import textwrap
@@ -296,9 +297,12 @@ def test_failure_mid_run_keeps_results(fmu_dir: Path, test_fmus: dict[str, Path]
     res = exc.result
     assert res is not None and not res.completed
     assert res.reached_time == 0.05 and res.n_steps == 50
-    rows = read_csv(tmp_path / "pair" / "pair.csv")
+    # ... in <out>/<name>.incomplete/ (orchestrator.results), named by the result
+    assert res.csv_path == tmp_path / "pair.incomplete" / "pair.csv"
+    assert not (tmp_path / "pair").exists()
+    rows = read_csv(res.csv_path)
     assert rows["time"].tolist() == [k * H for k in range(51)]
-    mat = scipy.io.loadmat(str(tmp_path / "pair" / "pair.mat"))
+    mat = scipy.io.loadmat(str(res.mat_path))
     np.testing.assert_array_equal(mat["time"].ravel(), rows["time"])
     np.testing.assert_array_equal(mat["plant_Y"].ravel(), rows["plant.Y"])
 
@@ -442,13 +446,19 @@ def test_scenario_errors_name_the_offending_item(fmu_dir: Path, test_fmus: dict[
         assert needle in msg
 
 
-def test_metrics_and_plot_tables_are_kept_uninterpreted(fmu_dir: Path) -> None:
+def test_metrics_and_plot_tables_are_checked_at_load_and_kept(fmu_dir: Path) -> None:
+    metrics = {"sample_period": H, "health": {"touchdown": "plant.touchdown"}}
+    plot = {"kind": "timeseries", "columns": ["plant.Y"]}
     raw = {"scenario": {"name": "m", "stop_time": 0.002, "step_size": H},
            "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]}},
-           "metrics": {"anything": [1, 2], "nested": {"x": "y"}}, "plot": {"kind": "fig2"}}
+           "metrics": metrics, "plot": plot}
     sc = scenario_from_dict(raw, fmu_dir=fmu_dir)
-    assert dict(sc.metrics) == {"anything": [1, 2], "nested": {"x": "y"}}
-    assert dict(sc.plot) == {"kind": "fig2"}
+    assert dict(sc.metrics) == metrics and dict(sc.plot) == plot
+    # checked before the run: unknown keys, and layouts whose columns are not recorded
+    for table, value, words in (("metrics", {"anything": [1, 2]}, "'anything' in [metrics]"),
+                                ("plot", {"kind": "fig2"}, "'controller.Y_ref' (drawn by")):
+        with pytest.raises(ScenarioError, match=re.escape(words)):
+            scenario_from_dict({**raw, table: value}, fmu_dir=fmu_dir)
 
 
 def test_overrides_are_applied_before_validation(fmu_dir: Path, test_fmus: dict[str, Path],
@@ -538,8 +548,10 @@ def test_cli_run_failure_keeps_files(fmu_dir: Path, test_fmus: dict[str, Path], 
     err = capsys.readouterr().err
     lines = [line for line in err.splitlines() if line.startswith("orchestrate: error:")]
     assert len(lines) == 1 and "instance source" in lines[0] and "t = 0.004 s" in lines[0]
-    assert read_csv(tmp_path / "fail" / "fail.csv")["time"].tolist() == [k * H for k in range(5)]
-    assert (tmp_path / "fail" / "fail.mat").is_file()
+    kept = tmp_path / "fail.incomplete"  # marked incomplete, next to where results would go
+    assert read_csv(kept / "fail.csv")["time"].tolist() == [k * H for k in range(5)]
+    assert (kept / "fail.mat").is_file() and "t = 0.004 s" in (kept / "INCOMPLETE.txt").read_text()
+    assert not (tmp_path / "fail").exists()
 
 
 def test_master_error_is_runtime_error_and_scenario_error_is_value_error() -> None:

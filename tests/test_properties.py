@@ -96,8 +96,12 @@ def test_valid_move_sequences_end_at_their_last_set_point(moves, initial):
 BASE = {"scenario": {"name": "p", "stop_time": 0.002, "step_size": 0.001},
         "fmus": {"plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": {"Y_0": 0.0}}},
         "connections": {"auto": True},
-        "record": {"variables": ["plant.Y"]}}
-TABLES = [(), ("scenario",), ("fmus", "plant"), ("connections",), ("record",)]
+        "record": {"variables": ["plant.Y"]},
+        "metrics": {"sample_period": 0.001}, "plot": {"kind": "timeseries"}}
+TABLES = [(), ("scenario",), ("fmus", "plant"), ("connections",), ("record",), ("metrics",), ("plot",)]
+#: valid keys of [metrics] and [plot] (orchestrator.metrics, orchestrator.plots)
+_METRICS_PLOT_KEYS = ("sample_period", "phases", "tracking", "orbit", "coils", "excursion", "jitter",
+                      "health", "expect", "max_abs_error_m", "kind", "columns")
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -109,7 +113,8 @@ def test_scenario_loader_refuses_unknown_keys_everywhere(fmu_dir, where, key):
         table = table[part]
     assume(key not in table and key not in ("fmus", "events", "metrics", "plot", "scenario", "connections",
                                             "record", "parameters", "fmu", "name", "stop_time", "step_size",
-                                            "description", "auto", "explicit", "variables"))
+                                            "description", "auto", "explicit", "variables")
+           and key not in _METRICS_PLOT_KEYS)
     table[key] = 1
     with pytest.raises(ScenarioError, match=key):
         scenario_from_dict(raw, fmu_dir=fmu_dir)

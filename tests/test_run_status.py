@@ -74,10 +74,12 @@ def test_touchdown_run_is_reported_by_run_sweep_and_report(fmu_dir: Path, tmp_pa
     assert "plant.touchdown at" in str(by_stop[0.02]["error"])
     assert res.counts == {"ok": 1, "touchdown": 1} and res.failed == 1
     assert res.summary() == "2 runs: 1 ok, 1 touchdown"
-    with caplog.at_level(logging.INFO):
+    capsys.readouterr()
+    with caplog.at_level(logging.INFO):  # a row that is not ok: exit status 1, and it says so
         assert cli.main(["sweep", str(sweep_file), "--workers", "0", "--fmu-dir", str(fmu_dir),
-                         "--out", str(tmp_path / "sweeps")]) == 0
-    assert "2 runs: 1 ok, 1 touchdown" in caplog.text and "not ok" not in caplog.text
+                         "--out", str(tmp_path / "sweeps")]) == 1
+    assert "2 runs: 1 ok, 1 touchdown" in caplog.text
+    assert "sweep falls: 1 of 2 run(s) not ok (2 runs: 1 ok, 1 touchdown)" in capsys.readouterr().err
 
 
 def test_declared_expected_touchdown_is_ok(fmu_dir: Path, tmp_path: Path,
