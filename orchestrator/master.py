@@ -792,6 +792,8 @@ def failure_reason(exc: BaseException) -> str:
     """One line on why a run ended early, for ``INCOMPLETE.txt``."""
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted (Ctrl-C)"
+    if not isinstance(exc, Exception):  # SystemExit, GeneratorExit, ...
+        return f"interrupted ({type(exc).__name__})"
     return f"failed: {' '.join(str(exc).split()) or type(exc).__name__}"
 
 

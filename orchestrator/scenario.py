@@ -30,13 +30,17 @@ timed events, what to record and (free-form) metrics::
     [record]
     variables = ["plant.Y", "controller.*"]    # default: every output of every instance
 
-    [metrics]                     # free-form, kept as a dict, not interpreted here
-    [plot]                        # free-form, kept as a dict, not interpreted here
+    [metrics]                     # orchestrator.metrics (schema), orchestrator.status (expect)
+    [plot]                        # kind = "fig2" | "fig3" | "fig4" | "timeseries", columns = [...]
 
 :func:`load_scenario` parses, applies ``--set`` overrides and validates everything against
 the FMUs' ``modelDescription.xml`` (read with :func:`fmpy.read_model_description`) before
-anything is instantiated.  Every problem raises one :class:`~orchestrator.errors.ScenarioError`
-with a one-line message naming the offending item (and close matches for misspellings).
+anything is instantiated; ``[metrics]`` and ``[plot]`` are checked against their schemas and
+the recorded columns (:func:`orchestrator.metrics.validate_metrics_spec`,
+:func:`orchestrator.plots.validate_plot_spec`), so that no mistake surfaces after the run.
+Every problem raises one :class:`~orchestrator.errors.ScenarioError` with a one-line message
+naming the offending item (and close matches for misspellings); a value given by ``--set`` is
+named as the ``--set`` argument.
 
 No open loop: every input of every instance must be connected, given a start value
 (``[fmus.<name>.parameters]``), set by an event, or declared in ``[fmus.<name>] unconnected``
@@ -348,9 +352,9 @@ class Scenario:
     record : tuple[VariableRef, ...]
         Recorded columns, in order (besides ``time``).
     metrics : Mapping[str, Any]
-        The ``[metrics]`` table, uninterpreted (for :mod:`orchestrator.metrics`).
+        The ``[metrics]`` table as written, validated (for :mod:`orchestrator.metrics`).
     plot : Mapping[str, Any]
-        The ``[plot]`` table, uninterpreted (for the plotting module).
+        The ``[plot]`` table as written, validated (for :mod:`orchestrator.plots`).
     source : Path or None
         The scenario file.
     """
