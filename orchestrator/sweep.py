@@ -37,7 +37,9 @@ Targets are ``<instance>.<parameter or input>`` of the base scenario's FMUs (sta
 ``scenario.stop_time`` / ``scenario.step_size``, and ``metrics.sample_period`` /
 ``metrics.phases``.  Expressions are arithmetic (``+ - * / // % **``, comparisons, ``and``,
 ``or``, ``not``, ``x if c else y``) over the variables, ``base``, ``pi`` and ``e``, with the
-functions ``abs min max round int float sqrt exp log log10 ceil floor``.  Everything is
+functions ``abs min max round int float sqrt exp log log10 ceil floor``; no intermediate
+result may be an integer above 1024 bits or a text above 10 000 characters (checked before
+``**`` and ``*`` compute it, so ``10 ** 10 ** 10`` fails at once).  Everything is
 checked when the file is loaded: unknown keys, variables, instances or parameters are
 errors with close matches; a variable that no target uses and a target set twice too.
 
@@ -141,10 +143,43 @@ _FUNCS: dict[str, Callable[..., Any]] = {
     "sqrt": math.sqrt, "exp": math.exp, "log": math.log, "log10": math.log10,
     "ceil": math.ceil, "floor": math.floor}
 _CONSTS: dict[str, Value] = {"pi": math.pi, "e": math.e}
+#: Largest integer (in bits) and string (in characters) an expression may produce: a start
+#: value needs neither more than a double's range nor long texts; the limits keep a typo like
+#: ``10 ** 10 ** 10`` from computing a number of 33 billion bits (it would never finish).
+_MAX_INT_BITS = 1024
+_MAX_STR_LEN = 10_000
+
+
+def _bounded(value: Any) -> Any:
+    """``value``, if its size is within the limits of an expression's result."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > _MAX_INT_BITS:
+        raise OverflowError(f"integer of {value.bit_length()} bits exceeds {_MAX_INT_BITS} bits")
+    if isinstance(value, str) and len(value) > _MAX_STR_LEN:
+        raise OverflowError(f"text of {len(value)} characters exceeds {_MAX_STR_LEN}")
+    return value
+
+
+def _mul(a: Any, b: Any) -> Any:
+    """``a * b``, refusing a repeated text longer than the limit before building it."""
+    for text, n in ((a, b), (b, a)):
+        if isinstance(text, str) and isinstance(n, int) and len(text) * n > _MAX_STR_LEN:
+            raise OverflowError(f"text of {len(text) * n} characters exceeds {_MAX_STR_LEN}")
+    return a * b
+
+
+def _pow(a: Any, b: Any) -> Any:
+    """``a ** b``, refusing an integer result above the limit before computing it."""
+    if isinstance(a, int) and isinstance(b, int) and abs(a) > 1 and b > 0:
+        bits = b * math.log2(abs(a))
+        if bits > _MAX_INT_BITS:
+            raise OverflowError(f"{a} ** {b} has about {bits:.3g} bits, more than {_MAX_INT_BITS}")
+    return a ** b
+
+
 _BINOPS: dict[type, Callable[[Any, Any], Any]] = {
-    ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: lambda a, b: a * b,
+    ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b, ast.Mult: _mul,
     ast.Div: lambda a, b: a / b, ast.FloorDiv: lambda a, b: a // b, ast.Mod: lambda a, b: a % b,
-    ast.Pow: lambda a, b: a ** b}
+    ast.Pow: _pow}
 _CMPOPS: dict[type, Callable[[Any, Any], bool]] = {
     ast.Eq: lambda a, b: a == b, ast.NotEq: lambda a, b: a != b, ast.Lt: lambda a, b: a < b,
     ast.LtE: lambda a, b: a <= b, ast.Gt: lambda a, b: a > b, ast.GtE: lambda a, b: a >= b}
@@ -232,7 +267,8 @@ class _Expr:
                 return env[node.id]
             return _CONSTS[node.id]
         if isinstance(node, ast.BinOp):
-            return _BINOPS[type(node.op)](self._eval(node.left, env), self._eval(node.right, env))
+            return _bounded(_BINOPS[type(node.op)](self._eval(node.left, env),
+                                                   self._eval(node.right, env)))
         if isinstance(node, ast.UnaryOp):
             v = self._eval(node.operand, env)
             return -v if isinstance(node.op, ast.USub) else (+v if isinstance(node.op, ast.UAdd) else not v)
@@ -251,7 +287,7 @@ class _Expr:
             return self._eval(node.body if self._eval(node.test, env) else node.orelse, env)
         if isinstance(node, ast.Call):
             assert isinstance(node.func, ast.Name)
-            return _FUNCS[node.func.id](*(self._eval(a, env) for a in node.args))
+            return _bounded(_FUNCS[node.func.id](*(self._eval(a, env) for a in node.args)))
         raise SweepError(f"cannot evaluate {ast.unparse(node)}")  # pragma: no cover - validated
 
 

@@ -344,3 +344,27 @@ def test_studies_on_coarse_grids(tmp_path, fmu_dir):
                                     "controller.beta_feedback": [True, False]}}})
     assert sum(r.ran for r in again.sweeps.values()) == 0          # resumed from the tables
     assert again.section.split("### ", 1)[1] == res.section.split("### ", 1)[1]    # same findings
+
+
+@pytest.mark.parametrize("expr", ["Ta + 0 * 10 ** 10 ** 10", "Ta + 0 * 2 ** 2000",
+                                  "Ta + 0 * 10 ** 400", "Ta + int(0 * ('ab' * 10 ** 9 == ''))"])
+def test_expressions_are_bounded(tmp_path, fmu_dir, expr):
+    """Huge intermediate numbers or texts fail at load time with one line (on main the first
+    spun forever)."""
+    spec = _write(tmp_path, f'[sweep]\nname = "big"\nbase = "study-step"\n[grid]\nTa = [1e-3]\n'
+                            f'[set]\n"controller.Ta" = "{expr}"\n')
+    result: dict = {}
+
+    def load() -> None:
+        try:
+            load_sweep(spec, fmu_dir)
+        except SweepError as exc:
+            result["error"] = str(exc)
+
+    import threading
+    worker = threading.Thread(target=load, daemon=True)
+    worker.start()
+    worker.join(120)                # generous: the check makes it immediate
+    assert not worker.is_alive(), "the expression was evaluated without a bound"
+    assert "exceeds" in result["error"] or "more than" in result["error"]
+    assert "\n" not in result["error"]
