@@ -82,6 +82,7 @@ Execution
 from __future__ import annotations
 
 import ast
+import atexit
 import contextlib
 import copy
 import csv
@@ -95,6 +96,7 @@ import math
 import multiprocessing
 import os
 import re
+import shutil
 import sys
 import tempfile
 import threading
@@ -781,8 +783,33 @@ _JOBS: dict[str, _Job] = {}
 _RUN_LOCK = threading.Lock()
 
 
+def _private_folder(job: _Job) -> Path:
+    """A new folder only this user can enter (``tempfile.mkdtemp``, mode 0700) for the FMU
+    files of ``job``, in the Dask worker's local directory or the system temporary folder;
+    removed when the process exits.  Never a predictable name that another user could plant
+    first (a symlink there would redirect our writes)."""
+    try:
+        from distributed import get_worker
+
+        root: str | None = get_worker().local_directory
+    except (ImportError, ValueError):
+        root = None
+    folder = Path(tempfile.mkdtemp(prefix=f"maglev-sweep-{job.key}-", dir=root))
+    atexit.register(shutil.rmtree, folder, True)
+    return folder
+
+
+def _write_private(path: Path, data: bytes) -> None:
+    """Write a new file ``path`` (never through an existing file or symlink: O_EXCL, O_NOFOLLOW)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_BINARY", 0)
+    fd = os.open(path, flags, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+
+
 def _materialize(job: _Job) -> _Job:
-    """The job with its FMU files available locally (written once per process if shipped)."""
+    """The job with its FMU files available locally (written once per process if shipped,
+    into a private folder, see :func:`_private_folder`)."""
     known = _JOBS.get(job.key)
     if known is not None and known.local:
         return known
@@ -796,18 +823,11 @@ def _materialize(job: _Job) -> _Job:
             local[inst] = str(p)
             continue
         if folder is None:
-            try:
-                from distributed import get_worker
-
-                root = Path(get_worker().local_directory)
-            except (ImportError, ValueError):
-                root = Path(tempfile.gettempdir())
-            folder = root / f"maglev-sweep-{job.key}"
-            folder.mkdir(parents=True, exist_ok=True)
+            folder = _private_folder(job)
         dest = folder / f"{f.sha256[:16]}-{p.name}"
-        if not dest.is_file() or _sha256(dest.read_bytes()) != f.sha256:
+        if not dest.exists():       # two instances of one FMU file: written once
             tmp = dest.with_suffix(".part")
-            tmp.write_bytes(f.data)
+            _write_private(tmp, f.data)
             os.replace(tmp, dest)
         local[inst] = str(dest)
     ready = _Job(job.key, job.base_raw, job.base_dir, job.label,

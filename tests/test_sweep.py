@@ -368,3 +368,30 @@ def test_expressions_are_bounded(tmp_path, fmu_dir, expr):
     assert not worker.is_alive(), "the expression was evaluated without a bound"
     assert "exceeds" in result["error"] or "more than" in result["error"]
     assert "\n" not in result["error"]
+
+
+def test_shipped_fmus_go_to_a_private_folder_not_through_planted_symlinks(tmp_path, monkeypatch):
+    """The Dask fall-back wrote into a predictable ``maglev-sweep-<key>/`` folder and followed a
+    symlink planted at ``<dest>.part``; now a fresh 0700 folder and O_EXCL|O_NOFOLLOW writes."""
+    import stat
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    data = b"PK fake fmu"
+    digest = sweep._sha256(data)
+    job = sweep._Job(key="0123456789abcdef", base_raw={}, base_dir=".", label="x.toml",
+                     fmus={"plant": sweep._FmuFile("/nowhere/Plant.fmu", digest, data)}, summary={})
+    planted = tmp_path / "maglev-sweep-0123456789abcdef"
+    planted.mkdir()
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious")
+    (planted / f"{digest[:16]}-Plant.part").symlink_to(victim)
+    monkeypatch.setattr(sweep, "_JOBS", {})
+    ready = sweep._materialize(job)
+    local = Path(ready.local["plant"])
+    assert victim.read_text() == "precious"
+    assert local.parent != planted and local.read_bytes() == data
+    assert stat.S_IMODE(local.parent.stat().st_mode) == 0o700
+    with pytest.raises(FileExistsError):          # the writer never follows a symlink
+        sweep._write_private(planted / f"{digest[:16]}-Plant.part", b"x")
+    assert victim.read_text() == "precious"
