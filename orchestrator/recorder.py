@@ -64,7 +64,10 @@ class Recorder:
     csv_path, mat_path : Path, optional
         Output files (``None``: not written; the data is still kept in memory).
     capacity : int
-        Expected number of rows (pre-allocation; grows if exceeded).
+        Expected number of rows.  Only a first chunk of at most :attr:`CHUNK_ROWS` rows is
+        allocated; the recording grows by chunks of that size as rows arrive, so memory is
+        proportional to what has been recorded (a stop time of hours does not allocate the
+        whole run up front).
     flush_every : int
         Flush the CSV every this many rows (1: every row).
     units : sequence of str, optional
@@ -87,7 +90,9 @@ class Recorder:
         self.csv_path = Path(csv_path) if csv_path is not None else None
         self.mat_path = Path(mat_path) if mat_path is not None else None
         self.flush_every = max(1, int(flush_every))
-        self._data: NDArray[np.float64] = np.empty((max(1, capacity), len(self.columns)))
+        first = min(max(1, int(capacity)), self.CHUNK_ROWS)
+        self._chunks: list[NDArray[np.float64]] = [np.empty((first, len(self.columns)))]
+        self._used = 0                  # rows used in the last chunk
         self._n = 0
         self._file: IO[str] | None = None
         self._closed = False
@@ -98,20 +103,43 @@ class Recorder:
             self._file.flush()
 
     # ------------------------------------------------------------------ writing
+    #: Rows per chunk of the recording (65 536 rows of 20 columns: 10 MiB).
+    CHUNK_ROWS = 65536
+
     @property
     def n_rows(self) -> int:
         """Rows recorded so far."""
         return self._n
 
+    @property
+    def allocated_bytes(self) -> int:
+        """Bytes of the buffers holding the recording (at most one chunk more than used)."""
+        return sum(c.nbytes for c in self._chunks)
+
+    def _rows(self) -> NDArray[np.float64]:
+        """The rows recorded so far as one array (the chunks joined: a copy unless one chunk)."""
+        last = self._chunks[-1][: self._used]
+        if len(self._chunks) == 1:
+            return last
+        return np.concatenate(self._chunks[:-1] + [last])
+
     def record(self, time: float, values: NDArray[np.float64] | Sequence[float]) -> None:
         """Append the row ``(time, *values)``."""
         if self._closed:
             raise RuntimeError("recorder is closed")
-        if self._n == self._data.shape[0]:
-            self._data = np.concatenate([self._data, np.empty_like(self._data)])
-        row = self._data[self._n]
+        chunk = self._chunks[-1]
+        if self._used == chunk.shape[0]:
+            if chunk.shape[0] < self.CHUNK_ROWS:     # a small first chunk: double it
+                chunk = np.concatenate([chunk, np.empty_like(chunk)])[: self.CHUNK_ROWS]
+                self._chunks[-1] = chunk
+            else:
+                chunk = np.empty((self.CHUNK_ROWS, len(self.columns)))
+                self._chunks.append(chunk)
+                self._used = 0
+        row = chunk[self._used]
         row[0] = time
         row[1:] = values
+        self._used += 1
         self._n += 1
         if self._file is not None:
             self._file.write(",".join(map(repr, row.tolist())) + "\n")
@@ -135,7 +163,7 @@ class Recorder:
         from scipy.io import savemat
 
         path.parent.mkdir(parents=True, exist_ok=True)
-        data = self._data[: self._n]
+        data = self._rows()
         names = matlab_names(self.columns)
         content: dict[str, object] = {name: np.ascontiguousarray(data[:, j])
                                       for j, name in enumerate(names)}
@@ -154,7 +182,7 @@ class Recorder:
     # ------------------------------------------------------------------ reading
     def as_dict(self) -> dict[str, NDArray[np.float64]]:
         """``{column name: 1-D array}`` of the rows recorded so far (copies)."""
-        data = self._data[: self._n]
+        data = self._rows()
         return {name: data[:, j].copy() for j, name in enumerate(self.columns)}
 
 

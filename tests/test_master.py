@@ -201,6 +201,32 @@ def test_matlab_names_are_safe_and_unique() -> None:
         ["time", "plant_Y", "plant_Y_2", "v_1x_a_2_"]
 
 
+def test_recorder_allocates_as_it_grows(tmp_path: Path) -> None:
+    """A recording announced as 2e8 rows (stop_time = 1e4 s at 50 us) allocates one chunk, not
+    the 26 GiB of the whole run; rows across chunk boundaries read back in order."""
+    from orchestrator.recorder import Recorder
+
+    columns = [f"c{j}" for j in range(16)]
+    rec = Recorder(columns, capacity=200_000_001)
+    assert rec.allocated_bytes <= Recorder.CHUNK_ROWS * 17 * 8
+    rec.close()
+
+    class Small(Recorder):
+        CHUNK_ROWS = 8
+
+    rec = Small(["a", "b"], tmp_path / "r.csv", tmp_path / "r.mat", capacity=10 ** 12)
+    first = rec.allocated_bytes
+    for k in range(50):
+        rec.record(k * 0.5, [k, -k])
+    assert rec.allocated_bytes <= first + 7 * 8 * 3 * 8      # ceil(50 / 8) chunks
+    rec.close()
+    data = rec.as_dict()
+    assert data["a"].tolist() == list(range(50)) and data["time"][-1] == 24.5
+    mat = scipy.io.loadmat(str(tmp_path / "r.mat"))
+    assert mat["b"].ravel().tolist() == [-k for k in range(50)]
+    assert read_csv(tmp_path / "r.csv")["a"].tolist() == list(range(50))
+
+
 # ----------------------------------------------------------------------------- connections, events
 def test_two_instances_of_one_fmu_are_independent(fmu_dir: Path) -> None:
     raw = {"scenario": {"name": "two", "stop_time": 0.005, "step_size": H},
