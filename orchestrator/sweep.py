@@ -996,21 +996,76 @@ def read_table(path: Path | str) -> list[dict[str, Value | None]]:
     return list(rows.values())
 
 
+@contextlib.contextmanager
+def _locked(path: Path) -> Any:
+    """Hold an exclusive lock on ``<path>.lock`` (``flock`` on POSIX, ``msvcrt.locking`` on
+    Windows) for the ``with`` block; the system releases it if the process dies, so a killed
+    sweep never leaves a stale lock.  Blocks while another process holds it."""
+    lock_path = path.with_name(path.name + ".lock")
+    with open(lock_path, "a+b") as f:
+        if os.name == "nt":  # pragma: no cover - Windows
+            import msvcrt
+
+            while True:
+                try:
+                    msvcrt.locking(f.fileno(), msvcrt.LK_LOCK, 1)
+                    break
+                except OSError:
+                    continue
+            try:
+                yield
+            finally:
+                f.seek(0)
+                msvcrt.locking(f.fileno(), msvcrt.LK_UNLCK, 1)
+        else:
+            import fcntl
+
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
 class Table:
     """An append-only CSV results table (one row per finished run, flushed at once).
 
     The header is the union of the columns seen so far; a row with new columns rewrites
-    the file (atomically) with the extended header.
+    the file (atomically) with the extended header.  Several processes may write one table
+    at once (two sweeps of one name into one folder): every append or rewrite holds the
+    lock of :func:`_locked` and first merges the rows the others wrote since (the file
+    changed since this process last wrote it), so no process's rows are lost.
     """
 
     def __init__(self, path: Path, lead: Sequence[str]) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.rows: dict[str, dict[str, Any]] = {str(r["run_id"]): r for r in read_table(self.path)}
+        self.rows: dict[str, dict[str, Any]] = {}
         self.header: list[str] = list(lead)
-        for row in self.rows.values():
-            self._extend(row)
-        self._rewrite()
+        self._mine: set[str] = set()           # runs recorded by this process
+        self._seen: tuple[int, int, int] | None = None   # the file as this process left it
+        with _locked(self.path):
+            self._merge()
+            self._rewrite()
+
+    def _signature(self) -> tuple[int, int, int] | None:
+        try:
+            st = self.path.stat()
+        except FileNotFoundError:
+            return None
+        return (st.st_ino, st.st_size, st.st_mtime_ns)
+
+    def _merge(self) -> bool:
+        """Take in the rows written by others since this process last wrote (under the lock);
+        True if the file changed."""
+        if self._seen is not None and self._signature() == self._seen:
+            return False
+        for row in read_table(self.path):
+            rid = str(row["run_id"])
+            if rid not in self._mine:
+                self.rows[rid] = row
+                self._extend(row)
+        return True
 
     def _extend(self, row: Mapping[str, Any]) -> bool:
         new = [k for k in row if k not in self.header]
@@ -1029,22 +1084,29 @@ class Table:
             csv.writer(f, lineterminator="\n").writerow(self.header)
             self._write_rows(f, (self.rows[r] for r in ids if r in self.rows))
         os.replace(tmp, self.path)
+        self._seen = self._signature()
 
     def add(self, row: Mapping[str, Any]) -> None:
         """Record a finished run (flushed to disk before returning)."""
         rid = str(row["run_id"])
-        self.rows[rid] = dict(row)
-        if self._extend(row):
-            self._rewrite()
-            return
-        with self.path.open("a", encoding="utf-8", newline="") as f:
-            self._write_rows(f, [row])
-            f.flush()
-            os.fsync(f.fileno())
+        with _locked(self.path):
+            changed = self._merge()
+            self.rows[rid] = dict(row)
+            self._mine.add(rid)
+            if self._extend(row) or changed:
+                self._rewrite()
+                return
+            with self.path.open("a", encoding="utf-8", newline="") as f:
+                self._write_rows(f, [row])
+                f.flush()
+                os.fsync(f.fileno())
+            self._seen = self._signature()
 
     def compact(self, order: Sequence[str]) -> None:
         """Rewrite with one row per run, the given run ids first, in that order."""
-        self._rewrite(order)
+        with _locked(self.path):
+            self._merge()
+            self._rewrite(order)
 
 
 # ----------------------------------------------------------------------------- running

@@ -395,3 +395,56 @@ def test_shipped_fmus_go_to_a_private_folder_not_through_planted_symlinks(tmp_pa
     with pytest.raises(FileExistsError):          # the writer never follows a symlink
         sweep._write_private(planted / f"{digest[:16]}-Plant.part", b"x")
     assert victim.read_text() == "precious"
+
+
+def test_two_table_writers_keep_every_row(tmp_path):
+    """Two writers of one table (as two sweeps of one name in one folder), interleaved: all
+    rows stay, new columns of either included (on main the last rewrite kept one side)."""
+    path = tmp_path / "t" / "t.csv"
+    lead = list(sweep.FIXED_COLUMNS)
+    a, b = sweep.Table(path, lead), sweep.Table(path, lead)
+    for i in range(3):
+        a.add({"run_id": f"a{i}", "index": i, "status": "ok", "x": i})
+        b.add({"run_id": f"b{i}", "index": i, "status": "ok", "y": -i})
+    a.compact(["a0", "a1", "a2"])
+    rows = {r["run_id"]: r for r in read_table(path)}
+    assert sorted(rows) == ["a0", "a1", "a2", "b0", "b1", "b2"]
+    assert rows["a2"]["x"] == 2 and rows["b2"]["y"] == -2 and rows["b1"]["x"] is None
+
+
+CONCURRENT = """
+import sys, time
+from pathlib import Path
+from orchestrator.sweep import load_sweep, run_sweep
+spec, fmu_dir, out, me, other = sys.argv[1:]
+s = load_sweep(spec, fmu_dir)
+Path(me).touch()
+while not Path(other).exists():      # start both sweeps together
+    time.sleep(0.05)
+r = run_sweep(s, out, workers=0, progress=False)
+print(r.ran)
+"""
+
+
+def test_concurrent_sweeps_of_one_name_keep_every_row(tmp_path, fmu_dir):
+    """Two processes run a sweep of the same name (different grids) into one --out at once."""
+    procs, specs = [], []
+    for k, s0 in enumerate(([400.0, 450.0], [550.0, 600.0])):
+        spec = _write(tmp_path, SMALL.replace('"controller.s0" = [500.0, -1.0]',
+                                              f'"controller.s0" = {s0}')
+                      .replace("Ta = [0.0005, 0.001]", "Ta = [0.001]"), f"s{k}.toml")
+        specs.append(spec)
+    out = tmp_path / "out"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    for k in range(2):
+        procs.append(subprocess.Popen(
+            [sys.executable, "-c", CONCURRENT, str(specs[k]), str(fmu_dir), str(out),
+             str(tmp_path / f"ready{k}"), str(tmp_path / f"ready{1 - k}")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env))
+    for p in procs:
+        stdout, stderr = p.communicate(timeout=600)
+        assert p.returncode == 0, stderr
+        assert stdout.split()[-1] == "4"
+    rows = read_table(out / "small" / "small.csv")
+    assert len({r["run_id"] for r in rows}) == 8
+    assert sorted({r["controller.s0"] for r in rows}) == [400.0, 450.0, 550.0, 600.0]
