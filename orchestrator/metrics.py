@@ -141,25 +141,64 @@ def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
             col(coils[key], f"[metrics.coils] {key}")
 
 
+#: Rows of the reference kept on either side of where it moves: outside, the reference is
+#: constant and the derivative of its cubic spline decays by 2 - sqrt(3) ~ 0.27 per knot
+#: away from the last change, below 1e-36 of the step after 64 knots.
+_LAG_MARGIN_ROWS = 64
+#: Grid points of ``dr`` per block of the correlation (bounds the memory of the lag metric).
+_LAG_BLOCK = 1 << 15
+
+
+def _moving_spans(t: Array, r: Array, margin: int) -> list[tuple[float, float]]:
+    """Time spans ``[a, b]`` where ``r`` changes, widened by ``margin`` rows, merged."""
+    moving = np.nonzero(np.diff(r) != 0.0)[0]
+    if moving.size == 0:
+        return []
+    gaps = np.nonzero(np.diff(moving) > 2 * margin)[0]
+    starts = np.concatenate([moving[:1], moving[gaps + 1]])
+    stops = np.concatenate([moving[gaps], moving[-1:]]) + 1
+    n = len(t) - 1
+    return [(float(t[max(0, a - margin)]), float(t[min(n, b + margin)]))
+            for a, b in zip(starts, stops)]
+
+
 def lag_by_cross_correlation(t: Array, y: Array, r: Array, max_lag: float,
                              resolution: float = 1e-6) -> float:
     """Delay [s] of ``y`` behind ``r`` maximizing the cross-correlation of their rates.
 
-    Both signals are interpolated with cubic splines onto a grid of ``resolution``; the rates
-    (derivatives) are correlated so that the transitions dominate, and the peak is refined
-    by a parabola through its neighbours.  Positive: ``y`` lags ``r``.
+    Both signals are interpolated with cubic splines onto the grid ``t[0] + i resolution``;
+    the rates (derivatives) are correlated so that the transitions dominate, and the peak
+    is refined by a parabola through its neighbours.  Positive: ``y`` lags ``r``.
+
+    The correlation ``c_k = sum_i y'(g_{i+k}) r'(g_i)`` (``|k| <= max_lag / resolution``) is
+    summed only where ``r`` moves (plus :data:`_LAG_MARGIN_ROWS` rows; elsewhere ``r'`` is
+    zero up to the spline's decaying ringing, below 1e-36 of a step) and block by block
+    (:data:`_LAG_BLOCK` grid points, FFT correlation), so time and memory grow with the
+    moving part of the run, not with the whole run times the lags.
     """
+    from scipy.signal import correlate
+
     if len(t) < 4 or np.ptp(r) == 0.0:
         return float("nan")
-    grid = np.arange(t[0], t[-1], resolution)
-    dy = CubicSpline(t, y)(grid, 1)
-    dr = CubicSpline(t, r)(grid, 1)
+    t0 = float(t[0])
+    step = (t0 + resolution) - t0           # the spacing np.arange(t0, t1, resolution) uses
+    size = int(math.ceil((float(t[-1]) - t0) / resolution))   # its length
     n = int(round(max_lag / resolution))
-    lags = np.arange(-n, n + 1)
-    corr = np.array([np.dot(dy[max(0, k):len(dy) + min(0, k)], dr[max(0, -k):len(dr) - max(0, k)])
-                     for k in lags])
+    sy = CubicSpline(t, y)
+    sr = CubicSpline(t, r)
+    corr = np.zeros(2 * n + 1)
+    for a, b in _moving_spans(t, r, _LAG_MARGIN_ROWS):
+        lo = max(0, int(math.floor((a - t0) / step)))
+        hi = min(size, int(math.ceil((b - t0) / step)) + 1)
+        for i0 in range(lo, hi, _LAG_BLOCK):
+            i1 = min(hi, i0 + _LAG_BLOCK)
+            dr = sr(t0 + np.arange(i0, i1) * step, 1)
+            j0, j1 = max(0, i0 - n), min(size, i1 + n)
+            dy = np.zeros(i1 - i0 + 2 * n)     # y' on g_{i0-n} ... g_{i1+n-1}, 0 off the grid
+            dy[j0 - (i0 - n):j1 - (i0 - n)] = sy(t0 + np.arange(j0, j1) * step, 1)
+            corr += correlate(dy, dr, mode="valid", method="fft")
     j = int(np.argmax(corr))
-    shift = float(lags[j])
+    shift = float(j - n)
     if 0 < j < len(corr) - 1:
         c0, c1, c2 = corr[j - 1], corr[j], corr[j + 1]
         den = c0 - 2.0 * c1 + c2

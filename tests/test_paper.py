@@ -89,6 +89,52 @@ def test_lag_by_cross_correlation_recovers_a_known_shift():
     assert lag_by_cross_correlation(t, y, r, max_lag=2e-3) == pytest.approx(0.37e-3, abs=5e-6)
 
 
+def _lag_on_the_whole_grid(t, y, r, max_lag, resolution=1e-6):
+    """The definition of the lag metric summed over every grid point (the oracle)."""
+    from scipy.interpolate import CubicSpline
+
+    grid = np.arange(t[0], t[-1], resolution)
+    dy, dr = CubicSpline(t, y)(grid, 1), CubicSpline(t, r)(grid, 1)
+    n = int(round(max_lag / resolution))
+    lags = np.arange(-n, n + 1)
+    corr = np.array([np.dot(dy[max(0, k):len(dy) + min(0, k)], dr[max(0, -k):len(dr) - max(0, k)])
+                     for k in lags])
+    j = int(np.argmax(corr))
+    c0, c1, c2 = corr[j - 1:j + 2]
+    return (lags[j] + 0.5 * (c0 - c2) / (c0 - 2 * c1 + c2)) * resolution
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_lag_equals_the_whole_grid_definition(moving):
+    """Summing only where the reference moves, by blocks, gives the lag of the definition
+    (also for a reference that never rests, and for a time axis not starting at 0)."""
+    t = np.arange(0, 0.08, 1e-4)[137:]
+    r = _smooth_step(t, 0.02, 0.005) - 0.5 * _smooth_step(t, 0.05, 0.004)
+    if moving:
+        r = r + 1e-3 * np.sin(700 * t)
+    y = np.interp(t - 2.3e-4, t, r) + 1e-4 * np.cos(3000 * t)
+    got = lag_by_cross_correlation(t, y, r, max_lag=1e-3)
+    assert got == pytest.approx(_lag_on_the_whole_grid(t, y, r, 1e-3), rel=1e-9)
+
+
+def test_lag_memory_follows_the_moving_part_not_the_run():
+    """20 s at 100 us with one transition: the 1 us grid of the whole run (20 million points,
+    160 MB per array) is never built; the peak stays a few MB."""
+    import tracemalloc
+
+    t = np.arange(0, 20.0, 1e-4)
+    r = _smooth_step(t, 1.0, 0.005)
+    y = _smooth_step(t, 1.000003, 0.005)
+    tracemalloc.start()
+    try:
+        lag = lag_by_cross_correlation(t, y, r, max_lag=1e-5)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 40e6
+    assert lag == pytest.approx(3e-6, abs=1e-7)
+
+
 def test_transition_delays_measure_level_crossings():
     t = np.arange(0, 0.04, 1e-5)
     r = 1e-4 * (_smooth_step(t, 0.01, 0.005) * 2 - 1)
