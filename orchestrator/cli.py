@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -357,15 +358,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
+    from .errors import Interrupted
+
+    def terminate(signum: int, frame: object) -> None:
+        raise Interrupted(signum)
+
+    # SIGTERM like Ctrl-C: the exception unwinds (sweep workers stopped, tables compacted,
+    # results so far written); the master turns both signals into flags while it steps FMUs
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, terminate) if main_thread else None
     try:
         return int(args.func(args))
-    except KeyboardInterrupt:
-        print("orchestrate: interrupted; results written so far are kept", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else signal.SIGINT
+        print(f"orchestrate: interrupted by {signal.Signals(signum).name}; results written so far "
+              "are kept", file=sys.stderr)
+        return 128 + int(signum)            # 130 for SIGINT (Ctrl-C), 143 for SIGTERM
     except (ValueError, RuntimeError, OSError) as exc:
         log.debug("failure", exc_info=True)
         print(f"orchestrate: error: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # pragma: no cover
     from .master import RunResult
 
-__all__ = ["ScenarioError", "SweepError", "MasterError", "FmuCallError"]
+__all__ = ["ScenarioError", "SweepError", "MasterError", "FmuCallError", "Interrupted"]
 
 
 class ScenarioError(ValueError):
@@ -71,3 +71,28 @@ class FmuCallError(MasterError):
         self.status = status
         self.time = time
         self.fmu_message = fmu_message
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run or sweep ended by a signal: SIGINT (Ctrl-C) or SIGTERM, handled alike.
+
+    Attributes
+    ----------
+    signum : int
+        The signal.
+    result : RunResult or None
+        The partial result of an interrupted run (set by the master: the results so far).
+    exit_code : int
+        ``128 + signum``, the shell's convention: 130 for SIGINT, 143 for SIGTERM.
+    """
+
+    def __init__(self, signum: int = 2) -> None:
+        import signal
+
+        self.signum = int(signum)
+        self.result: RunResult | None = None
+        super().__init__(signal.Signals(self.signum).name)
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import FmuCallError, MasterError
+from .errors import FmuCallError, Interrupted, MasterError
 from .mapping import connection_transform, fmu_value, mapped_interface
 from .provenance import column_units, write_run_files
 from .recorder import Recorder
@@ -572,7 +572,7 @@ class Master:
                 wall_time=_time.perf_counter() - wall0,
                 data=recorder.as_dict() if recorder is not None else {},
                 completed=failure is None, provenance_path=self.provenance_path)
-            if isinstance(failure, MasterError):
+            if isinstance(failure, (MasterError, Interrupted)):
                 failure.result = result
         if failure is not None:  # writing the results failed after a complete run
             raise failure
@@ -729,16 +729,19 @@ class Master:
         cur = instances[0]
         t = 0.0
         phase = "reading outputs"
-        # Ctrl-C: a SIGINT raised inside an FMU's Python code would become fmi2Fatal (PythonFMU
-        # turns every exception into it), so the signal only sets a flag, checked between steps.
+        # Ctrl-C or SIGTERM: an exception raised inside an FMU's Python code would become
+        # fmi2Fatal (PythonFMU turns every exception into it), so the signal only sets a flag,
+        # checked between steps; the run then ends as Interrupted with the results so far.
         interrupted: list[int] = []
-        old_handler = None
+        old_handlers: dict[int, Any] = {}
         if threading.current_thread() is threading.main_thread():
-            old_handler = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(signum))
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                old_handlers[signum] = signal.signal(
+                    signum, lambda signum, frame: interrupted.append(signum))
         try:
             for k in range(K + 1):
                 if interrupted:
-                    raise KeyboardInterrupt
+                    raise Interrupted(interrupted[0])
                 t = k * h
                 phase = "reading outputs"
                 for cur, calls in readers:
@@ -779,8 +782,8 @@ class Master:
         except FMICallException as exc:
             raise self._call_error(cur, exc, f"{phase} at t = {t:.9g} s", t) from None
         finally:
-            if old_handler is not None:
-                signal.signal(signal.SIGINT, old_handler)
+            for signum, handler in old_handlers.items():
+                signal.signal(signum, handler)
             if self.timing:
                 self.timings["loop"] = _time.perf_counter() - loop_start
         if self._steps_done != K or self._last_time != K * h:
@@ -790,6 +793,8 @@ class Master:
 
 def failure_reason(exc: BaseException) -> str:
     """One line on why a run ended early, for ``INCOMPLETE.txt``."""
+    if isinstance(exc, Interrupted) and exc.signum != signal.SIGINT:
+        return f"interrupted ({signal.Signals(exc.signum).name})"
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted (Ctrl-C)"
     if not isinstance(exc, Exception):  # SystemExit, GeneratorExit, ...

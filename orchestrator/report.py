@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
-from .errors import MasterError
+from .errors import Interrupted, MasterError
 from .master import RunResult, run_scenario
 from .metrics import compute_metrics, validate_metrics_spec, write_metrics
 from .plots import plot_fig3, plot_run
@@ -106,8 +106,13 @@ def run_into(scenario: Scenario, out_dir: Path,
         result = run_scenario(scenario, progress=progress, folder=stage.path)
         run = analyse_run(scenario, result, None, folder=stage.path)
     except BaseException as exc:
+        partial = exc.result if isinstance(exc, (MasterError, Interrupted)) else result
+        if isinstance(exc, Interrupted) and partial is not None and partial.n_steps > 0:
+            try:   # the metrics of the run so far (status failed: not completed)
+                analyse_run(scenario, partial, None, folder=stage.path)
+            except Exception as err:  # noqa: BLE001 - the interrupt is what the user must see
+                log.debug("metrics of the interrupted run failed: %s", err, exc_info=True)
         stage.abandon(failure_reason(exc))
-        partial = exc.result if isinstance(exc, MasterError) else result
         if partial is not None:
             _relocate(partial, stage)
         raise

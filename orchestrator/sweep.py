@@ -1156,9 +1156,29 @@ RowCallback = Callable[[dict[str, Any]], None]
 _STARTED: Any = None
 
 
-def _init_local_worker(job: _Job, log_level: int | None, started: Any) -> None:
+#: How often a local worker checks that the sweep's process is still alive [s].
+_WATCHDOG_PERIOD = 0.5
+
+
+def _watch_parent(parent: int) -> None:
+    """Exit this worker as soon as ``parent`` (the sweep's process) is gone, whatever ended
+    it (``kill -9`` included): a worker must never outlive its sweep."""
+    while True:
+        time.sleep(_WATCHDOG_PERIOD)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _init_local_worker(job: _Job, log_level: int | None, started: Any, parent: int) -> None:
     global _STARTED
     _STARTED = started
+    # Ctrl-C reaches the whole process group: the sweep's process stops the workers itself,
+    # a worker must not turn the interrupt into a failed row
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch_parent, args=(parent,), name="maglev-watchdog",
+                     daemon=True).start()
     if log_level is not None:
         logging.basicConfig(level=log_level,
                             format="%(levelname)s %(name)s [worker %(process)d]: %(message)s")
@@ -1207,6 +1227,19 @@ def _worker_environment() -> Any:
                 os.environ[k] = v
 
 
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Terminate the pool's worker processes (SIGTERM, then SIGKILL after 5 s)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        if proc.is_alive():
+            proc.terminate()
+    for proc in procs:
+        proc.join(5.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(5.0)
+
+
 def _run_pool(job: _Job, points: list[RunPoint], workers: int, on_row: RowCallback,
               log_level: int | None, runner: Runner = execute_point) -> None:
     """Run on ``workers`` spawned processes; a point that kills its worker becomes a row.
@@ -1226,7 +1259,7 @@ def _run_pool(job: _Job, points: list[RunPoint], workers: int, on_row: RowCallba
             todo = []
         started_q = ctx.SimpleQueue()
         pool = ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_local_worker,
-                                   initargs=(job, log_level, started_q))
+                                   initargs=(job, log_level, started_q, os.getpid()))
         recorded: set[str] = set()
         try:
             with _worker_environment():      # the workers are spawned by the submits
@@ -1268,6 +1301,11 @@ def _run_pool(job: _Job, points: list[RunPoint], workers: int, on_row: RowCallba
                         len(hit))
             suspects.extend(hit)
             todo = [p for p in unfinished if p.run_id not in started]
+        except BaseException:
+            # interrupted (Ctrl-C, SIGTERM) or failed: stop the runs now instead of waiting
+            # for them, so that no worker outlives the sweep
+            _stop_workers(pool)
+            raise
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
             started_q.close()
