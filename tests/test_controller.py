@@ -345,3 +345,41 @@ def test_error_transition_is_the_matrix_exponential() -> None:
         A_e = np.array([[0.0, 1.0], [-s0 * s0, -2.0 * s0]])
         for tau in (0.0, 1e-4, 5e-4, 1e-3, 2e-3):
             np.testing.assert_allclose(error_transition(s0, tau), expm(A_e * tau), rtol=1e-13, atol=1e-15)
+
+
+@pytest.mark.parametrize("coord, move, coil", [
+    ("Y", {"Y": {"initial": 0.0, "moves": [{"start": 0.01, "duration": 0.005, "to": 1.0}]}}, "vy_p"),
+    ("X", {"X": {"initial": 0.0, "moves": [{"start": 0.02, "duration": 0.01, "to": -2e-3}]}}, "x_n"),
+    ("theta", {"theta": {"initial": 0.0, "moves": [{"start": 0.0, "duration": 0.01, "to": 0.01}]}}, "hy_n"),
+    ("Z", {"ellipse": {"t_star": 0.04, "r_y": 1e-4, "r_z": 8e-4, "Omega": 500.0}}, "vz"),
+])
+def test_trajectory_leaving_the_air_gaps_is_refused_at_initialization(coord, move, coil):
+    """A 1 m move in a 0.5 mm air gap ran to rc 0 on main (touchdown, saturated coils); now
+    one line naming the coordinate, the coil and the first time it leaves."""
+    from maglev_control.builder import build_controller
+    from maglev_control.trajectory import Reference, TrajectoryError
+
+    with pytest.raises(TrajectoryError) as info:
+        build_controller({"trajectory": json.dumps(move)}, "current")
+    msg = str(info.value)
+    assert "\n" not in msg and f"{coord} = " in msg and f"coil {coil}" in msg
+    t_exit = float(msg.split("first at t = ")[1].split(" s")[0])
+    # the reference is inside every gap just before and outside just after the reported time
+    from maglev_shaft import ShaftModel, ShaftParameters
+
+    model = ShaftModel(ShaftParameters())
+    ref = Reference(move)
+
+    def min_gap(t: float) -> float:
+        q = ref.evaluate(np.array([t]))[0][0, :5]
+        return float(np.min(model.sigma - model.S[:, :5] @ q))
+
+    assert min_gap(t_exit * (1 - 1e-5) - 1e-9) > 0.0 > min_gap(t_exit * (1 + 1e-5) + 1e-9)
+
+
+def test_trajectories_inside_the_gaps_are_accepted():
+    from maglev_control.builder import build_controller
+
+    build_controller({"trajectory": json.dumps({
+        "Y": {"initial": -1e-4, "moves": [{"start": 0.005, "duration": 0.005, "to": 1e-4}]},
+        "ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0}})}, "current")

@@ -8,13 +8,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from maglev_shaft import PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
+import numpy as np
+
+from maglev_shaft import COILS, PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
 
 from .controller import ControllerSettings, DiscreteFlatnessController
-from .trajectory import Reference
+from .trajectory import FLAT_OUTPUTS, Reference, TrajectoryError
 from .voltage import VoltageFlatnessController, VoltageSettings
 
-__all__ = ["ControllerParameter", "build_controller", "controller_parameters"]
+__all__ = ["ControllerParameter", "build_controller", "check_air_gaps", "controller_parameters"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,33 @@ def controller_parameters(kind: str) -> tuple[ControllerParameter, ...]:
     return model + _COMMON + (_VOLTAGE if kind == "voltage" else ())
 
 
+def check_air_gaps(reference: Reference, model: ShaftModel) -> None:
+    """Refuse a trajectory that closes an air gap of the model, eq. (2)-(3).
+
+    A reference with ``sigma_c - s_c <= 0`` at some coil ``c`` (``s = S q``) asks the shaft
+    to pass through a magnet: the force law (2) is singular there and the backup bearings
+    (inside the air gaps) stop the shaft before.  Leaving the smaller backup clearance is not
+    refused here (the controller does not know the bearings; a touchdown may be the point of
+    a scenario): the run's status reports the touchdown.
+
+    Raises
+    ------
+    TrajectoryError
+        One line naming the coordinate that moves the shaft out, the coil and the first time.
+    """
+    S = model.S[:, :5]
+    hit = reference.first_exit(lambda r: model.sigma - r[:, :5] @ S.T)
+    if hit is None:
+        return
+    t, coil = hit
+    q = reference.evaluate(np.array([t]))[0][0, :5]
+    axis = int(np.argmax(np.abs(S[coil] * q)))
+    raise TrajectoryError(
+        f"trajectory: {FLAT_OUTPUTS[axis]} = {q[axis]:.6g} leaves the air gap of coil "
+        f"{COILS[coil]} (sigma_{COILS[coil]} = {model.sigma[coil]:.6g} m) first at t = {t:.6g} s; "
+        "the shaft cannot follow it (keep the trajectory inside the backup-bearing clearance)")
+
+
 def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessController:
     """The controller for parameter ``values`` (defaults for missing names).
 
@@ -85,6 +114,7 @@ def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessCo
                                   beta_feedback=bool(v["beta_feedback"]),
                                   discretization=int(v["discretization"]))
     reference = Reference(str(v["trajectory"]))
+    check_air_gaps(reference, model)
     if kind == "voltage":
         ctl: DiscreteFlatnessController = VoltageFlatnessController(model, reference, settings, VoltageSettings(
             u_max=float(v["u_max"]), bias_current=float(v["bias_current"]),

@@ -200,6 +200,48 @@ class Reference:
         e6 = (1.0,) + self.ellipse if self.ellipse is not None else (0.0,) * 6
         self._ellipse_table = np.array(e6 + (self.omega0, self.phi0))
 
+    def check_times(self, per_feature: int = 64) -> Array:
+        """Times that resolve every feature of the trajectory: ``t = 0``, ``per_feature``
+        points over every move (ends included) and over the ellipse's ramp-in and one full
+        period after it; after the last of them the reference rests or repeats its orbit."""
+        parts = [np.zeros(1)]
+        for moves in self.moves.values():
+            for mv in moves:
+                parts.append(np.linspace(mv.start, mv.start + mv.duration, per_feature + 1))
+        if self.ellipse is not None:
+            t_star, _, _, Om, start = self.ellipse
+            period = 2.0 * math.pi / abs(Om) if Om != 0.0 else t_star
+            n = per_feature * (1 + int(math.ceil(t_star / period)))
+            parts.append(np.linspace(start, start + t_star + period, n + 1))
+        t = np.unique(np.concatenate(parts))
+        return t[t >= 0.0]
+
+    def first_exit(self, margins: Any, per_feature: int = 64) -> tuple[float, int] | None:
+        """First time at which ``margins(r)`` (``r``: references, shape ``(n, 6)``; returns
+        shape ``(n, m)``, negative outside) becomes negative, and the index of the margin.
+
+        Sampled at :meth:`check_times`, then the crossing is located by bisection between
+        the last sample inside and the first outside (to about 1e-9 of the interval).
+        ``None`` if the trajectory never leaves.
+        """
+        t = self.check_times(per_feature)
+        m = np.asarray(margins(self.evaluate(t)[0]))
+        bad = np.nonzero((m < 0.0).any(axis=1))[0]
+        if bad.size == 0:
+            return None
+        i = int(bad[0])
+        if i == 0:
+            return float(t[0]), int(np.argmin(m[0]))
+        lo, hi = float(t[i - 1]), float(t[i])
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if (np.asarray(margins(self.evaluate(np.array([mid]))[0])) < 0.0).any():
+                hi = mid
+            else:
+                lo = mid
+        row = np.asarray(margins(self.evaluate(np.array([hi]))[0]))[0]
+        return hi, int(np.argmin(row))
+
     def evaluate_grid(self, t: Array) -> tuple[Array, Array, Array]:
         """:meth:`evaluate` for a 1-D array of times by the compiled kernel (the controller's
         hot path; equal to :meth:`evaluate` up to rounding, checked by the tests)."""
