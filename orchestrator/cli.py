@@ -330,7 +330,8 @@ def _parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=int, default=None, metavar="N",
                        help="local worker processes (default: the CPUs; 0: in this process)")
     where.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                       help="run on this Dask distributed scheduler, e.g. tcp://host:8786")
+                       help="run on this Dask distributed scheduler, e.g. tcp://host:8786 (it runs our "
+                            "code and its results are unpickled here: trust it like a login)")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
                    help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")

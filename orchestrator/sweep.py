@@ -74,10 +74,17 @@ Execution
   threads here, so the lag metric can differ from the pool's in the last bits).
 * ``scheduler``: a Dask distributed scheduler address (or a ``distributed.Client`` or a
   cluster object).  The FMU files are sent once to every worker (``scatter``, broadcast)
-  and written to the worker's local directory on its first run; runs in one worker process
-  are serialized (FMUs in one process share one interpreter).  A scheduler address is
-  checked before anything starts: one that does not accept a connection within
-  :data:`SCHEDULER_TIMEOUT` seconds is an error (:func:`check_scheduler`).
+  and written to a private folder (``tempfile.mkdtemp``) in the worker's local directory on
+  its first run; runs in one worker process are serialized (FMUs in one process share one
+  interpreter).  A scheduler address is checked before anything starts: one that does not
+  accept a connection within :data:`SCHEDULER_TIMEOUT` seconds is an error
+  (:func:`check_scheduler`).  The scheduler and its workers must be trusted like a login on
+  this machine: they run code sent by pickle and the rows they return are unpickled here.
+* Interrupts: the local workers ignore SIGINT; when the sweep is interrupted (Ctrl-C,
+  SIGTERM turned into :class:`~orchestrator.errors.Interrupted` by the CLI) it terminates
+  them and compacts its table; a watchdog thread in every worker exits it when the sweep's
+  process is gone (``kill -9``).
+* Several processes may write one table: :class:`Table` locks and merges.
 """
 from __future__ import annotations
 
