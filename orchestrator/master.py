@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .clearance import clearance_warnings
 from .errors import FmuCallError, Interrupted, MasterError
 from .mapping import connection_transform, fmu_value, mapped_interface
 from .provenance import column_units, write_run_files
@@ -511,6 +512,8 @@ class Master:
         interfaces = {inst.name: mapped_interface(read_interface(inst.fmu), inst.mapping)
                       for inst in sc.instances}
         check_compatibility(sc, interfaces)
+        for warning in clearance_warnings(sc, interfaces):   # a touchdown ahead, not an error
+            log.warning("%s", warning)
         log.info("scenario %s: %d instance(s), %d steps of %g s to t = %g s", sc.name,
                  len(sc.instances), sc.n_steps, sc.step_size, sc.final_time)
 

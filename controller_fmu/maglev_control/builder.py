@@ -75,7 +75,8 @@ def check_air_gaps(reference: Reference, model: ShaftModel) -> None:
     to pass through a magnet: the force law (2) is singular there and the backup bearings
     (inside the air gaps) stop the shaft before.  Leaving the smaller backup clearance is not
     refused here (the controller does not know the bearings; a touchdown may be the point of
-    a scenario): the run's status reports the touchdown.
+    a scenario): the orchestrator warns of it (``orchestrator/clearance.py``) and the run's
+    status reports the touchdown.
 
     Raises
     ------

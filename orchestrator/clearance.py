@@ -1,0 +1,93 @@
+"""A scenario's reference trajectories against its plants' backup-bearing clearances.
+
+The controller refuses a trajectory that closes an air gap of its model
+(:func:`maglev_control.builder.check_air_gaps`); it does not know the backup bearings, whose
+clearance (0.25 mm radial, 0.30 mm axial by default) is a parameter of the plant.  A scenario
+knows both, so before the first step the master asks :func:`clearance_warnings` whether a
+controller's trajectory leaves the clearance of a plant, evaluated at the bearing planes
+(eq. (3): ``X``, ``(y_v, z_v)``, ``(y_h, z_h)``).  That is a warning, not an error: a
+touchdown may be what the scenario is about (then it says ``[metrics] expect = "touchdown"``
+and is not warned); the run's status reports the touchdown either way.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+__all__ = ["clearance_warnings"]
+
+_PLANT = ("clearance_radial", "clearance_axial", "l_fv", "l_fh")
+_MARGINS = ("the axial clearance", "the radial clearance at bearing v",
+            "the radial clearance at bearing h")
+
+
+def _value(spec: Any, iface: Any, name: str) -> Any:
+    if name in spec.parameters:
+        return spec.parameters[name]
+    return iface.variables[name].start
+
+
+def clearance_warnings(scenario: Any, interfaces: Mapping[str, Any]) -> list[str]:
+    """One line per (controller, plant) pair whose trajectory leaves the plant's clearance.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    interfaces : mapping
+        ``{instance: FmuInterface}`` as the scenario sees them (mapped names).
+
+    Returns
+    -------
+    list of str
+        ``"<scenario>: the trajectory of <controller> leaves the axial clearance of <plant>
+        (0.0003 m) first at t = 0.0123 s (X = 0.0003 m): expect a touchdown"``.
+    """
+    from maglev_control.trajectory import FLAT_OUTPUTS, Reference, TrajectoryError
+    from maglev_shaft import ShaftModel, ShaftParameters
+
+    from .status import expected_outcomes
+
+    if "touchdown" in expected_outcomes(getattr(scenario, "metrics", {}) or {}):
+        return []
+    specs = {s.name: s for s in scenario.instances}
+    refs: dict[str, Any] = {}
+    plants: dict[str, tuple[float, ...]] = {}
+    for name, iface in interfaces.items():
+        spec = specs[name]
+        if "trajectory" in iface.variables:
+            try:
+                refs[name] = Reference(str(_value(spec, iface, "trajectory") or "{}"))
+            except TrajectoryError:
+                continue                     # the controller reports it at initialization
+        if all(v in iface.variables for v in _PLANT):
+            try:
+                plants[name] = tuple(float(_value(spec, iface, v)) for v in _PLANT)
+            except (TypeError, ValueError):
+                continue
+    out: list[str] = []
+    for pname, (c_rad, c_ax, l_fv, l_fh) in plants.items():
+        try:
+            S = ShaftModel(ShaftParameters(l_fv=l_fv, l_fh=l_fh)).S[0::2, :5]   # planes, (3)
+        except ValueError:
+            continue                         # the plant reports impossible parameters
+
+        def margins(r: np.ndarray) -> np.ndarray:
+            s = r[:, :5] @ S.T
+            return np.stack([c_ax - np.abs(s[:, 0]), c_rad - np.hypot(s[:, 1], s[:, 3]),
+                             c_rad - np.hypot(s[:, 2], s[:, 4])], axis=1)
+
+        for cname, ref in refs.items():
+            hit = ref.first_exit(margins)
+            if hit is None:
+                continue
+            t, which = hit
+            q = ref.evaluate(np.array([t]))[0][0, :5]
+            rows = (0,) if which == 0 else ((1, 3) if which == 1 else (2, 4))
+            axis = int(np.argmax(np.abs(S[list(rows)] * q).max(axis=0)))
+            limit = c_ax if which == 0 else c_rad
+            out.append(f"{scenario.name}: the trajectory of {cname} leaves {_MARGINS[which]} of "
+                       f"{pname} ({limit:.6g} m) first at t = {t:.6g} s ({FLAT_OUTPUTS[axis]} = "
+                       f"{q[axis]:.6g}): expect a touchdown")
+    return out
