@@ -71,7 +71,7 @@ Execution
   The workers get ``OPENBLAS_NUM_THREADS=1`` (and OMP/MKL, unless set): two workers with
   multi-threaded BLAS on two cores made the metrics 5-20 times slower.
 * ``workers = 0``: in this process, one run after the other (debugging; BLAS keeps its
-  threads here, so the lag metric can differ from the pool's in the last bits).
+  threads here).
 * ``scheduler``: a Dask distributed scheduler address (or a ``distributed.Client`` or a
   cluster object).  The FMU files are sent once to every worker (``scatter``, broadcast)
   and written to a private folder (``tempfile.mkdtemp``) in the worker's local directory on

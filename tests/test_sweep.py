@@ -55,8 +55,8 @@ def small(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> sweep.Swee
 
 
 #: The same runs done one by one with the master, overrides written out by hand.  In a
-#: subprocess with single-threaded OpenBLAS like the sweep's workers: the lag metric sums
-#: 20 000-term dot products whose last bits depend on the BLAS thread count.
+#: subprocess with single-threaded OpenBLAS like the sweep's workers, so that nothing that
+#: depends on the BLAS thread count can differ in the last bits.
 ONE_BY_ONE = """
 import json, sys
 from orchestrator.master import run_scenario
