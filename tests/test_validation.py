@@ -302,3 +302,20 @@ def test_sweep_exits_1_when_a_row_is_not_ok(tmp_path, fmu_dir, capsys):
     last = captured.err.strip().splitlines()[-1]
     assert "1 of 2 run(s) not ok" in last and "failed" in last
     assert str(tmp_path / "o" / "oneworse" / "oneworse.csv") in captured.out
+
+
+def test_a_run_whose_results_cannot_be_written_ends_with_the_error_not_a_status(tmp_path, fmu_dir,
+                                                                               monkeypatch, capsys):
+    from orchestrator.recorder import Recorder
+
+    def full(self):
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(Recorder, "close", full)
+    rc = cli.main(["run", "fig2-mean", "--out", str(tmp_path), "--fmu-dir", str(fmu_dir),
+                   "--set", "scenario.stop_time=0.01"])
+    captured = capsys.readouterr()
+    last = captured.err.strip().splitlines()[-1]
+    assert rc == 1 and last.startswith("orchestrate: error: ") and "No space left on device" in last
+    assert "fig2-mean:" not in captured.out  # no status line for a run that did not end properly
+    assert not (tmp_path / "fig2-mean").exists()  # nothing presented as complete results
