@@ -39,7 +39,10 @@ INCOMPLETE_MARKER = "INCOMPLETE.txt"
 
 
 def check_writable_dir(path: Path | str, what: str = "--out") -> Path:
-    """Create ``path`` (and its parents) if missing and check that files can be created in it.
+    """Check that ``path`` is, or can be created as, a folder that takes new files.
+
+    Nothing is created: the check writes (and removes) a probe file in ``path`` or, if it
+    does not exist yet, in its nearest existing parent.
 
     Raises
     ------
@@ -47,13 +50,17 @@ def check_writable_dir(path: Path | str, what: str = "--out") -> Path:
         With a one-line message naming ``what`` and ``path``.
     """
     path = Path(path)
+    existing = path
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise OSError(f"{what} {path}: {existing} is not a folder")
     try:
-        path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=path)
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=existing)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OSError(f"{what} {path}: cannot write there: {exc.strerror or exc}") from None
+        raise OSError(f"{what} {path}: cannot write into {existing}: {exc.strerror or exc}") from None
     return path
 
 
@@ -67,7 +74,7 @@ def check_writable_file(path: Path | str, what: str = "--json") -> Path:
         With a one-line message naming ``what`` and ``path``.
     """
     path = Path(path)
-    parent = path.parent if str(path.parent) else Path(".")
+    parent = path.parent
     if path.is_dir():
         raise OSError(f"{what} {path}: is a folder, not a file name")
     if not parent.is_dir():

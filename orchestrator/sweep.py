@@ -41,7 +41,10 @@ functions ``abs min max round int float sqrt exp log log10 ceil floor``; no inte
 result may be an integer above 1024 bits or a text above 10 000 characters (checked before
 ``**`` and ``*`` compute it, so ``10 ** 10 ** 10`` fails at once).  Everything is
 checked when the file is loaded: unknown keys, variables, instances or parameters are
-errors with close matches; a variable that no target uses and a target set twice too.
+errors with close matches; a variable that no target uses and a target set twice too; and
+the scenario of every point is validated (:func:`~orchestrator.scenario.scenario_from_dict`:
+e.g. a ``Ta`` that the step does not divide), so such a mistake stops the sweep before its
+first run instead of ending as a failed row.
 
 Each run is identified by a hash of what it sets, the base scenario and the FMU files
 (``run_id``).  The results table ``<out>/<name>/<name>.csv`` gets one row per finished run
@@ -747,6 +750,17 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     if len(points) < n_all:
         log.warning("sweep %s: %d of %d points repeat an earlier point's settings and are run once",
                     name, n_all - len(points), n_all)
+    # every point's scenario checked now (about 2 ms each), not found as a failed row after
+    # the runs before it
+    from .scenario import scenario_from_dict
+
+    for p in points:
+        try:
+            scenario_from_dict(scenario_dict(base_raw, p.settings), base_dir=base_path.parent,
+                               fmu_dir=fmu_dir, label=base_path.name)
+        except ScenarioError as exc:
+            shown = ", ".join(f"{k} = {v!r}" for k, v in p.variables.items())
+            raise ctx.error(f"point {p.index} ({shown}): {exc}") from None
     targets = tuple(owner)
     return Sweep(name=name, description=description, base=base_path,
                  base_raw=MappingProxyType(base_raw), variables=tuple(variables),

@@ -62,7 +62,7 @@ def test_a_misspelt_metrics_key_fails_before_any_file_is_written(tmp_path, fmu_d
     rc = cli.main(["run", str(scen), "--out", str(tmp_path / "out"), "--fmu-dir", str(fmu_dir)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 1 and err[-1].startswith("orchestrate: error: ") and "sample_period" in err[-1]
-    assert list((tmp_path / "out").iterdir()) == []  # nothing ran, nothing written
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
 
 
 @pytest.mark.parametrize("setting, words, not_words", [
@@ -109,7 +109,7 @@ def test_initialization_errors_are_one_line_without_traceback(tmp_path, fmu_dir,
         assert word in err[-1]
     assert "Traceback" not in proc.stderr and "File \"" not in proc.stderr
     assert "nan" not in proc.stderr and "kept in" not in proc.stderr
-    assert list(out.iterdir()) == []  # no header-only CSV presented as results
+    assert not out.exists() or list(out.iterdir()) == []  # no header-only CSV presented as results
     verbose = _cli("-v", *args, cwd=tmp_path)
     assert verbose.returncode == 1 and "Traceback (most recent call last)" in verbose.stderr
     assert verbose.stderr.strip().splitlines()[-1] == err[-1]
@@ -319,3 +319,24 @@ def test_a_run_whose_results_cannot_be_written_ends_with_the_error_not_a_status(
     assert rc == 1 and last.startswith("orchestrate: error: ") and "No space left on device" in last
     assert "fig2-mean:" not in captured.out  # no status line for a run that did not end properly
     assert not (tmp_path / "fig2-mean").exists()  # nothing presented as complete results
+
+
+def test_every_sweep_point_is_checked_when_the_sweep_is_loaded(tmp_path, fmu_dir):
+    from orchestrator.sweep import load_sweep
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(textwrap.dedent("""
+        [sweep]
+        name = "badpoint"
+        base = "study-step"
+        [grid]
+        "controller.Ta" = [0.001, 0.00075]
+        [set]
+        "scenario.step_size" = 0.0005
+        "scenario.stop_time" = 0.01
+        """))
+    with pytest.raises(SweepError) as err:
+        load_sweep(spec, fmu_dir)
+    msg = str(err.value)
+    assert "point 1 (controller.Ta = 0.00075)" in msg and "does not divide Ta = 0.00075" in msg
+    assert not (tmp_path / "badpoint").exists()
