@@ -71,6 +71,8 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
             ("maglev_shaft", "maglev_fmi", "maglev_control")),
     FmuSpec("ShaftControllerVoltage", "maglev_control", "shaft_controller_voltage.py",
             ("maglev_shaft", "maglev_fmi", "maglev_control")),
+    FmuSpec("ShaftControllerPID", "maglev_control", "shaft_controller_pid.py",
+            ("maglev_shaft", "maglev_fmi", "maglev_control")),
 )
 
 

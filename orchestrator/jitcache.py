@@ -52,7 +52,8 @@ EXERCISE_GROUPS: dict[str, tuple[tuple[str, Mapping[str, str]], ...]] = {
 EXERCISE_SCENARIOS = tuple(sc for group in EXERCISE_GROUPS.values() for sc in group)
 #: the exercise group whose loads an FMU ships (others: every file of its packages)
 FMU_GROUPS = {"ShaftPlantCurrent": "current", "ShaftControllerCurrent": "current",
-              "ShaftPlantVoltage": "voltage", "ShaftControllerVoltage": "voltage"}
+              "ShaftPlantVoltage": "voltage", "ShaftControllerVoltage": "voltage",
+              "ShaftControllerPID": "current"}     # the PID's compiled calls are the current group's
 
 _EXERCISE = r"""
 import json, sys

@@ -13,6 +13,7 @@ import numpy as np
 from maglev_shaft import COILS, PARAMETER_SPECS, ParameterError, ShaftModel, ShaftParameters
 
 from .controller import ControllerSettings, DiscreteFlatnessController
+from .pid import PidController, PidSettings
 from .trajectory import FLAT_OUTPUTS, Reference, TrajectoryError
 from .voltage import VoltageFlatnessController, VoltageSettings
 
@@ -59,12 +60,35 @@ _VOLTAGE = (
                         "the paper's literal reading", "Integer"),
 )
 
+_PID = (
+    ControllerParameter("i0", 2.25, "A", "bias current of every coil: coil currents i0 +- di per pair (PID only)"),
+    ControllerParameter("s_d", 5000.0, "rad/s", "pole of the PID's derivative filter, a = exp(-s_d Ta)"),
+    ControllerParameter("feedforward", True, None, "add the reference's acceleration through the linearized "
+                        "force law (off: the plain PID on the tracking error alone)", "Boolean"),
+)
+#: what the common parameters mean for the PID controller (same names, so scenarios swap it in)
+_PID_MEANING = {
+    "n_sub": "not used by the PID (accepted so that a scenario of ShaftControllerCurrent runs unchanged)",
+    "discretization": "not used by the PID (accepted so that a scenario of ShaftControllerCurrent runs unchanged)",
+    "s0": "rate of the PID's pole placement: triple pole exp(-s0 Ta) per bearing loop where the delayed loop "
+          "allows it, else the largest rate below s0 that it does",
+    "s_obs": "not used by the PID (it has no observer; the derivative filter is s_d)",
+    "beta_feedback": "integral action of the PID loops (the PID's counterpart of the disturbance estimation)",
+}
+KINDS = ("current", "voltage", "pid")
+
 
 def controller_parameters(kind: str) -> tuple[ControllerParameter, ...]:
-    """All parameters of the ``"current"`` or ``"voltage"`` controller, in FMU order: the
-    controller's own copy of the model parameters, then its settings."""
+    """All parameters of the ``"current"``, ``"voltage"`` or ``"pid"`` controller, in FMU order:
+    the controller's own copy of the model parameters, then its settings."""
+    if kind not in KINDS:
+        raise ParameterError(f"unknown controller kind {kind!r}; known: {', '.join(KINDS)}")
     model = tuple(ControllerParameter(s.name, s.default, s.unit, "controller model: " + s.description)
                   for s in PARAMETER_SPECS)
+    if kind == "pid":
+        common = tuple(ControllerParameter(p.name, p.default, p.unit, _PID_MEANING.get(p.name, p.description),
+                                           p.kind, p.variability) for p in _COMMON)
+        return model + common + _PID
     return model + _COMMON + (_VOLTAGE if kind == "voltage" else ())
 
 
@@ -96,7 +120,7 @@ def check_air_gaps(reference: Reference, model: ShaftModel) -> None:
         "the shaft cannot follow it (keep the trajectory inside the backup-bearing clearance)")
 
 
-def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessController:
+def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessController | PidController:
     """The controller for parameter ``values`` (defaults for missing names).
 
     Raises
@@ -116,6 +140,11 @@ def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessCo
                                   discretization=int(v["discretization"]))
     reference = Reference(str(v["trajectory"]))
     check_air_gaps(reference, model)
+    if kind == "pid":
+        pid = PidController(model, reference, settings, PidSettings(
+            i0=float(v["i0"]), s_d=float(v["s_d"]), feedforward=bool(v["feedforward"])))
+        pid.enabled = bool(v["levitation"])
+        return pid
     if kind == "voltage":
         ctl: DiscreteFlatnessController = VoltageFlatnessController(model, reference, settings, VoltageSettings(
             u_max=float(v["u_max"]), bias_current=float(v["bias_current"]),

@@ -1,0 +1,510 @@
+"""Decentralized PID control around a bias current: the industry's baseline, no FMI.
+
+Not in the paper.  Industrial active magnetic bearings run one PID loop per bearing axis
+around a bias (premagnetization) current ``i0`` with the force law linearized at the centre
+(Schweitzer & Maslen (eds.), *Magnetic Bearings*, Springer 2009, ch. 2 "Principle of active
+magnetic suspension" for the linearization and ch. 8 "Dynamics of the rigid rotor" for
+decentralized control of a rigid rotor).  :class:`PidController` is that controller on the
+paper's plant, with the interface of :class:`~maglev_control.controller.DiscreteFlatnessController`
+so that the FMU ``ShaftControllerPID`` swaps in for ``ShaftControllerCurrent`` by model name.
+
+Linearization (:func:`linearized_pair`, :func:`operating_current`)
+--------------------------------------------------------------------
+Coil ``p`` of a pair carries ``i0 + di``, coil ``n`` carries ``i0 - di``; the shaft's
+displacement ``s`` towards ``p`` shortens gap ``p`` and lengthens gap ``n`` (3).  The pair force
+of (2), ``F = k_p (i0 + di)^2/(sigma_p - s)^2 - k_n (i0 - di)^2/(sigma_n + s)^2``, linearized at
+``s = 0`` and the operating point ``di = di0``::
+
+    F0  = k_p (i0 + di0)^2/sigma_p^2 - k_n (i0 - di0)^2/sigma_n^2
+    k_i = dF/d(di) = 2 (k_p (i0 + di0)/sigma_p^2 + k_n (i0 - di0)/sigma_n^2)
+    k_s = dF/ds    = 2 (k_p (i0 + di0)^2/sigma_p^3 + k_n (i0 - di0)^2/sigma_n^3)
+
+so ``F ~ F0 + k_i (di - di0) + k_s s``.  For equal coils and ``di0 = 0`` these are the textbook
+``k_i = 4 k i0/sigma^2`` and ``k_s = 4 k i0^2/sigma^3``.  ``di0`` is the control current that
+holds the static load at the centre (the pair forces of (5) at rest; for equal coils
+``di0 = F sigma^2/(4 k i0)`` exactly).  The operating point matters: at ``i0 = 1 A`` the load
+current of the ``v`` bearing (0.52 A) raises its negative stiffness by 27 % over the unloaded
+value, and a design for the unloaded value let the tilting mode grow.
+
+Decentralized structure
+-----------------------
+One loop per pair ``x, vy, hy, vz, hz`` on the shaft's displacement ``s_j`` at that pair's
+force plane, computed from the four sensors by the geometry (4) and (3) (a static
+transformation, so that the loops are collocated although sensors and magnets sit in
+different planes).  Each loop is designed for the mass ``m_j`` its pair carries when the shaft
+is accelerated along the pair's axis (the inverse (5): ``m`` for ``x``, ``m l_fh/L`` for ``vy``
+and ``vz``, ``m l_fv/L`` for ``hy`` and ``hz``, ``L = l_fv + l_fh``), the static load share of
+Schweitzer & Maslen's decentralized design.  The negative stiffness acts at both planes alike,
+so translation and tilt stay coupled (``l_fv != l_fh``) and the rigid-body modes of the whole
+shaft do not have exactly the placed poles; ``tests/test_pid.py`` checks that the sampled
+two-plane loop is stable and how fast its slowest mode is.  The gyroscopic coupling of
+(1d)/(1e) is ignored (decentralized control cannot use it).
+
+Discrete law, timing (docs/design.md section 7)
+----------------------------------------------
+At ``t_k`` each loop samples its error ``e_k = s_j(t_k) - s_j,ref(t_k)`` and computes::
+
+    I_k = I_{k-1} + Ta e_k                                            (integral)
+    D_k = a D_{k-1} + (1 - a) (e_k - e_{k-1})/Ta,  a = exp(-s_d Ta)    (filtered derivative)
+    di_{k+1} = di0 [+ di_ff] - (K_P e_k + K_I I_k + K_D D_k)
+
+applied from ``t_{k+1}`` to ``t_{k+2}``: the same one period of computation delay as the
+flatness controllers.  With ``feedforward`` on (the default) ``di_ff = (m_j s_ref'' - k_s s_ref)/k_i``
+at the middle of the period adds the reference's acceleration through the linearized model
+(a two-degree-of-freedom PID).  Off, the reference enters through the integral only: P and D
+act on the measured displacement (set-point weights 0, the I-PD form of Astrom & Hagglund,
+*Advanced PID Control*, ISA 2006, section 3.4), because the error-driven PD's zeros
+overshoot a reference step of this unstable loop by more than 20 times its height.  Currents
+``i0 +- di`` are clipped to ``[0, i_max]``; anti-windup by conditional integration: a loop does
+not integrate in a sample where its current exceeds ``i_max`` and integrating would drive it
+further.  Spin: the speed law ``D_phi = Theta1 (omega_ref' + s (omega_ref - omega_k))`` with the
+rate ``s`` of the ``x`` loop.
+
+Tuning (:func:`place_pid`, :func:`design_axis`): our pole-placement derivation
+------------------------------------------------------------------------------
+The linearized pair ``m_j s'' = k_s s + k_i di`` sampled with a zero-order hold at ``Ta`` is
+``s(z)/di(z) = B(z)/A(z)`` with ``A = z^2 - 2 cosh(lambda Ta) z + 1`` and
+``B = b (z + 1)``, ``b = k_i (cosh(lambda Ta) - 1)/k_s``, ``lambda = sqrt(k_s/m_j)``.  With the
+PID ``C(z) = K_P + K_I Ta z/(z - 1) + K_D (1 - a)(z - 1)/(Ta (z - a))`` and the delay ``1/z`` the
+closed loop has the characteristic polynomial (degree 5)::
+
+    P(z) = z (z - 1)(z - a) A(z) + B(z) N(z),
+    N(z) = K_P (z - 1)(z - a) + K_I Ta z (z - a) + K_D (1 - a)(z - 1)^2/Ta,
+
+linear in the gains.  They are chosen so that ``P`` has a triple root at ``z_c = exp(-s Ta)``:
+the double pole of the flatness controller's error dynamics (7) and the integrator's pole at
+the same place (``P(z_c) = P'(z_c) = P''(z_c) = 0``, three linear equations).  The other two
+roots follow.  The rate is ``s = s0`` where that design leaves them no slower than ``z_c``;
+otherwise ``s`` is the largest rate below ``s0`` for which it does (bisection): with one period
+of delay a PID cannot place all five poles.  At ``Ta = 1 ms`` and the defaults the loops get
+126 rad/s (``vy``, ``vz``), 113 rad/s (``hy``, ``hz``) and 189 rad/s (``x``) against the
+flatness controller's ``s0 = 500 rad/s``.  Without integral action (``beta_feedback`` off) the
+same is done with ``K_I = 0`` and a double root (degree 4).
+
+Choice of the bias current (default ``i0 = 2.25 A``).  The linear range of a pair ends where
+one coil's current reaches 0, at ``|F| = 4 k i0^2/sigma^2``; it must contain the static load of
+the heavier bearing ``v``, 31.9 N (hover current 1.448 A of (8)), so ``i0 >= 0.72 A``.  The
+trajectories of Fig. 2 move the shaft by 100 um, a fifth of the gap, where the linearization
+at the centre is poor unless the bias dominates the control current; a larger bias, on the
+other hand, raises the negative stiffness ``k_s ~ i0^2`` and the unstable pole ``lambda ~ i0``
+that the delayed loop must outrun (3.5 A: no placement at all; the textbook ``i_max/2 = 4 A``
+is out of reach at ``Ta = 1 ms``).  Measured on Fig. 2 (fig2-pid) with feedforward, largest
+tracking error: 133 um at 1 A, 187 um at 1.5 A, 51 um at 2 A, 42 um at 2.25 A, 31 um at
+2.5 A, 295 um at 2.75 A (and without feedforward more than 270 um at every bias: the shaft
+reaches the backup bearings).  2.25 A is the middle of the working range.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.polynomial import polynomial as npoly
+from numpy.typing import NDArray
+
+from maglev_shaft import N_COILS, N_PAIRS, PAIRS, ParameterError, ShaftModel
+
+from .controller import ControllerOutput, ControllerSettings, Measurement
+from .trajectory import Reference
+
+__all__ = ["AxisDesign", "PidController", "PidSettings", "closed_loop_polynomial",
+           "design_axis", "linearized_pair", "operating_current", "place_pid", "sampled_pair", "tilt_poles"]
+
+Array = NDArray[np.float64]
+
+_SENSOR_NAMES = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
+
+
+@dataclass(frozen=True)
+class PidSettings:
+    """Settings of the PID that the flatness controller does not have.
+
+    Attributes
+    ----------
+    i0 : float
+        Bias current [A] of every coil (module docstring: choice of the bias).
+    s_d : float
+        Pole [rad/s] of the derivative's first-order filter, ``a = exp(-s_d Ta)``.
+    feedforward : bool
+        Add the reference's acceleration through the linearized model.
+    """
+
+    i0: float = 2.25
+    s_d: float = 5000.0
+    feedforward: bool = True
+
+    def validate(self, i_max: float) -> None:
+        """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
+        if not (math.isfinite(self.i0) and 0.0 < self.i0 < i_max):
+            raise ParameterError(f"PID bias current i0 = {self.i0!r} A must be > 0 and below i_max = {i_max!r} A")
+        if not (math.isfinite(self.s_d) and self.s_d > 0.0):
+            raise ParameterError(f"PID derivative filter pole s_d = {self.s_d!r} rad/s must be finite and > 0")
+
+
+def linearized_pair(k_p: float, k_n: float, sigma_p: float, sigma_n: float, i0: float,
+                    di0: float = 0.0) -> tuple[float, float, float]:
+    """Force law (2) of a differential pair ``i0 +- di`` linearized at the centre ``s = 0``.
+
+    Parameters
+    ----------
+    k_p, k_n : float
+        Force constants [N m^2/A^2] of the pair's coils ``p`` and ``n``.
+    sigma_p, sigma_n : float
+        Their nominal gaps [m].
+    i0 : float
+        Bias current [A].
+    di0 : float, optional
+        Control current of the operating point [A] (the one that holds the static load).
+
+    Returns
+    -------
+    F0, k_i, k_s : float
+        Pair force at the operating point [N], current gain ``dF/d(di)`` [N/A] and negative
+        stiffness ``dF/ds`` [N/m] there (module docstring).
+    """
+    ip, i_n = i0 + di0, i0 - di0
+    F0 = k_p * ip * ip / sigma_p ** 2 - k_n * i_n * i_n / sigma_n ** 2
+    k_i = 2.0 * (k_p * ip / sigma_p ** 2 + k_n * i_n / sigma_n ** 2)
+    k_s = 2.0 * (k_p * ip * ip / sigma_p ** 3 + k_n * i_n * i_n / sigma_n ** 3)
+    return F0, k_i, k_s
+
+
+def operating_current(k_p: float, k_n: float, sigma_p: float, sigma_n: float, i0: float,
+                      force: float) -> float:
+    """Control current ``di0`` at which the pair ``i0 +- di0`` exerts ``force`` at the centre.
+
+    ``alpha (i0 + d)^2 - beta (i0 - d)^2 = force`` with ``alpha = k_p/sigma_p^2``,
+    ``beta = k_n/sigma_n^2``; for equal coils ``d = force/(4 alpha i0)`` exactly.
+    """
+    alpha, beta = k_p / sigma_p ** 2, k_n / sigma_n ** 2
+    qa, qb, qc = alpha - beta, 2.0 * i0 * (alpha + beta), (alpha - beta) * i0 * i0 - force
+    if abs(qa) < 1e-12 * (alpha + beta):
+        return -qc / qb
+    return (-qb + math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa)
+
+
+def sampled_pair(mass: float, k_s: float, k_i: float, Ta: float) -> tuple[Array, Array]:
+    """Zero-order-hold sampling of ``mass s'' = k_s s + k_i di`` at ``Ta``.
+
+    Returns
+    -------
+    B, A : ndarray
+        Numerator ``b (z + 1)`` and denominator ``z^2 - 2 cosh(lambda Ta) z + 1`` of
+        ``s(z)/di(z)``, coefficients in increasing powers of ``z``; ``lambda = sqrt(k_s/mass)``.
+    """
+    c = math.cosh(math.sqrt(k_s / mass) * Ta)
+    b = k_i * (c - 1.0) / k_s
+    return np.array([b, b]), np.array([1.0, -2.0 * c, 1.0])
+
+
+def _loop_terms(B: Array, A: Array, a: float, Ta: float, integral: bool) -> tuple[Array, list[Array]]:
+    """``P = P0 + sum_g K_g P_g`` of :func:`closed_loop_polynomial`: ``P0`` and the ``P_g``."""
+    z = np.array([0.0, 1.0])
+    za = np.array([-a, 1.0])
+    z1 = np.array([-1.0, 1.0])
+    if integral:
+        P0 = npoly.polymul(npoly.polymul(npoly.polymul(z, z1), za), A)
+        terms = [npoly.polymul(z1, za), Ta * npoly.polymul(z, za), (1.0 - a) / Ta * npoly.polymul(z1, z1)]
+    else:
+        P0 = npoly.polymul(npoly.polymul(z, za), A)
+        terms = [za, (1.0 - a) / Ta * z1]
+    return P0, [npoly.polymul(B, t) for t in terms]
+
+
+def closed_loop_polynomial(B: Array, A: Array, a: float, Ta: float, gains: Array,
+                           integral: bool = True) -> Array:
+    """Characteristic polynomial ``P(z)`` of the sampled, delayed PID loop (module docstring).
+
+    Parameters
+    ----------
+    B, A : ndarray
+        Sampled pair from :func:`sampled_pair`.
+    a : float
+        Derivative filter pole ``exp(-s_d Ta)``.
+    Ta : float
+        Sampling period [s].
+    gains : array
+        ``(K_P, K_I, K_D)`` [A/m, A/(m s), A s/m], or ``(K_P, K_D)`` without integral action.
+    integral : bool
+
+    Returns
+    -------
+    ndarray
+        Coefficients in increasing powers of ``z`` (degree 5, or 4 without integral).
+    """
+    P0, terms = _loop_terms(B, A, a, Ta, integral)
+    P = P0.copy()
+    for g, t in zip(gains, terms):
+        P[:len(t)] += g * t
+    return P
+
+
+def place_pid(B: Array, A: Array, a: float, Ta: float, s: float, integral: bool = True
+              ) -> tuple[Array, Array]:
+    """Gains that give the loop a triple (double without integral) pole at ``exp(-s Ta)``.
+
+    Returns
+    -------
+    gains, poles : ndarray
+        ``(K_P, K_I, K_D)`` or ``(K_P, K_D)``, and all roots of :func:`closed_loop_polynomial`.
+    """
+    zc = math.exp(-s * Ta)
+    P0, terms = _loop_terms(B, A, a, Ta, integral)
+    n = len(terms)
+    rows = np.array([[npoly.polyval(zc, npoly.polyder(t, d)) if d else npoly.polyval(zc, t) for t in terms]
+                     for d in range(n)])
+    rhs = -np.array([npoly.polyval(zc, npoly.polyder(P0, d)) if d else npoly.polyval(zc, P0) for d in range(n)])
+    gains = np.linalg.solve(rows, rhs)
+    return gains, npoly.polyroots(closed_loop_polynomial(B, A, a, Ta, gains, integral))
+
+
+def _placed_ok(poles: Array, s: float, Ta: float, n_placed: int) -> bool:
+    """The roots other than the ``n_placed`` nearest ``exp(-s Ta)`` are no slower than it."""
+    zc = math.exp(-s * Ta)
+    rest = sorted(poles, key=lambda p: abs(p - zc))[n_placed:]
+    return bool(np.all(np.isfinite(poles))) and all(abs(p) <= zc * (1.0 + 1e-9) for p in rest)
+
+
+@dataclass(frozen=True)
+class AxisDesign:
+    """Linearization and tuning of one pair's loop."""
+
+    pair: str
+    mass: float              #: mass the loop carries [kg]
+    F0: float                #: pair force at the operating point (centre, di = di0) [N]
+    k_i: float               #: current gain [N/A]
+    k_s: float               #: negative stiffness [N/m]
+    s: float                 #: placed rate [rad/s] (s0, or the largest placeable below it)
+    gains: Array             #: (K_P, K_I, K_D) [A/m, A/(m s), A s/m]
+    a: float                 #: derivative filter pole
+    poles: Array = field(repr=False)   #: closed-loop poles (z-plane)
+
+
+def design_axis(pair: str, mass: float, F0: float, k_i: float, k_s: float, Ta: float, s_d: float,
+                s0: float, integral: bool = True) -> AxisDesign:
+    """Tune one loop by :func:`place_pid` at ``s0``, or at the largest rate below ``s0`` that
+    the delayed loop allows (bisection to 0.1 rad/s).
+
+    Raises
+    ------
+    ParameterError
+        If no rate down to 1 rad/s can be placed (bias current far too high for ``Ta``).
+    """
+    B, A = sampled_pair(mass, k_s, k_i, Ta)
+    a = math.exp(-s_d * Ta)
+    n_placed = 3 if integral else 2
+
+    def ok(s: float) -> bool:
+        return _placed_ok(place_pid(B, A, a, Ta, s, integral)[1], s, Ta, n_placed)
+
+    s = s0
+    if not ok(s0):
+        lo, hi = 1.0, s0
+        if not ok(lo):
+            raise ParameterError(
+                f"PID loop {pair}: no stable pole placement with one period of delay at Ta = {Ta!r} s "
+                f"(negative stiffness {k_s:.4g} N/m, unstable pole {math.sqrt(k_s / mass):.0f} rad/s): "
+                "lower the bias current i0 or the sampling period Ta")
+        while hi - lo > 0.1:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        s = lo
+    gains, poles = place_pid(B, A, a, Ta, s, integral)
+    full = np.array([gains[0], gains[1], gains[2]]) if integral else np.array([gains[0], 0.0, gains[1]])
+    return AxisDesign(pair, mass, F0, k_i, k_s, s, full, a, poles)
+
+
+def tilt_poles(design: AxisDesign, mass_factor: float, Ta: float) -> Array:
+    """Poles of a tilting mode: the loop of ``design`` acting on ``design.mass / mass_factor``
+    (``mass_factor = m l_fv l_fh/Theta2``, module docstring)."""
+    B, A = sampled_pair(design.mass / mass_factor, design.k_s, design.k_i, Ta)
+    integral = design.gains[1] != 0.0
+    g = design.gains if integral else design.gains[[0, 2]]
+    return npoly.polyroots(closed_loop_polynomial(B, A, design.a, Ta, g, integral))
+
+
+class PidController:
+    """Decentralized PID controller around a bias current for the current-controlled shaft.
+
+    Parameters
+    ----------
+    model : ShaftModel
+        The controller's model (linearization, geometry, static load).
+    reference : Reference
+    settings : ControllerSettings
+        The common settings: ``Ta``, ``s0`` (rate to place), ``i_max``, ``beta_feedback``
+        (integral action on/off); ``n_sub``, ``s_obs`` and ``discretization`` are not used.
+    pid : PidSettings
+    """
+
+    def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings,
+                 pid: PidSettings) -> None:
+        settings.validate()
+        pid.validate(settings.i_max)
+        self.model = model
+        self.reference = reference
+        self.settings = settings
+        self.pid = pid
+        self.discretization = settings.discretization     # accepted for the common interface
+        self.enabled = True
+        Ta = settings.Ta
+        p = model.params
+        # mass each pair carries: pair forces (5) for a unit acceleration along its axis
+        unit = np.zeros((N_PAIRS, 6))
+        for j, q in enumerate((0, 1, 1, 2, 2)):
+            unit[j, q] = 1.0
+        F_unit, _ = model.pair_forces_for_accelerations(unit, 0.0, 0.0, 0.0, 0.0)
+        F_rest, _ = model.pair_forces_for_accelerations(np.zeros(6), 0.0, 0.0, 0.0, 0.0)
+        masses = np.diag(F_unit - F_rest)
+        k, sigma = model.k, model.sigma
+        self.designs: list[AxisDesign] = []
+        di0 = np.empty(N_PAIRS)
+        for j, pair in enumerate(PAIRS):
+            coils = (k[2 * j], k[2 * j + 1], sigma[2 * j], sigma[2 * j + 1], pid.i0)
+            di0[j] = operating_current(*coils, float(F_rest[j]))
+            F0, k_i, k_s = linearized_pair(*coils, di0[j])
+            self.designs.append(design_axis(pair, float(masses[j]), F0, k_i, k_s, Ta, pid.s_d,
+                                            settings.s0, settings.beta_feedback))
+        d = self.designs
+        self._gains = np.array([x.gains for x in d])             # (5, 3)
+        self._a = np.array([x.a for x in d])
+        self._k_i = np.array([x.k_i for x in d])
+        self._k_s = np.array([x.k_s for x in d])
+        self._mass = np.array([x.mass for x in d])
+        self._di_static = di0
+        #: set-point weight of the P and D terms: 1 with feedforward, 0 without (I-PD form)
+        self._w = 1.0 if pid.feedforward else 0.0
+        #: rate of the spin speed law [rad/s]
+        self.s_spin = d[0].s
+        #: force planes <- coordinates (X, Y, Z, psi, theta): the p-coil rows of (3)
+        self._S5 = np.ascontiguousarray(model.S[0::2, :5])
+        self._S5_inv = np.linalg.inv(self._S5)
+        self.tilt_mass_factor = p.m * p.l_fv * p.l_fh / p.Theta2
+        self.n_saturated = 0
+        self.n_both_on = 0
+        self.n_missing = 0
+        self.missing: tuple[str, ...] = ()
+        self._reset_state()
+
+    @property
+    def placed_rates(self) -> dict[str, float]:
+        """Rate [rad/s] placed per pair (``s0`` where possible)."""
+        return {x.pair: x.s for x in self.designs}
+
+    def _reset_state(self) -> None:
+        self._I = np.zeros(N_PAIRS)
+        self._D = np.zeros(N_PAIRS)
+        self._e_prev = np.zeros(N_PAIRS)
+        self._first_sample = True
+        self._U = np.zeros(N_COILS)
+        self._D_phi = 0.0
+        self._nu = np.zeros(5)
+        self._q = np.zeros(5)
+        self._v = np.zeros(5)
+
+    # ------------------------------------------------------------------ law
+    def _feedforward(self, r: Array, rdd: Array) -> Array:
+        """``di0`` plus, with ``feedforward``, ``(m_j s_ref'' - k_s s_ref)/k_i`` for the reference
+        ``r`` and its acceleration ``rdd`` (shape (6,), at the middle of the period)."""
+        if not self.pid.feedforward:
+            return self._di_static
+        return self._di_static + (self._mass * (self._S5 @ rdd[:5]) - self._k_s * (self._S5 @ r[:5])) / self._k_i
+
+    def currents(self, di: Array) -> tuple[Array, Array, bool]:
+        """Coil currents ``i0 +- di`` per pair: requested, applied (clipped to ``[0, i_max]``),
+        and whether a current exceeded ``i_max``."""
+        i0 = self.pid.i0
+        requested = np.empty(N_COILS)
+        requested[0::2] = i0 + di
+        requested[1::2] = i0 - di
+        applied = np.clip(requested, 0.0, self.settings.i_max)
+        return requested, applied, bool(requested.max() > self.settings.i_max)
+
+    def _output(self, t: float, r: Array, requested: Array, saturated: bool) -> ControllerOutput:
+        return ControllerOutput(t=t, coil=self._U.copy(), D_phi=self._D_phi, ref=r, q_hat=self._q.copy(),
+                                v_hat=self._v.copy(), beta_hat=self._beta(), nu=self._nu.copy(),
+                                saturated=saturated, requested=requested)
+
+    def _beta(self) -> Array:
+        """Constant disturbance acceleration that the integrators cancel: minus the accelerations
+        of the integral parts' forces ``-k_i K_I I_j`` (the analogue of the observers' ``beta``)."""
+        F_int = -self._k_i * self._gains[:, 1] * self._I
+        return -(self.model.bearing_accelerations(float(self._q[0]), F_int) - self.model.gravity)
+
+    def _commit(self, t_next: float, r_next: Array, di: Array, D_phi: float) -> ControllerOutput:
+        requested, applied, saturated = self.currents(di)
+        self.n_saturated += saturated
+        self.n_both_on += int(np.count_nonzero((applied[0::2] > 0.0) & (applied[1::2] > 0.0)))
+        self._U, self._D_phi = applied, D_phi
+        q6 = np.append(self._q, 0.0)
+        forces = self.model.pair_forces(self.model.coil_forces(applied, self.model.bounded_air_gaps(q6)))
+        self._nu = self.model.bearing_accelerations(float(self._q[0]), forces)
+        return self._output(t_next, r_next, requested, saturated)
+
+    def initialize(self, t0: float = 0.0) -> ControllerOutput:
+        """Reset; ``U_0`` is the bias with the static load (and feedforward) fed forward."""
+        self._reset_state()
+        r, rd, rdd = self.reference.evaluate(np.array([t0, t0 + 0.5 * self.settings.Ta]))
+        self._q, self._v = r[0, :5].copy(), rd[0, :5].copy()
+        self.n_saturated = self.n_both_on = self.n_missing = 0
+        self.missing = ()
+        if not self.enabled:
+            return self._commit_off(t0, r[0])
+        return self._commit(t0, r[0], self._feedforward(r[1], rdd[1]), 0.0)
+
+    def _commit_off(self, t_next: float, r_next: Array) -> ControllerOutput:
+        self._U, self._D_phi = np.zeros(N_COILS), 0.0
+        self._nu = self.model.bearing_accelerations(float(self._q[0]), np.zeros(5))
+        return self._output(t_next, r_next, np.zeros(N_COILS), False)
+
+    def step(self, t_k: float, y: Measurement) -> ControllerOutput:
+        """Sample at ``t_k``, compute ``U_{k+1}`` (shown from ``t_{k+1}`` on).
+
+        A non-finite position sample (a failed sensor) holds the previous input and freezes the
+        loops; a non-finite ``omega``/``phi`` holds the torque.  :attr:`missing` names them.
+        """
+        st = self.settings
+        Ta = st.Ta
+        t_next = t_k + Ta
+        values = (y.X, y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh, y.omega, y.phi)
+        self.missing = tuple(n for n, v in zip(_SENSOR_NAMES, values) if not math.isfinite(v))
+        if self.missing:
+            self.n_missing += 1
+        positions_ok = all(math.isfinite(v) for v in values[:5])
+        spin_ok = math.isfinite(y.omega)
+        # reference at the sample, at the start and at the middle of the coming period
+        r, rd, rdd = self.reference.evaluate_grid(np.array([t_k, t_next, t_next + 0.5 * Ta]))
+        if positions_ok:
+            Y, Z, psi, theta = self.model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
+            self._q = np.array([y.X, Y, Z, psi, theta])
+        if not self.enabled:
+            if positions_ok:
+                self._e_prev = self._S5 @ (self._q - self._w * r[0, :5])
+            return self._commit_off(t_next, r[1])
+        if not positions_ok:
+            return self._output(t_next, r[1], self._U.copy(), False)     # hold the previous input
+        y_planes = self._S5 @ self._q                            # displacements at the force planes (3)
+        r_planes = self._S5 @ r[0, :5]
+        e = y_planes - r_planes                                  # the integral acts on the error
+        e_pd = y_planes - self._w * r_planes                     # P and D: set-point weight w
+        if self._first_sample:
+            self._e_prev = e_pd
+            self._first_sample = False
+        g = self._gains
+        self._D = self._a * self._D + (1.0 - self._a) * (e_pd - self._e_prev) / Ta
+        self._e_prev = e_pd
+        I_new = self._I + Ta * e
+        base = self._feedforward(r[2], rdd[2])
+        fb_pd = g[:, 0] * e_pd + g[:, 2] * self._D
+        di = base - (fb_pd + g[:, 1] * I_new)
+        # anti-windup: no integration where the current is at its limit and it would push further
+        over = (np.abs(di) > st.i_max - self.pid.i0) & (-g[:, 1] * e * di > 0.0)
+        I_new = np.where(over, self._I, I_new)
+        di = base - (fb_pd + g[:, 1] * I_new)
+        self._I = I_new
+        self._v = self._S5_inv @ self._D + self._w * rd[0, :5]
+        if spin_ok:
+            D_phi = self.model.params.Theta1 * (float(rdd[1, 5]) + self.s_spin * (float(rd[1, 5]) - y.omega))
+        else:
+            D_phi = self._D_phi
+        return self._commit(t_next, r[1], di, D_phi)
