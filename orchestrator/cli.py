@@ -192,6 +192,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
         level = max(logging.getLogger().getEffectiveLevel(), logging.WARNING)
         extra.append(run_studies(out, fmu_dir, log_level=level).section)
+    if not args.no_pid_comparison:
+        from .pid_comparison import run_pid_comparison
+
+        extra.append(run_pid_comparison(out, fmu_dir).section)
     report = write_paper_report(runs, out, extra_sections=extra)
     print(report)
     return 0
@@ -308,7 +312,8 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "paper", help="run the paper's scenarios (Figs. 2-4) and write a Markdown report",
         description="Runs fig2, fig2-mean, fig2-quasi, fig3-mean, fig3-quasi and fig4, and the fault "
-                    "scenarios; writes <out>/report.md with the figures, metrics and checks.")
+                    "scenarios, and compares the flatness controller with the PID baseline on Figs. 2 "
+                    "and 3; writes <out>/report.md with the figures, metrics and checks.")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
                    help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
@@ -317,6 +322,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-studies", action="store_true",
                    help="skip the parameter studies (Ta and model-mismatch sweeps, about a minute "
                         "on 2 cores; their tables in <out>/studies are reused when present)")
+    p.add_argument("--no-pid-comparison", action="store_true",
+                   help="skip the comparison with the PID baseline ShaftControllerPID (Figs. 2 and 3 "
+                        "and hover at rest with both controllers, orchestrator/pid_comparison.py)")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser(

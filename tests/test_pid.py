@@ -267,3 +267,33 @@ def test_scenario_swaps_the_controller_by_model_name(fmu_dir):
     # the PID carries bias currents: both coils of all five pairs on, losses far above the flatness law's
     assert pid["controller.n_both_on"][-1] >= 5 * 30 and flat["controller.n_both_on"][-1] == 0
     assert np.mean(pid["plant.P_loss"]) > 5 * np.mean(flat["plant.P_loss"])
+
+
+# ----------------------------------------------------------------------------- the comparison
+def test_comparison_phase_windows_and_means():
+    """The report's numbers on a synthetic run: P_loss 1 W in the transitions, 3 W in the holds."""
+    from types import SimpleNamespace
+
+    from orchestrator.pid_comparison import Variant, measure, phase_windows
+
+    traj = {"Y": {"initial": 0.0, "moves": [{"start": 0.01, "duration": 0.005, "to": 1e-4},
+                                            {"start": 0.03, "duration": 0.005, "to": 0.0}]}}
+    inst = SimpleNamespace(parameters={"trajectory": json.dumps(traj)})
+    scenario = SimpleNamespace(instance=lambda name: inst, stop_time=0.05)
+    t = np.arange(500) * 1e-4
+    moving = ((t >= 0.01) & (t < 0.015)) | ((t >= 0.03) & (t < 0.035))
+    data = {"time": t, "plant.P_loss": np.where(moving, 1.0, 3.0), "plant.Y": np.where(moving, 2e-6, 0.0),
+            "controller.Y_ref": np.zeros_like(t)}
+    for c in COILS:
+        data[f"controller.i_{c}"] = np.full_like(t, 2.0 if c.endswith("_p") else 0.0)
+    data["controller.i_vy_n"] = np.full_like(t, 0.5)
+    run = SimpleNamespace(scenario=scenario, result=SimpleNamespace(data=data),
+                          status=SimpleNamespace(status="ok", message=lambda: "ok"))
+    w = phase_windows(run)  # type: ignore[arg-type]
+    assert list(w) == ["transitions", "holds"]
+    assert np.allclose(w["transitions"], [(0.01, 0.015), (0.03, 0.035)], rtol=0, atol=1e-15)
+    assert np.allclose(w["holds"], [(0.0, 0.01), (0.015, 0.03), (0.035, 0.05)], rtol=0, atol=1e-15)
+    row = measure(Variant("x", "fig2", "c", "fig2-mean"), run)  # type: ignore[arg-type]
+    assert row["P_loss_transitions_W"] == 1.0 and row["P_loss_holds_W"] == 3.0
+    assert row["max_error_m"] == 2e-6 and row["max_error_holds_m"] == 0.0
+    assert row["peak_current_A"] == 2.0 and row["both_on_fraction"] == pytest.approx(0.2)
