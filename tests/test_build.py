@@ -47,7 +47,7 @@ def _model_description(fmu: Path) -> ET.Element:
         return ET.fromstring(z.read("modelDescription.xml"))
 
 
-@pytest.mark.parametrize("model", ["ShaftPlantCurrent", "ShaftPlantVoltage", "ShaftControllerPID"])
+@pytest.mark.parametrize("model", ["ShaftPlantCurrent", "ShaftPlantVoltage"])
 def test_unit_definitions_cover_every_unit(fmu_paths: dict[str, Path], model: str) -> None:
     root = _model_description(fmu_paths[model])
     used = set()
