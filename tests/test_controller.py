@@ -383,3 +383,28 @@ def test_trajectories_inside_the_gaps_are_accepted():
     build_controller({"trajectory": json.dumps({
         "Y": {"initial": -1e-4, "moves": [{"start": 0.005, "duration": 0.005, "to": 1e-4}]},
         "ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0}})}, "current")
+
+
+# ---------------------------------------------------------------- observer input nu (30)
+def test_nu_reading_law_is_the_mean_of_the_laws_accelerations_and_differs_from_applied():
+    """``nu_reading = 1``: nu is the mean of the law's accelerations (6) on the sub-samples less
+    beta; the default reading (applied currents at the predicted positions) differs from it
+    wherever the currents are clipped or the shaft moves within the period."""
+    from maglev_control.controller import NU_APPLIED, NU_LAW
+
+    traj = {"Y": {"initial": -1e-4, "moves": fig2_moves(2)}}
+    law = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(nu_reading=NU_LAW, i_max=5.0))
+    applied = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(nu_reading=NU_APPLIED, i_max=5.0))
+    rng = np.random.default_rng(3)
+    diffs = []
+    for _ in range(20):
+        q, v, b = rng.normal(0, 1e-4, 6), rng.normal(0, 2e-2, 6), rng.normal(0, 1.0, 5)
+        t = rng.uniform(0.004, 0.012)
+        _, _, _, a = law.predict(t, q, v)
+        expected = a[:, :5].mean(axis=0) - b
+        got = law.control(t, q, v, b).nu
+        assert np.allclose(got, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+        diffs.append(np.abs(applied.control(t, q, v, b).nu - got).max())
+    assert max(diffs) > 1e-3 * np.abs(expected).max()
+    with pytest.raises(ValueError, match="nu_reading"):
+        ControllerSettings(nu_reading=2).validate()

@@ -20,6 +20,7 @@ from maglev_control import (MEAN_VALUE, QUASI_CONTINUOUS, ControllerSettings, Di
                             Measurement, Reference)
 from maglev_control.observer import SubsystemObserver, ackermann_observer_gain, discrete_matrices
 from maglev_control.voltage import VoltageFlatnessController
+from maglev_control.controller import NU_APPLIED, NU_LAW
 from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator
 from maglev_shaft import AirGapClosedError, ShaftModel, ShaftParameters
 from maglev_shaft.kernels import pack_plant, rk_free_flight
@@ -97,8 +98,9 @@ def _law_pair(traj: dict, **kw) -> list[DiscreteFlatnessController]:
 @pytest.mark.parametrize("traj", [FIG2, FIG3], ids=["moves", "ellipse"])
 @pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
 @pytest.mark.parametrize("beta", [True, False])
-def test_discrete_law_kernel_equals_numpy(traj: dict, disc: int, beta: bool) -> None:
-    ref, fast = _law_pair(traj, discretization=disc, beta_feedback=beta, i_max=6.0)
+@pytest.mark.parametrize("nu_reading", [NU_APPLIED, NU_LAW])
+def test_discrete_law_kernel_equals_numpy(traj: dict, disc: int, beta: bool, nu_reading: int) -> None:
+    ref, fast = _law_pair(traj, discretization=disc, beta_feedback=beta, i_max=6.0, nu_reading=nu_reading)
     rng = np.random.default_rng(11)
     n_sat = 0
     for _ in range(60):
@@ -116,9 +118,11 @@ def test_discrete_law_kernel_equals_numpy(traj: dict, disc: int, beta: bool) -> 
     assert 0 < n_sat < 60          # both branches of the current limit were exercised
 
 
-def _current_loop(compiled: bool, traj: dict, disc: int, steps: int = 60) -> tuple[np.ndarray, int]:
+def _current_loop(compiled: bool, traj: dict, disc: int, steps: int = 60,
+                  nu_reading: int = NU_APPLIED) -> tuple[np.ndarray, int]:
     """Closed loop at Ta = 1 ms; sample 25 has a failed sensor (the Python path bridges it)."""
-    ctl = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(discretization=disc),
+    ctl = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(discretization=disc,
+                                                                            nu_reading=nu_reading),
                                      compiled=compiled)
     spin = traj.get("spin", {}).get("omega0", 0.0)
     sim = ShaftSimulator(P, initial=InitialState(v=np.array([0, 0, 0, 0, 0, spin], float)))
@@ -142,10 +146,11 @@ def _current_loop(compiled: bool, traj: dict, disc: int, steps: int = 60) -> tup
 
 @pytest.mark.parametrize("traj", [FIG2, FIG3], ids=["moves", "ellipse"])
 @pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
-def test_current_sample_kernel_equals_numpy_loop(traj: dict, disc: int) -> None:
+@pytest.mark.parametrize("nu_reading", [NU_APPLIED, NU_LAW])
+def test_current_sample_kernel_equals_numpy_loop(traj: dict, disc: int, nu_reading: int) -> None:
     """The one-call sample (observers + law) equals the numpy controller in closed loop."""
-    a, _ = _current_loop(False, traj, disc)
-    b, fast = _current_loop(True, traj, disc)
+    a, _ = _current_loop(False, traj, disc, nu_reading=nu_reading)
+    b, fast = _current_loop(True, traj, disc, nu_reading=nu_reading)
     assert fast >= 55                               # the fused path ran (all but 3 samples)
     assert a[-1, -1] == b[-1, -1] == 1              # the failed sample was bridged
     assert np.abs(a[:, 1]).max() > 2e-5             # the shaft moved
@@ -189,11 +194,11 @@ def test_closed_form_observer_gain_equals_ackermann(omega: float) -> None:
 
 
 def _voltage_loop(compiled: bool, steps: int = 40, end_state: int = 0, flux_prediction: int = 0,
-                  beta: bool = True) -> np.ndarray:
+                  beta: bool = True, nu_reading: int = NU_APPLIED) -> np.ndarray:
     from maglev_control.voltage import VoltageSettings
 
     traj = {"X": {"initial": 0.0, "moves": [{"start": 0.002, "duration": 0.005, "to": 1e-4}]}}
-    settings = ControllerSettings(Ta=5e-4, n_sub=11, beta_feedback=beta)
+    settings = ControllerSettings(Ta=5e-4, n_sub=11, beta_feedback=beta, nu_reading=nu_reading)
     ctl = VoltageFlatnessController(M, Reference(traj), settings, compiled=compiled,
                                     voltage=VoltageSettings(end_state=end_state,
                                                             flux_prediction=flux_prediction))
@@ -212,11 +217,15 @@ def _voltage_loop(compiled: bool, steps: int = 40, end_state: int = 0, flux_pred
     return np.array(rows)
 
 
-@pytest.mark.parametrize("end_state,flux_prediction,beta", [(0, 0, True), (1, 0, True), (0, 1, True),
-                                                            (0, 0, False)])
-def test_voltage_controller_compiled_equals_numpy(end_state: int, flux_prediction: int, beta: bool) -> None:
-    a = _voltage_loop(False, end_state=end_state, flux_prediction=flux_prediction, beta=beta)
-    b = _voltage_loop(True, end_state=end_state, flux_prediction=flux_prediction, beta=beta)
+@pytest.mark.parametrize("end_state,flux_prediction,beta,nu_reading",
+                         [(0, 0, True, NU_APPLIED), (1, 0, True, NU_APPLIED), (0, 1, True, NU_APPLIED),
+                          (0, 0, False, NU_APPLIED), (0, 0, True, NU_LAW), (1, 0, False, NU_LAW)])
+def test_voltage_controller_compiled_equals_numpy(end_state: int, flux_prediction: int, beta: bool,
+                                                  nu_reading: int) -> None:
+    a = _voltage_loop(False, end_state=end_state, flux_prediction=flux_prediction, beta=beta,
+                      nu_reading=nu_reading)
+    b = _voltage_loop(True, end_state=end_state, flux_prediction=flux_prediction, beta=beta,
+                      nu_reading=nu_reading)
     assert np.abs(a[-1, 0]) > 1e-5                    # the axial move happened
     scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
     assert np.max(np.abs(a - b) / scale) < 1e-9

@@ -38,6 +38,10 @@ _COMMON = (
                         "discretization (10), (11), (30)", "Integer"),
     ControllerParameter("discretization", 0, None, "0 = mean-value discretization (10)-(12), 1 = quasi-continuous "
                         "U_k = u(t_k); tunable", "Integer", "tunable"),
+    ControllerParameter("nu_reading", 0, None, "observer input nu of (30), section 5.3: 0 = mean accelerations "
+                        "that the applied (clipped) inputs produce at the predicted positions on the sub-samples, "
+                        "1 = mean of the law's own auxiliary accelerations (6) a(t_k + tau_i) (quasi-continuous: "
+                        "a(t_k)), less beta when it is fed back", "Integer"),
     ControllerParameter("s0", 500.0, "rad/s", "double pole -s0 of the tracking error dynamics (7): k0 = s0^2, k1 = 2 s0"),
     ControllerParameter("s_obs", 1250.0, "rad/s", "observer poles z = exp(-s_obs Ta) of the discrete observers (section 5.3)"),
     ControllerParameter("i_max", 8.0, "A", "coil current limit; larger currents are clipped and counted"),
@@ -137,7 +141,8 @@ def build_controller(values: Mapping[str, Any], kind: str) -> DiscreteFlatnessCo
     settings = ControllerSettings(Ta=float(v["Ta"]), n_sub=int(v["n_sub"]), s0=float(v["s0"]),
                                   s_obs=float(v["s_obs"]), i_max=float(v["i_max"]),
                                   beta_feedback=bool(v["beta_feedback"]),
-                                  discretization=int(v["discretization"]))
+                                  discretization=int(v["discretization"]),
+                                  nu_reading=int(v["nu_reading"]))
     reference = Reference(str(v["trajectory"]))
     check_air_gaps(reference, model)
     if kind == "pid":

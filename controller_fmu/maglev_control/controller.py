@@ -46,12 +46,16 @@ from .observer import SubsystemObserver
 from .trajectory import Reference
 
 __all__ = ["ControllerOutput", "ControllerSettings", "DiscreteFlatnessController", "LawResult",
-           "MEAN_VALUE", "QUASI_CONTINUOUS", "Measurement"]
+           "MEAN_VALUE", "NU_APPLIED", "NU_LAW", "QUASI_CONTINUOUS", "Measurement"]
 
 Array = NDArray[np.float64]
 
 MEAN_VALUE = 0
 QUASI_CONTINUOUS = 1
+#: readings of the observer input nu of (30): the mean accelerations that the applied inputs
+#: produce at the predicted positions (the default), or the law's own accelerations (6)
+NU_APPLIED = 0
+NU_LAW = 1
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,12 @@ class ControllerSettings:
         Feed the disturbance estimates back into the law.
     discretization : int
         :data:`MEAN_VALUE` (0) or :data:`QUASI_CONTINUOUS` (1).
+    nu_reading : int
+        Observer input ``nu`` of (30): :data:`NU_APPLIED` (0, default), the mean over the
+        sub-samples of the accelerations that the applied (clipped) inputs produce at the
+        predicted positions; :data:`NU_LAW` (1), the mean of the law's own auxiliary
+        accelerations (6) ``a(t_k + tau_i)`` (quasi-continuous: ``a(t_k)``, the one the law
+        uses), less ``beta`` when it is fed back.
     """
 
     Ta: float = 1.0e-3
@@ -83,6 +93,7 @@ class ControllerSettings:
     i_max: float = 8.0
     beta_feedback: bool = True
     discretization: int = MEAN_VALUE
+    nu_reading: int = NU_APPLIED
 
     def validate(self) -> None:
         """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
@@ -95,6 +106,9 @@ class ControllerSettings:
         if self.discretization not in (MEAN_VALUE, QUASI_CONTINUOUS):
             raise ParameterError(
                 f"discretization = {self.discretization!r} must be 0 (mean-value) or 1 (quasi-continuous)")
+        if self.nu_reading not in (NU_APPLIED, NU_LAW):
+            raise ParameterError(
+                f"nu_reading = {self.nu_reading!r} must be 0 (applied inputs) or 1 (the law's accelerations)")
 
 
 @dataclass
@@ -305,7 +319,7 @@ class DiscreteFlatnessController:
                 t, self.taus, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat,
                 beta_hat, self.settings.beta_feedback, mode != MEAN_VALUE, self._mean_weights,
                 self.settings.i_max, self._floor_gaps, self._floor_min, self._geo, self._consts,
-                requested, currents, nu, r0)
+                requested, currents, nu, r0, self.settings.nu_reading == NU_LAW)
             if status != LAW_OK:
                 raise AirGapClosedError("non-finite predicted position")
             return LawResult(currents, float(D_phi), nu, requested, bool(saturated), r0, int(both_on))
@@ -322,9 +336,12 @@ class DiscreteFlatnessController:
         i_max = self.settings.i_max
         saturated = bool(requested.max() > i_max)
         currents = np.minimum(requested, i_max) if saturated else requested
-        # mean accelerations (30) of the applied constant currents at the predicted positions
-        forces = model.pair_forces(model.coil_forces(currents, gaps))
-        nu = self._mean_weights @ model.bearing_accelerations(q[:, 0], forces)
+        if self.settings.nu_reading == NU_LAW:   # (30), reading (b): the accelerations (6) the law used
+            a_law = self._mean_weights @ a[:, :5] if mode == MEAN_VALUE else a[0, :5]
+            nu = a_law - (beta_hat if self.settings.beta_feedback else 0.0)
+        else:  # (30): mean accelerations of the applied constant currents at the predicted positions
+            forces = model.pair_forces(model.coil_forces(currents, gaps))
+            nu = self._mean_weights @ model.bearing_accelerations(q[:, 0], forces)
         both_on = int(np.count_nonzero(np.minimum(I[:, 0::2], I[:, 1::2])))
         return LawResult(currents, D_phi, nu, requested, saturated, r[0], both_on)
 
@@ -449,7 +466,7 @@ class DiscreteFlatnessController:
             self.obs_x.packed, self.obs_p.packed, self.obs_chi.packed, self._D, t_k + st.Ta, st.Ta,
             p.l_mv, p.l_mh, self.taus, ref.initial, ref._move_table, ref._ellipse_table, self._E3,
             st.beta_feedback, self.discretization != MEAN_VALUE, self._mean_weights, st.i_max,
-            self._floor_gaps, self._floor_min, self._geo, self._consts, out)
+            self._floor_gaps, self._floor_min, self._geo, self._consts, out, st.nu_reading == NU_LAW)
         self.missing = ()
         if status != LAW_OK:
             raise AirGapClosedError("non-finite predicted position")

@@ -24,7 +24,7 @@ from .observer import observer_correct
 from .trajectory import ellipse_terms, polynomial_p_clipped
 
 __all__ = ["CS_BETA", "CS_CURRENTS", "CS_NU", "CS_Q_HAT", "CS_R0", "CS_REQUESTED", "CS_SIZE", "CS_V_HAT",
-           "LAW_OK", "LAW_NONFINITE", "VS_BETA", "VS_NU", "VS_Q_HAT", "VS_R0", "VS_REQUESTED",
+           "LAW_OK", "LAW_NONFINITE", "law_nu_into", "VS_BETA", "VS_NU", "VS_Q_HAT", "VS_R0", "VS_REQUESTED",
            "VS_SIZE", "VS_V", "VS_V_HAT", "VS_WANTED", "discrete_law", "mean_flux_accelerations",
            "mean_flux_accelerations_into", "current_sample", "predict_grid", "reference_grid", "voltage_law_end",
            "voltage_law_first", "voltage_measure", "voltage_sample"]
@@ -74,11 +74,27 @@ def predict_grid(E3: Array, r: Array, rd: Array, rdd: Array, q_hat: Array, v_hat
 
 
 @njit
+def law_nu_into(a: Array, weights: Array, quasi: bool, beta: Array, use_beta: bool, nu: Array) -> None:
+    """Reading (b) of the observer input (30), ``nu_reading = 1``: the law's own auxiliary
+    accelerations (6) ``a(t + tau_i)`` (rows of ``a``, before ``beta`` is subtracted) averaged
+    with ``weights`` over the sub-samples the law uses (``quasi``: ``a(t)`` alone), less
+    ``beta`` when it is fed back: the accelerations the law asks the magnets for, ignoring
+    clipping and the force law at the predicted positions."""
+    for j in range(5):
+        s = a[0, j]
+        if not quasi:
+            s = 0.0
+            for i in range(a.shape[0]):
+                s += weights[i] * a[i, j]
+        nu[j] = s - beta[j] if use_beta else s
+
+
+@njit
 def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
                  E3: Array, q_hat: Array, v_hat: Array,
                  beta: Array, use_beta: bool, quasi: bool, weights: Array, i_max: float,
                  floor_gaps: Array, floor_min: float, geo: Array, consts: Array,
-                 requested: Array, currents: Array, nu: Array, r0: Array
+                 requested: Array, currents: Array, nu: Array, r0: Array, nu_law: bool
                  ) -> tuple[float, bool, int, int]:
     """Constant coil currents of one period by the mean-value (10)-(12) or quasi-continuous law.
 
@@ -113,9 +129,12 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
     requested, currents : array, shape (10,)
         Out: mean (11) or quasi-continuous currents, before and after clipping at ``i_max``.
     nu : array, shape (5,)
-        Out: mean accelerations (30) of the clipped currents at the predicted positions.
+        Out: the observer input (30): mean accelerations of the clipped currents at the
+        predicted positions, or with ``nu_law`` those the law demands (:func:`law_nu_into`).
     r0 : array, shape (6,)
         Out: the reference at ``t``.
+    nu_law : bool
+        Reading of (30): the law's own accelerations (``nu_reading = 1``).
 
     Returns
     -------
@@ -136,6 +155,8 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
     gaps = np.empty((n, 10))
     if not bounded_air_gaps_rows(q, floor_gaps, floor_min, geo, gaps):
         return 0.0, False, 0, LAW_NONFINITE
+    if nu_law:
+        law_nu_into(a, weights, quasi, beta, use_beta, nu)
     # (5) and (8) at the sub-samples used, their mean (11)
     m = 1 if quasi else n
     requested[:] = 0.0
@@ -162,6 +183,8 @@ def discrete_law(t: float, taus: Array, ref_initial: Array, ref_moves: Array, re
             saturated = True
     for c in range(10):
         currents[c] = min(requested[c], i_max) if saturated else requested[c]
+    if nu_law:
+        return D_phi, saturated, both_on, LAW_OK
     # (30): mean accelerations of the applied currents at the predicted positions, force law (2)
     nu[:] = 0.0
     acc = np.empty(5)
@@ -275,7 +298,7 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
                       psi_next: Array, f0: Array, u_max: float, weights: Array, floor_gaps: Array,
                       floor_min: float, geo: Array, consts: Array,
                       q: Array, A: Array, B: Array, wanted: Array, V: Array, requested: Array,
-                      nu: Array, r_end: Array, r0: Array) -> tuple[bool, float]:
+                      nu: Array, r_end: Array, r0: Array, nu_of_law: Array) -> tuple[bool, float]:
     """First pass of the voltage law (``VoltageFlatnessController._voltage_law``).
 
     The reference (9) at ``t + tau_i`` (:func:`reference_grid`), the prediction (12)/(6) on
@@ -284,7 +307,9 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
 
     Writes the predicted positions ``q`` (n x 6), the flux map ``A, B`` (n x 10), ``wanted,
     V, requested, nu``, the reference, its rate and acceleration at ``t + Ta`` (``r_end``,
-    3 x 6) and the reference at ``t`` (``r0``); returns ``(ok, mean torque D_phi)``.
+    3 x 6), the reference at ``t`` (``r0``) and the law's own mean accelerations
+    (:func:`law_nu_into`, reading (b) of (30)) into ``nu_of_law``; returns
+    ``(ok, mean torque D_phi)``.
     """
     r, rd, rdd = reference_grid(_shifted(taus, t), ref_initial, ref_moves, ref_ellipse)
     n = r.shape[0]
@@ -298,6 +323,7 @@ def voltage_law_first(t: float, ref_initial: Array, ref_moves: Array, ref_ellips
     D_sum = 0.0
     for i in range(n):
         D_sum += consts[CONST_THETA1] * a[i, 5]                     # Theta1 alpha_phi, (5)
+    law_nu_into(a, weights, False, beta, use_beta, nu_of_law)
     if use_beta:
         for j in range(5):
             a[n - 1, j] -= beta[j]
@@ -426,8 +452,8 @@ def current_sample(y: Array, nu_applied: Array, obs_x: CArray, obs_p: CArray, ob
                    D_applied: float, t_next: float, Ta: float, l_mv: float, l_mh: float,
                    taus: Array, ref_initial: Array, ref_moves: Array, ref_ellipse: Array,
                    E3: Array, use_beta: bool, quasi: bool, weights: Array, i_max: float,
-                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array
-                   ) -> tuple[float, bool, int, int, float, float]:
+                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array,
+                   nu_law: bool) -> tuple[float, bool, int, int, float, float]:
     """One whole sample of the current controller (``DiscreteFlatnessController.step``) when
     every sample is finite and it is not the first: the coordinates (4), the observer steps
     driven by the mean accelerations ``nu_applied`` of the input applied now
@@ -445,7 +471,7 @@ def current_sample(y: Array, nu_applied: Array, obs_x: CArray, obs_p: CArray, ob
     D_phi, saturated, both_on, status = discrete_law(
         t_next, taus, ref_initial, ref_moves, ref_ellipse, E3, q_hat, v_hat, beta, use_beta, quasi,
         weights, i_max, floor_gaps, floor_min, geo, consts, out[CS_REQUESTED:CS_REQUESTED + 10],
-        out[CS_CURRENTS:CS_CURRENTS + 10], out[CS_NU:CS_NU + 5], out[CS_R0:CS_R0 + 6])
+        out[CS_CURRENTS:CS_CURRENTS + 10], out[CS_NU:CS_NU + 5], out[CS_R0:CS_R0 + 6], nu_law)
     return D_phi, saturated, both_on, status, phi_hat, omega_hat
 
 
@@ -456,7 +482,8 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
                    ref_initial: Array, ref_moves: Array, ref_ellipse: Array, E3: Array,
                    k0: float, k1: float, use_beta: bool, end_by_model: bool, h: float,
                    taus: Array, paper_flux: bool, f0: Array, u_max: float, weights: Array,
-                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array
+                   floor_gaps: Array, floor_min: float, geo: Array, consts: Array, out: Array,
+                   nu_law: bool, nu_applied: Array
                    ) -> tuple[int, float, float, float, bool, int]:
     """One whole sample of the voltage controller (``VoltageFlatnessController.step``) when
     every position, rate and angle sample is finite and it is not the first sample.
@@ -468,7 +495,9 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
     at the measured ``omega``); the spin prediction with the applied torque ``D_applied``;
     :func:`voltage_law_first` at ``t_next`` (``q_grid, A, B`` overwritten with the coming
     period); with ``end_by_model`` the end-state prediction
-    (``_end_state_by_model``) and :func:`voltage_law_end`.
+    (``_end_state_by_model``) and :func:`voltage_law_end`.  With ``nu_law`` (reading (b) of
+    (30)) the observer is driven by ``nu_applied``, the law's own mean accelerations for the
+    period of ``U``, and the law's ``nu`` written out is that reading again.
 
     ``y`` is ``(X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi)``.  The law's vectors and the estimate
     go to ``out`` (offsets ``VS_*``).  Returns ``(status, D_phi, phi_hat, omega_hat,
@@ -481,8 +510,9 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
     q_hat = out[VS_Q_HAT:VS_Q_HAT + 6]
     v_hat = out[VS_V_HAT:VS_V_HAT + 6]
     beta = out[VS_BETA:VS_BETA + 5]
-    phi_hat, omega_hat = _observe_finite(y, q_meas, nu_m, obs_x, obs_p, obs_chi, D_applied, Ta,
-                                         consts[CONST_THETA1], q_hat, v_hat, beta)
+    phi_hat, omega_hat = _observe_finite(y, q_meas, nu_applied if nu_law else nu_m, obs_x, obs_p,
+                                         obs_chi, D_applied, Ta, consts[CONST_THETA1], q_hat, v_hat,
+                                         beta)
     alpha = D_applied / consts[CONST_THETA1]
     # the law for the period starting at t_next
     V = out[VS_V:VS_V + 10]
@@ -490,10 +520,11 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
     wanted = out[VS_WANTED:VS_WANTED + 10]
     nu = out[VS_NU:VS_NU + 5]
     r_end = np.empty((3, 6))
+    nu_of_law = np.empty(5)
     ok, D_phi = voltage_law_first(t_next, ref_initial, ref_moves, ref_ellipse, E3, q_hat, v_hat, beta,
                                   use_beta, h, taus, paper_flux, psi_next, f0, u_max, weights,
                                   floor_gaps, floor_min, geo, consts, q_grid, A, B, wanted, V,
-                                  requested, nu, r_end, out[VS_R0:VS_R0 + 6])
+                                  requested, nu, r_end, out[VS_R0:VS_R0 + 6], nu_of_law)
     if ok and end_by_model:
         # state at t_next + Ta predicted by the observer model under this voltage
         xx = _predict(obs_x, complex(nu[0]))
@@ -507,6 +538,8 @@ def voltage_sample(y: Array, currents: Array, obs_x: CArray, obs_p: CArray, obs_
         v2[5] = omega_hat + alpha * Ta
         ok = voltage_law_end(q2, v2, r_end, k0, k1, beta, use_beta, A, B, q_grid, psi_next, f0, u_max,
                              weights, floor_gaps, floor_min, geo, consts, wanted, V, requested, nu)
+    if nu_law:
+        nu[:] = nu_of_law
     saturated = False
     both_on = 0
     for c in range(10):

@@ -69,7 +69,7 @@ class ControllerSlaveBase(ModelSlave):
         for ax in _AXES:
             self.declare(f"beta_{ax}_hat", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"estimated constant disturbance acceleration on {ax} (section 5.2)", 0.0)
         for ax in _AXES:
-            self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"mean acceleration (30) on {ax} that the current inputs produce at the predicted positions", 0.0)
+            self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"observer input nu (30) on {ax} for the period of the current inputs (reading: nu_reading)", 0.0)
         self.declare("n_saturated", "output", "1", "number of samples so far at which a coil input was clipped to its limit", 0.0)
         self.declare("n_missing", "output", "1", "number of samples so far with a non-finite (failed) "
                      "measurement, bridged by the observer's prediction", 0.0)

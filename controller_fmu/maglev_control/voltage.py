@@ -8,7 +8,9 @@ Per sampling period, with the timing of docs/design.md section 7 (``V_k`` applie
 2. The flux ODE (33) is integrated over ``[t_k, t_{k+1}]`` with ``V_k`` and the air gaps
    predicted for that period (:meth:`ShaftModel.flux_transition`: exact for a constant gap,
    second order for a moving shaft) giving ``Psi(t_{k+1})`` and, with the forces ``Psi^2/(4k)``
-   on the sub-samples, the mean accelerations ``nu_k`` (30) that drive the observer.
+   on the sub-samples, the mean accelerations ``nu_k`` (30) that drive the observer
+   (``nu_reading = 0``; with ``nu_reading = 1`` the observer is driven by the law's own mean
+   accelerations (6) for that period instead, less ``beta`` when it is fed back).
 3. The observer predicts the mechanical state at ``t_{k+1}``; the error dynamics (12) give
    the state and accelerations at the **end** of the next period, ``t_{k+2}``; (5) gives the
    pair forces there and the smooth allocation (:meth:`ShaftModel.smooth_coil_forces`,
@@ -37,8 +39,8 @@ from numpy.typing import NDArray
 
 from maglev_shaft import N_COILS, AirGapClosedError, ParameterError, ShaftModel
 
-from .controller import (ControllerOutput, ControllerSettings, DiscreteFlatnessController, LawResult,
-                         Measurement)
+from .controller import (NU_LAW, ControllerOutput, ControllerSettings, DiscreteFlatnessController,
+                         LawResult, Measurement)
 from .kernels import (VS_BETA, VS_NU, VS_Q_HAT, VS_R0, VS_REQUESTED, VS_SIZE, VS_V, VS_V_HAT, VS_WANTED,
                       mean_flux_accelerations, voltage_law_end, voltage_law_first, voltage_measure,
                       voltage_sample)
@@ -174,6 +176,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         r, q, v, a = self.predict(t, q_hat, v_hat)          # sub-samples t + tau_i, tau_{n-1} = Ta
         if self.settings.beta_feedback:
             a[:, :5] -= beta
+        nu_of_law = self._mean_weights @ a[:, :5]                # (30), reading (b)
         F, D = model.pair_forces_for_accelerations(a, q[:, 0], v[:, 5], v[:, 3], v[:, 4])   # (5)
         A, B = self._flux_map(q)
         wanted, psi_wanted = self._wanted_flux(q[-1], F[-1])
@@ -191,6 +194,8 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             F2, _ = model.pair_forces_for_accelerations(a2, q2[0], v2[5], v2[3], v2[4])
             wanted, psi_wanted = self._wanted_flux(q2, F2)
             V, requested, nu = self._solve_voltage(psi_wanted, A, B, q)
+        if self.settings.nu_reading == NU_LAW:
+            nu = nu_of_law
         if not self.enabled:
             # levitation off: zero voltages, the flux decays through the winding resistance
             V = np.zeros(N_COILS)
@@ -210,17 +215,19 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         n = len(self.taus)
         q, A, B = np.empty((n, 6)), np.empty((n, 10)), np.empty((n, 10))
         wanted, V, requested, nu = np.empty(10), np.empty(10), np.empty(10), np.empty(5)
-        r_end, r0 = np.empty((3, 6)), np.empty(6)
+        r_end, r0, nu_of_law = np.empty((3, 6)), np.empty(6), np.empty(5)
         common = (self._psi_next, self._f0, vs.u_max, self._mean_weights, self._floor_gaps,
                   self._floor_min, self._geo, self._consts)
         ok, D_phi = voltage_law_first(
             t, ref.initial, ref._move_table, ref._ellipse_table, self._E3, q_hat, v_hat, beta,
             st.beta_feedback, self._h, self.taus, vs.flux_prediction == FLUX_PAPER, *common,
-            q, A, B, wanted, V, requested, nu, r_end, r0)
+            q, A, B, wanted, V, requested, nu, r_end, r0, nu_of_law)
         if ok and vs.end_state == END_BY_MODEL:
             q2, v2 = self._end_state_by_model(nu)
             ok = voltage_law_end(q2, v2, r_end, self.k0, self.k1, beta, st.beta_feedback, A, B, q,
                                  *common, wanted, V, requested, nu)
+        if st.nu_reading == NU_LAW:
+            nu = nu_of_law
         if not ok:
             raise AirGapClosedError("non-finite predicted position")
         if not self.enabled:
@@ -250,7 +257,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             ref._ellipse_table, self._E3, self.k0, self.k1, st.beta_feedback,
             vs.end_state == END_BY_MODEL, self._h, self.taus, vs.flux_prediction == FLUX_PAPER,
             self._f0, vs.u_max, self._mean_weights, self._floor_gaps, self._floor_min, self._geo,
-            self._consts, out)
+            self._consts, out, st.nu_reading == NU_LAW, self._nu)
         self.missing = ()
         if status:
             raise AirGapClosedError("non-finite predicted position")
@@ -310,5 +317,5 @@ class VoltageFlatnessController(DiscreteFlatnessController):
             psi_grid = A * psi_k + B * self._U                                       # (33)
             nu = self._mean_accelerations(psi_grid, q_grid)                         # (30)
             self._psi_next = psi_grid[-1]
-        self._observe(t_k, y, nu)
+        self._observe(t_k, y, self._nu if self.settings.nu_reading == NU_LAW else nu)
         return self._apply(t_k + self.settings.Ta)
