@@ -16,8 +16,9 @@ from .results import ResultStage
 from .scenario import Scenario, load_scenario
 from .status import RunStatus, classify_run
 
-__all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "analyse_run", "robustness_section",
-           "run_and_analyse", "run_into", "write_paper_report"]
+__all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "THRESHOLDS", "Threshold", "VARIANT_RUNS",
+           "analyse_run", "robustness_section", "run_and_analyse", "run_into", "variant_overrides",
+           "write_paper_report"]
 
 log = logging.getLogger(__name__)
 
@@ -26,6 +27,94 @@ PAPER_SCENARIOS: tuple[str, ...] = ("fig2", "fig2-mean", "fig2-quasi", "fig3-mea
 #: Fault scenarios of the report's robustness section.
 FAULT_SCENARIOS: tuple[str, ...] = ("unbalance", "noise", "mismatch", "mismatch-nobeta", "impulse",
                                     "dropout", "drop")
+#: Runs of the report beyond the built-in scenarios: name -> (built-in scenario, controller
+#: parameters changed, what).  ``fig4-paper`` is Fig. 4 by the paper's own method of section 6;
+#: the ``*-nu-law`` runs drive the observer by the other reading of (30).
+VARIANT_RUNS: dict[str, tuple[str, dict[str, str], str]] = {
+    "fig4-paper": ("fig4", {"end_state": "1"},
+                   "Fig. 4 by the paper's method of section 6: the law at t_{k+2} from the state the "
+                   "error dynamics (12) predict (end_state = 1)"),
+    "fig2-nu-law": ("fig2", {"nu_reading": "1"},
+                    "Fig. 2 with the observer input nu (30) read as the law's own accelerations (nu_reading = 1)"),
+    "fig3-mean-nu-law": ("fig3-mean", {"nu_reading": "1"},
+                         "Fig. 3 (mean-value) with nu (30) read as the law's own accelerations (nu_reading = 1)"),
+    "fig3-quasi-nu-law": ("fig3-quasi", {"nu_reading": "1"},
+                          "Fig. 3 (quasi-continuous) with nu (30) read as the law's own accelerations (nu_reading = 1)"),
+}
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """A verdict threshold of the report: ours, standing for a qualitative statement of the paper."""
+
+    label: str      #: short name used in the verdicts ("T1")
+    rule: str       #: the threshold (ours)
+    paper: str      #: the paper's statement it stands for, with its section
+
+
+#: Every threshold behind a "met" / "NOT met" of the report.  The paper gives no numbers for
+#: any of them: the numbers are ours.
+THRESHOLDS: dict[str, Threshold] = {
+    "fig2-error": Threshold(
+        "T1", "max abs(Y - Y_ref) with mean-value < 1/2 of that with quasi-continuous discretization",
+        "section 4, on Fig. 2: \"the tracking performance is much better when the controller with "
+        "mean-value-discretization is used\""),
+    "fig2-current": Threshold(
+        "T2", "peak coil current with mean-value < peak with quasi-continuous discretization",
+        "section 4, on Fig. 2: \"... while the currents are smaller\""),
+    "fig3-orbit": Threshold(
+        "T3", "steady orbit error (after 50 ms) with mean-value < 1/2 of that with quasi-continuous",
+        "section 4, on Fig. 3: \"Notice a rather large error with the quasi-continuous approach\""),
+    "fig4-hold": Threshold(
+        "T4", "max abs(X - 100 um) from 8 ms on < 5 um (5 % of the step)",
+        "section 6, on Fig. 4: \"A transition in x-direction from center position to X = 100 um within "
+        "6 sampling periods (3ms) is performed\"; the figure shows X at 100 um after it, no error is given"),
+    "fig4-voltage": Threshold(
+        "T5", "peak abs(u) <= 300 V",
+        "Fig. 4 shows coil voltages up to about 300 V; the paper states no limit (300 V is our estimate "
+        "u_max, docs/design.md section 6)"),
+    "fig4-current": Threshold(
+        "T6", "peak coil current < 8 A",
+        "Fig. 4 shows currents up to about 7 A; the paper states no limit (8 A is our estimate i_max)"),
+    "fig4-radial": Threshold(
+        "T7", "radial excursion max(abs Y, abs Z) < 20 um",
+        "section 6, on Fig. 4: \"in order to retain the shaft in the center position non-zero currents "
+        "are necessary\" (the radial axes hold the centre; the paper plots X only)"),
+    "studies-breakdown": Threshold(
+        "T8", "quasi-continuous 'breaks down' at the first Ta where its run is not ok or its max error "
+              "exceeds 50 % of the 100 um step (orchestrator.studies.BREAKDOWN_FRACTION)",
+        "none: the parameter studies are beyond the paper (section 7 only says that \"discrete-time "
+        "control with rather slow sampling can be designed\")"),
+}
+
+
+def _verdict(ok: bool, key: str) -> str:
+    """``**met**`` / ``**NOT met**`` with the label of the (our) threshold it applies."""
+    return f"{_check(ok)} ({THRESHOLDS[key].label}, our threshold)"
+
+
+def _span(run: "AnalysedRun", phase: str = "all") -> tuple[float, float]:
+    """``(start, stop)`` [s] of a metrics phase of ``run`` (``all``: the whole run)."""
+    if phase == "all":
+        return 0.0, float(run.scenario.stop_time)
+    return next((float(a), float(b)) for n, a, b in run.scenario.metrics.get("phases", [])
+                if str(n) == phase)
+
+
+def _window(run: "AnalysedRun", phase: str = "all") -> str:
+    """The time window ``[start, stop) ms`` of a metrics phase (:func:`_span`)."""
+    start, stop = _span(run, phase)
+    return f"[{start * 1e3:g}, {stop * 1e3:g}) ms"
+
+
+def _energy(run: "AnalysedRun", phase: str = "all") -> str:
+    """``"E J over [a, b) ms (mean P W)"``: the Joule energy of a phase, its window and the mean
+    Joule loss over that window."""
+    e = run.metrics["coils"][phase].get("joule_energy_J")
+    if e is None:
+        return "n/a"
+    start, stop = _span(run, phase)
+    return f"{e:.3f} J over {_window(run, phase)} (mean {e / (stop - start):.1f} W)"
 
 
 @dataclass
@@ -128,6 +217,13 @@ def _relocate(result: RunResult, stage: ResultStage) -> None:
     result.provenance_path = stage.relocate(result.provenance_path)
 
 
+def variant_overrides(name: str) -> tuple[str, dict[str, str]]:
+    """The built-in scenario and the ``--set`` overrides of one of :data:`VARIANT_RUNS`."""
+    base, params, what = VARIANT_RUNS[name]
+    return base, {"scenario.name": name, "scenario.description": what,
+                  **{f"controller.{k}": v for k, v in params.items()}}
+
+
 def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
                     overrides: Mapping[str, Any] | None = None,
                     progress: Callable[[int, int], None] | None = None) -> AnalysedRun:
@@ -184,22 +280,22 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         add("`Y_ref` makes 5 ms transitions between -100 um and +100 um every 10 ms; mean-value "
             "discretization (n = 11) until 40 ms, quasi-continuous after (the dotted line).")
         add("")
-        add("| phase | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay at 10 % of a step [ms] | delay at 50 % [ms] | lag by cross-correlation [ms] | peak coil current [A] | Joule energy [J] |")
+        add("| phase (window) | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay at 10 % of a step [ms] | delay at 50 % [ms] | lag by cross-correlation [ms] | peak coil current [A] | Joule energy of the phase (its window, mean loss) |")
         add("|---|---|---|---|---|---|---|---|---|")
         for name in ("mean-value", "quasi-continuous"):
             t = tr[name]
             c = co[name]
-            add(f"| {name} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | {_um(t.get('overshoot_m'))} | "
+            add(f"| {name} {_window(f2, name)} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | {_um(t.get('overshoot_m'))} | "
                 f"{_ms(t.get('mean_delay_10pct_s'))} | {_ms(t.get('mean_delay_50pct_s'))} | {_ms(t.get('lag_s'))} | "
-                f"{_fmt(c['peak_current_max_A'])} | {_fmt(c['joule_energy_J'], 3)} |")
+                f"{_fmt(c['peak_current_max_A'])} | {_energy(f2, name)} |")
         add("")
         ok1 = mv["max_abs_error_m"] < 0.5 * qc["max_abs_error_m"]
         ok2 = co["mean-value"]["peak_current_max_A"] < co["quasi-continuous"]["peak_current_max_A"]
         both = co.get("subsamples_with_both_coils_on")
         add(f"- Mean-value tracks better: max error {_um(mv['max_abs_error_m'])} um vs "
-            f"{_um(qc['max_abs_error_m'])} um, below half: {_check(ok1)}.")
+            f"{_um(qc['max_abs_error_m'])} um, below half: {_verdict(ok1, 'fig2-error')}.")
         add(f"- With smaller currents: peak {_fmt(co['mean-value']['peak_current_max_A'])} A vs "
-            f"{_fmt(co['quasi-continuous']['peak_current_max_A'])} A: {_check(ok2)}.")
+            f"{_fmt(co['quasi-continuous']['peak_current_max_A'])} A: {_verdict(ok2, 'fig2-current')}.")
         add(f"- The paper notes \"a delay of approximately Ta\" at the start of the quasi-continuous "
             f"transitions and none with mean-value discretization.  Measured: Y reaches 10 % of a "
             f"step {_ms(qc.get('mean_delay_10pct_s'))} ms after Y_ref with quasi-continuous and "
@@ -215,14 +311,14 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     if m2 and q2:
         add("## Mean-value vs quasi-continuous, one discretization per run")
         add("")
-        add("| run | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay 10 % [ms] | peak current [A] | Joule energy [J] |")
+        add("| run | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay 10 % [ms] | peak current [A] | Joule energy (window, mean loss) |")
         add("|---|---|---|---|---|---|---|")
         for r in (m2, q2):
             t = r.metrics["tracking_Y"]["all"]
             c = r.metrics["coils"]["all"]
             add(f"| {r.scenario.name} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | "
                 f"{_um(t.get('overshoot_m'))} | {_ms(t.get('mean_delay_10pct_s'))} | {_fmt(c['peak_current_max_A'])} | "
-                f"{_fmt(c['joule_energy_J'], 3)} |")
+                f"{_energy(r)} |")
         add("")
     if m3 and q3:
         path = plot_fig3({"mean-value": m3.result.data, "quasi-continuous": q3.result.data},
@@ -233,50 +329,30 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         add("")
         add(f"![Fig. 3]({path.relative_to(out_dir)})")
         add("")
-        add("| discretization | steady orbit error after 50 ms, max [um] | RMS [um] | peak coil current [A] | Joule energy [J] |")
+        add("| discretization | steady orbit error after 50 ms, max [um] | RMS [um] | peak coil current [A] | Joule energy (window, mean loss) |")
         add("|---|---|---|---|---|")
         for label, r, o in (("mean-value", m3, om), ("quasi-continuous", q3, oq)):
             c = r.metrics["coils"]["all"]
             add(f"| {label} | {_um(o['steady_max_error_m'])} | {_um(o['steady_rms_error_m'])} | "
-                f"{_fmt(c['peak_current_max_A'])} | {_fmt(c['joule_energy_J'], 3)} |")
+                f"{_fmt(c['peak_current_max_A'])} | {_energy(r)} |")
         add("")
         ok = om["steady_max_error_m"] < 0.5 * oq["steady_max_error_m"]
         add(f"- The paper notes \"a rather large error with the quasi-continuous approach\": steady "
             f"orbit error (v-sensor plane, after 50 ms) {_um(om['steady_max_error_m'])} um with "
             f"mean-value vs {_um(oq['steady_max_error_m'])} um with quasi-continuous discretization; "
-            f"below half: {_check(ok)}.")
+            f"below half: {_verdict(ok, 'fig3-orbit')}.")
         add("")
     f4 = runs.get("fig4")
     if f4:
-        tx = f4.metrics["tracking_X"]
-        co = f4.metrics["coils"]["all"]
-        hold = tx["hold"]
-        add("## Fig. 4: voltage control (Ta = 0.5 ms)")
-        add("")
-        add(f"![Fig. 4]({f4.plot_path.relative_to(out_dir)})")
-        add("")
-        radial = max(float(abs(f4.result.data[c]).max()) for c in ("plant.Y", "plant.Z"))
-        ok_x = hold["max_abs_error_m"] < 5e-6
-        ok_u = co["peak_voltage_max_V"] <= 300.0 + 1e-9
-        ok_i = co["peak_current_max_A"] < 8.0
-        ok_r = radial < 20e-6
-        add("X moves from 0 to 100 um on [4 ms, 7 ms] from zero flux linkages; the radial axes hold the "
-            "centre against gravity; smooth allocation with 1 A bias current.")
-        add("")
-        add(f"- max abs(X - 100 um) from 8 ms on: {_um(hold['max_abs_error_m'])} um (< 5 um: {_check(ok_x)}); "
-            f"overshoot {_um(tx['all'].get('overshoot_m'))} um.")
-        add(f"- peak abs(u): {_fmt(co['peak_voltage_max_V'], 1)} V (<= 300 V: {_check(ok_u)}); "
-            f"peak current {_fmt(co['peak_current_max_A'])} A (< 8 A: {_check(ok_i)}); the paper's Fig. 4 shows "
-            f"up to about 7 A and 300 V.")
-        add(f"- radial excursion: {_um(radial)} um (< 20 um: {_check(ok_r)}).")
-        add("- The first voltage pulse builds the bias currents from zero flux, as in the paper.")
-        add("")
+        _fig4_section(add, f4, runs.get("fig4-paper"), out_dir)
+    _nu_section(add, runs)
     robust = robustness_section(runs, out_dir)
     if robust:
         add(robust)
     for section in extra_sections:
         add(section)
         add("")
+    _threshold_section(add)
     add("## Files")
     add("")
     for name, r in runs.items():
@@ -289,6 +365,117 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     (out_dir / "summary.json").write_text(json.dumps({n: r.metrics for n, r in runs.items()}, indent=2,
                                                      sort_keys=True) + "\n")
     return path
+
+
+def _fig4_checks(run: AnalysedRun) -> dict[str, tuple[str, bool | None]]:
+    """The Fig. 4 measures of one run: label -> (value text, verdict or None)."""
+    tx = run.metrics["tracking_X"]
+    co = run.metrics["coils"]["all"]
+    hold = tx["hold"]["max_abs_error_m"]
+    radial = max(float(abs(run.result.data[c]).max()) for c in ("plant.Y", "plant.Z"))
+    return {
+        "fig4-hold": (_um(hold), hold < 5e-6),
+        "overshoot [um]": (_um(tx["all"].get("overshoot_m")), None),
+        "fig4-voltage": (_fmt(co["peak_voltage_max_V"], 1), co["peak_voltage_max_V"] <= 300.0 + 1e-9),
+        "fig4-current": (_fmt(co["peak_current_max_A"]), co["peak_current_max_A"] < 8.0),
+        "fig4-radial": (_um(radial), radial < 20e-6),
+        "Joule energy": (_energy(run), None),
+        "status": (run.status.message(), None),
+    }
+
+
+_FIG4_ROWS = {"fig4-hold": "max abs(X - 100 um) from 8 ms on [um]", "fig4-voltage": "peak abs(u) [V]",
+              "fig4-current": "peak coil current [A]", "fig4-radial": "radial excursion [um]"}
+
+
+def _fig4_section(add: Callable[[str], None], ours: AnalysedRun, paper: AnalysedRun | None,
+                  out_dir: Path) -> None:
+    """Fig. 4 by the paper's method (``end_state = 1``, run ``fig4-paper``) and by ours
+    (``end_state = 0``, run ``fig4``), side by side."""
+    add("## Fig. 4: voltage control (Ta = 0.5 ms)")
+    add("")
+    add("X moves from 0 to 100 um on [4 ms, 7 ms] from zero flux linkages; the radial axes hold the "
+        "centre against gravity; smooth allocation with 1 A bias current.  Section 6 of the paper "
+        "evaluates the law at the end of the coming period, t_{k+2}, from the state the error dynamics "
+        "(12) predict there: **the paper's method**, controller parameter `end_state = 1` (run "
+        "`fig4-paper`).  **Ours**, the default `end_state = 0` (run `fig4`), adds a second pass the paper "
+        "does not have: the law is evaluated again at t_{k+2} from the state the observer model predicts "
+        "under the first pass's voltage (docs/design.md section 4.5).")
+    add("")
+    runs = ([("the paper's method (`end_state = 1`, fig4-paper)", paper)] if paper else []) + \
+        [("ours (`end_state = 0`, default, fig4)", ours)]
+    add("| " + " | ".join(label for label, _ in runs) + " |")
+    add("|" + "---|" * len(runs))
+    add("| " + " | ".join(f"![{r.scenario.name}]({r.plot_path.relative_to(out_dir)})" if r.plot_path
+                          else "(no figure)" for _, r in runs) + " |")
+    add("")
+    checks = [_fig4_checks(r) for _, r in runs]
+    add("| measure | threshold (ours) | " + " | ".join(label for label, _ in runs) + " |")
+    add("|---|---|" + "---|" * len(runs))
+    for key in checks[0]:
+        th = THRESHOLDS.get(key)
+        cells = []
+        for c in checks:
+            value, ok = c[key]
+            cells.append(value if ok is None else f"{value}: {_check(ok)}")
+        add(f"| {_FIG4_ROWS.get(key, key)} | {f'{th.label}: {th.rule}' if th else '-'} | " + " | ".join(cells) + " |")
+    add("")
+    if paper:
+        add(f"- With the paper's method the hold error is {checks[0]['fig4-hold'][0]} um "
+            f"({_verdict(bool(checks[0]['fig4-hold'][1]), 'fig4-hold')}), with ours {checks[-1]['fig4-hold'][0]} um "
+            f"({_verdict(bool(checks[-1]['fig4-hold'][1]), 'fig4-hold')}): the constant voltage only ramps "
+            "the flux to its target, so the paper's end state lags and the step overshoots.")
+    add("- The paper's Fig. 4 shows up to about 7 A and 300 V; the first voltage pulse builds the bias "
+        "currents from zero flux, as in the paper.")
+    add("")
+
+
+def _nu_section(add: Callable[[str], None], runs: Mapping[str, AnalysedRun]) -> None:
+    """The two readings of the observer input nu (30), measured on Figs. 2 and 3."""
+    pairs = [(f"Fig. 2, {ph} {_window(runs['fig2'], ph)}: max abs(Y - Y_ref) [um]",
+              runs.get("fig2"), runs.get("fig2-nu-law"),
+              lambda r, ph=ph: r.metrics["tracking_Y"][ph]["max_abs_error_m"])
+             for ph in ("mean-value", "quasi-continuous") if "fig2" in runs]
+    pairs += [(f"Fig. 3, {label}: steady orbit error after 50 ms, max [um]", runs.get(a), runs.get(b),
+               lambda r: r.metrics["orbit_v-plane"]["steady_max_error_m"])
+              for label, a, b in (("mean-value", "fig3-mean", "fig3-mean-nu-law"),
+                                  ("quasi-continuous", "fig3-quasi", "fig3-quasi-nu-law"))]
+    pairs = [p for p in pairs if p[1] is not None and p[2] is not None]
+    if not pairs:
+        return
+    add("## The observer input nu of (30): two readings")
+    add("")
+    add("Section 5.3 drives the discrete observer with \"the average accelerations nu_k = (1/n) sum "
+        "a_chi(t_k + tau_i), computed in a similar fashion as I_k in (11)\".  This admits two readings, "
+        "both selectable by the controller FMU parameter `nu_reading` (both controllers): **(a)**, ours "
+        "and the default (`nu_reading = 0`), the mean over the sub-samples of the accelerations that the "
+        "applied (mean, clipped) inputs produce at the predicted positions; **(b)** (`nu_reading = 1`), "
+        "the mean of the law's own auxiliary accelerations (6) a(t_k + tau_i) (quasi-continuous: a(t_k)), "
+        "less beta when it is fed back (docs/design.md section 4.4).  The runs `*-nu-law` repeat Figs. 2 "
+        "and 3 with (b).")
+    add("")
+    add("| measure | (a) applied inputs, default | (b) the law's accelerations | (a) / (b) | status (a) / (b) |")
+    add("|---|---|---|---|---|")
+    for label, ra, rb, get in pairs:
+        a, b = get(ra), get(rb)
+        ratio = f"{a / b:.2f}" if a is not None and b else "n/a"
+        add(f"| {label} | {_um(a)} | {_um(b)} | {ratio} | {ra.status.status} / {rb.status.status} |")
+    add("")
+
+
+def _threshold_section(add: Callable[[str], None]) -> None:
+    """The table of the report's verdict thresholds: all ours, with the paper's statements."""
+    add("## Verdict thresholds (ours)")
+    add("")
+    add("The paper states its results qualitatively and gives no numbers to check them against.  Every "
+        "\"met\" / \"NOT met\" above applies a threshold of ours, chosen to stand for a statement of "
+        "the paper:")
+    add("")
+    add("| | threshold (ours) | the paper's statement it stands for |")
+    add("|---|---|---|")
+    for th in THRESHOLDS.values():
+        add(f"| {th.label} | {th.rule} | {th.paper} |")
+    add("")
 
 
 def _touch(h: Mapping[str, Any]) -> str:

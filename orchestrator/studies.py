@@ -190,7 +190,8 @@ def ta_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str]:
     out.append("")
     qb, mb = breakdown_ta(rows, 1), breakdown_ta(rows, 0)
     crit = (f"its run fails or touches down, or its largest tracking error exceeds "
-            f"{BREAKDOWN_FRACTION:.0%} of the {_STEP_M * 1e6:.0f} um step")
+            f"{BREAKDOWN_FRACTION:.0%} of the {_STEP_M * 1e6:.0f} um step (threshold T8, ours; the "
+            "paper has no such study)")
     if qb is None:
         out.append(f"- Quasi-continuous discretization does not break down on this grid ({crit}).")
     else:

@@ -25,12 +25,78 @@ def paper(tmp_path_factory: pytest.TempPathFactory, fmu_dir: Path) -> tuple[Path
 def test_paper_report_and_files(paper):
     out, summary = paper
     report = (out / "report.md").read_text()
-    assert "NOT met" not in report and report.count("**met**") >= 7
+    # every verdict of our default method is met; the one failure is the paper's own method of
+    # Fig. 4 against our hold threshold (in its column of the Fig. 4 table and the remark below it)
+    not_met = [line for line in report.splitlines() if "NOT met" in line]
+    assert all(line.startswith(("| max abs(X - 100 um)", "- With the paper's method")) for line in not_met), not_met
+    assert report.count("**met**") >= 7
     for name in ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4"):
         for ext in (".csv", ".mat", ".metrics.json", ".png"):
             assert (out / name / f"{name}{ext}").is_file(), (name, ext)
         assert f"({name}/{name}.png)" in report or name.startswith(("fig2-", "fig3-"))
     assert (out / "fig3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_marks_every_threshold_as_ours_with_the_papers_statement(paper):
+    from orchestrator.report import THRESHOLDS
+
+    out, _ = paper
+    report = (out / "report.md").read_text()
+    table = report[report.index("## Verdict thresholds (ours)"):]
+    for th in THRESHOLDS.values():
+        assert f"| {th.label} | {th.rule} | {th.paper} |" in table
+        assert "section" in th.paper or th.paper.startswith(("Fig.", "none"))
+    # every verdict line names the threshold it applies
+    body = report[:report.index("## Verdict thresholds (ours)")]
+    for line in body.splitlines():
+        if "**met**" in line or "**NOT met**" in line:
+            assert "our threshold" in line or line.startswith("| "), line
+            assert any(th.label in line for th in THRESHOLDS.values()) or line.startswith("| "), line
+
+
+def test_report_shows_fig4_by_the_papers_method_and_ours(paper):
+    out, s = paper
+    report = (out / "report.md").read_text()
+    section = report[report.index("## Fig. 4"):report.index("## The observer input")]
+    assert "![fig4-paper](fig4-paper/fig4-paper.png) | ![fig4](fig4/fig4.png)" in section
+    assert "the paper's method (`end_state = 1`, fig4-paper)" in section
+    assert "ours (`end_state = 0`, default, fig4)" in section
+    assert "end_state = 1" in (out / "fig4-paper" / "fig4-paper.scenario.toml").read_text()
+    paper_hold = s["fig4-paper"]["tracking_X"]["hold"]["max_abs_error_m"]
+    ours_hold = s["fig4"]["tracking_X"]["hold"]["max_abs_error_m"]
+    assert paper_hold != ours_hold
+    row = next(line for line in section.splitlines() if line.startswith("| max abs(X - 100 um)"))
+    assert f"{paper_hold * 1e6:.2f}: **{'met' if paper_hold < 5e-6 else 'NOT met'}**" in row
+    assert f"{ours_hold * 1e6:.2f}: **met**" in row
+
+
+def test_report_measures_both_readings_of_nu(paper):
+    out, s = paper
+    report = (out / "report.md").read_text()
+    section = report[report.index("## The observer input nu of (30)"):]
+    assert "`nu_reading`" in section
+    for a, b in (("fig2", "fig2-nu-law"),):
+        for ph in ("mean-value", "quasi-continuous"):
+            ea = s[a]["tracking_Y"][ph]["max_abs_error_m"]
+            eb = s[b]["tracking_Y"][ph]["max_abs_error_m"]
+            assert ea != eb
+            assert f"| {ea * 1e6:.2f} | {eb * 1e6:.2f} | {ea / eb:.2f} |" in section
+    for a, b in (("fig3-mean", "fig3-mean-nu-law"), ("fig3-quasi", "fig3-quasi-nu-law")):
+        ea = s[a]["orbit_v-plane"]["steady_max_error_m"]
+        eb = s[b]["orbit_v-plane"]["steady_max_error_m"]
+        assert f"| {ea * 1e6:.2f} | {eb * 1e6:.2f} | {ea / eb:.2f} |" in section
+    assert "nu_reading = 1" in (out / "fig2-nu-law" / "fig2-nu-law.scenario.toml").read_text().replace('"', "")
+
+
+def test_report_states_the_window_of_every_energy_figure(paper):
+    import re
+
+    out, _ = paper
+    report = (out / "report.md").read_text()
+    energies = re.findall(r"\d+\.\d+ J\b[^|]*", report)
+    assert len(energies) >= 8
+    for e in energies:
+        assert re.search(r"J over \[\d+(\.\d+)?, \d+(\.\d+)?\) ms \(mean \d+\.\d W\)", e), e
 
 
 def test_fig2_mean_value_tracks_better_with_smaller_currents(paper):
