@@ -76,9 +76,33 @@ FMU_SPECS: tuple[FmuSpec, ...] = (
 )
 
 
+def checkout_root() -> Path | None:
+    """The project checkout this package runs from (editable install or ``PYTHONPATH``), else None.
+
+    A checkout is the package's parent folder when it holds this project's ``pyproject.toml``
+    and a ``.git`` (a folder, or a file in a git worktree); an installed copy in site-packages
+    has neither next to it.
+    """
+    root = Path(__file__).resolve().parent.parent
+    try:
+        pyproject = (root / "pyproject.toml").read_text(encoding="utf-8")
+    except OSError:
+        return None
+    return root if (root / ".git").exists() and 'name = "maglev-shaft-fmi"' in pyproject else None
+
+
 def default_build_dir() -> Path:
-    """``build/fmu`` below the current directory (ignored by git)."""
-    return Path.cwd() / "build" / "fmu"
+    """The default FMU folder, whatever the current directory: ``<checkout>/build/fmu`` (ignored
+    by git) when running from a checkout (:func:`checkout_root`), else the user cache
+    ``$XDG_CACHE_HOME/maglev-shaft-fmi/fmu/<version>`` (``~/.cache/...`` by default), one set per
+    installed version."""
+    root = checkout_root()
+    if root is not None:
+        return root / "build" / "fmu"
+    from .provenance import project_version
+
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "maglev-shaft-fmi" / "fmu" / project_version()
 
 
 def _package_dir(name: str) -> Path:

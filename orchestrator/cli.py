@@ -68,17 +68,18 @@ def _parse_sets(items: Sequence[str]) -> dict[str, str]:
 
 
 class _Progress:
-    """tqdm progress bar on stderr for runs that take more than a moment (not on pipes)."""
+    """Progress of one run on stderr (:class:`orchestrator.progress.ProgressBar`: a tqdm bar on a
+    terminal after half a second, progress lines in logs and pipes)."""
 
-    def __init__(self) -> None:
+    def __init__(self, label: str) -> None:
+        self._label = label
         self._bar = None
 
     def __call__(self, k: int, total: int) -> None:
         if self._bar is None:
-            from tqdm import tqdm
+            from .progress import ProgressBar
 
-            self._bar = tqdm(total=total, unit="step", file=sys.stderr, delay=0.5,
-                             disable=None, dynamic_ncols=True)
+            self._bar = ProgressBar(total, "step", self._label, tqdm_options={"delay": 0.5})
         self._bar.update(k - self._bar.n)
 
     def close(self) -> None:
@@ -111,7 +112,7 @@ def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):  #
     if name in VARIANT_RUNS and not overrides:      # a run of the paper report beyond the built-ins
         name, overrides = variant_overrides(name)
     scenario = load_scenario(name, fmu_dir, overrides)
-    progress = _Progress()
+    progress = _Progress(scenario.name)
     try:
         return run_into(scenario, out, progress=progress)
     finally:
@@ -129,9 +130,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                  run.metrics_path, run.plot_path):
         if path is not None:
             print(path)
-    # the last line: the run's status (orchestrator/status.py); exit status 1 unless ok
-    print(f"{run.scenario.name}: {run.status.message()}")
+    # the last line: the run's status (orchestrator/status.py) and its key metrics; exit status
+    # 1 unless ok
+    from .report import result_summary
+
+    print(result_summary(run))
     return 0 if run.status.ok else 1
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .report import redraw_paper_report
+
+    print(redraw_paper_report(Path(args.run_dir), _ensure_fmus(args.fmu_dir)))
+    return 0
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -249,7 +260,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action=_VersionAction,
                         help="print the project's version (and git commit) and exit")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="build all FMUs (default into ./build/fmu)")
+    p = sub.add_parser("build", help="build all FMUs (default into the checkout's build/fmu, or the user cache "
+                                       "~/.cache/maglev-shaft-fmi/fmu/<version> when installed)")
     p.add_argument("--out", help="output folder for the .fmu files")
     p.add_argument("--fmu", action="append", help="build only this FMU (repeatable)")
     p.add_argument("--portable", action="store_true",
@@ -286,8 +298,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="built-in scenario name (see `orchestrate list`) or a .toml file")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if missing "
-                        "or older than the sources)")
+                   help="folder of the .fmu files (default: the checkout's build/fmu, or "
+                        "~/.cache/maglev-shaft-fmi/fmu/<version> when installed; (re)built there if "
+                        "missing or older than the sources)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a start value, instance.name=VALUE, or scenario.stop_time=VALUE "
                         "(repeatable)")
@@ -302,6 +315,18 @@ def _parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser(
+        "report", help="redraw the paper report from saved results (no simulation)",
+        description="Reads the runs that `orchestrate paper` saved in RUN_DIR (each <name>/ with its "
+                    "CSV, scenario, metrics and provenance), redraws their PNGs and writes "
+                    "RUN_DIR/report.md again; the studies section comes from the tables in "
+                    "RUN_DIR/studies when present.")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="the output folder of `orchestrate paper`, e.g. results")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the .fmu files the saved scenarios name (default: the checkout's "
+                        "build/fmu or the user cache)")
+    p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser(
         "bench", help="measure controller, plant and closed-loop cost (a benchmark, not a test)",
         description="Controller doStep at a sample (n_sub 1 and 11, current and voltage), plant doStep per "
                     "1 ms and its accuracy, closed loops through the master and in process.")
@@ -309,7 +334,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=2000, help="controller samples per case (default 2000)")
     p.add_argument("--repeats", type=int, default=3, help="closed-loop repetitions, best kept (default 3)")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+                   help="folder of the .fmu files (default: the checkout's build/fmu or the user cache, "
+                        "(re)built there if needed)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser(
@@ -319,7 +345,8 @@ def _parser() -> argparse.ArgumentParser:
                     "and 3; writes <out>/report.md with the figures, metrics and checks.")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+                   help="folder of the .fmu files (default: the checkout's build/fmu or the user cache, "
+                        "(re)built there if needed)")
     p.add_argument("--no-robustness", action="store_true",
                    help="skip the fault scenarios (robustness section of the report)")
     p.add_argument("--no-studies", action="store_true",
@@ -345,7 +372,8 @@ def _parser() -> argparse.ArgumentParser:
                             "code and its results are unpickled here: trust it like a login)")
     p.add_argument("--out", default="results", help="output folder (default: ./results)")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+                   help="folder of the .fmu files (default: the checkout's build/fmu or the user cache, "
+                        "(re)built there if needed)")
     p.add_argument("--retry-failed", action="store_true",
                    help="re-run the runs whose row says failed or crashed")
     p.set_defaults(func=_cmd_sweep)
@@ -357,7 +385,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("scenario", help="built-in scenario name or a .toml file")
     p.add_argument("-o", "--output", required=True, metavar="FILE.ssp", help="the archive to write")
     p.add_argument("--fmu-dir", default=None,
-                   help="folder of the .fmu files (default: ./build/fmu, (re)built there if needed)")
+                   help="folder of the .fmu files (default: the checkout's build/fmu or the user cache, "
+                        "(re)built there if needed)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a start value or scenario.stop_time (repeatable)")
     p.set_defaults(func=_cmd_export_ssp)
@@ -368,8 +397,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
     parser = _parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
+    from .progress import TqdmLoggingHandler
+
+    handler = TqdmLoggingHandler()          # log lines above a progress bar, not through it
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO, handlers=[handler])
+    for noisy in ("matplotlib", "PIL"):     # -v: no font-manager or PNG-chunk debug lines
+        logging.getLogger(noisy).setLevel(logging.WARNING)
     from .errors import Interrupted
 
     def terminate(signum: int, frame: object) -> None:

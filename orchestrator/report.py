@@ -17,8 +17,8 @@ from .scenario import Scenario, load_scenario
 from .status import RunStatus, classify_run
 
 __all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "THRESHOLDS", "Threshold", "VARIANT_RUNS",
-           "analyse_run", "robustness_section", "run_and_analyse", "run_into", "variant_overrides",
-           "write_paper_report"]
+           "analyse_run", "load_saved_run", "redraw_paper_report", "result_summary", "robustness_section",
+           "run_and_analyse", "run_into", "variant_overrides", "write_paper_report"]
 
 log = logging.getLogger(__name__)
 
@@ -217,6 +217,32 @@ def _relocate(result: RunResult, stage: ResultStage) -> None:
     result.provenance_path = stage.relocate(result.provenance_path)
 
 
+def result_summary(run: AnalysedRun) -> str:
+    """One line for the end of ``orchestrate run``: the status first, then the key metrics
+    (largest tracking and steady orbit errors, peak coil current and voltage, Joule energy with
+    its window) and the run's size, e.g. ``fig2-mean: ok; max abs(Y - Y_ref) 11.86 um (RMS
+    5.29 um), peak current 3.66 A, ...; 1000 steps in 3.20 s``."""
+    parts: list[str] = []
+    for key, value in run.metrics.items():
+        if key.startswith("tracking_") and isinstance(value.get("all"), dict):
+            a = value["all"]
+            name = key[len("tracking_"):]
+            parts.append(f"max abs({name} - {name}_ref) {_um(a.get('max_abs_error_m'))} um "
+                         f"(RMS {_um(a.get('rms_error_m'))} um)")
+        elif key.startswith("orbit_") and "steady_max_error_m" in value:
+            parts.append(f"steady orbit error ({key[len('orbit_'):]}) {_um(value['steady_max_error_m'])} um")
+    coils = run.metrics.get("coils", {}).get("all", {})
+    if "peak_current_max_A" in coils:
+        parts.append(f"peak current {_fmt(coils['peak_current_max_A'])} A")
+    if "peak_voltage_max_V" in coils:
+        parts.append(f"peak voltage {_fmt(coils['peak_voltage_max_V'], 1)} V")
+    if coils.get("joule_energy_J") is not None:
+        parts.append(f"Joule energy {_energy(run)}")
+    size = f"{run.result.n_steps} steps in {run.result.wall_time:.2f} s"
+    return "; ".join([f"{run.scenario.name}: {run.status.message()}"] + ([", ".join(parts)] if parts else [])
+                     + [size])
+
+
 def variant_overrides(name: str) -> tuple[str, dict[str, str]]:
     """The built-in scenario and the ``--set`` overrides of one of :data:`VARIANT_RUNS`."""
     base, params, what = VARIANT_RUNS[name]
@@ -230,6 +256,71 @@ def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
     """Load, run and analyse one scenario (:func:`run_into`)."""
     scenario = load_scenario(name, fmu_dir, dict(overrides or {}))
     return run_into(scenario, out_dir, progress=progress)
+
+
+def load_saved_run(folder: Path | str, fmu_dir: Path | str | None = None) -> AnalysedRun:
+    """A finished run from its result folder (``orchestrate run`` / ``paper``), nothing simulated.
+
+    The scenario comes from ``<name>.scenario.toml`` (FMUs by name looked up in ``fmu_dir``),
+    the columns from the CSV, the metrics from ``<name>.metrics.json``; the status is judged
+    again from the columns (:func:`orchestrator.status.classify_run`) and the PNG is redrawn
+    (:func:`orchestrator.provenance.replot`).
+
+    Raises
+    ------
+    ValueError
+        If ``folder`` is not a complete run's result folder.
+    """
+    from .provenance import find_run, replot
+    from .recorder import read_csv
+
+    files, _, _ = find_run(folder)
+    scenario = load_scenario(files.scenario, fmu_dir)
+    data = read_csv(files.csv)
+    metrics_path = files.folder / f"{files.name}.metrics.json"
+    metrics: dict[str, Any] = {}
+    if metrics_path.is_file():
+        try:
+            metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+        except ValueError as exc:
+            raise ValueError(f"{metrics_path}: unreadable metrics ({exc})") from None
+    info = metrics.get("run", {})
+    t = data["time"]
+    reached = float(t[-1]) if len(t) else float("nan")
+    completed = bool(len(t)) and abs(reached - scenario.stop_time) <= 1e-9 * max(scenario.stop_time, 1.0)
+    result = RunResult(scenario.name, reached, int(info.get("steps", max(len(t) - 1, 0))), files.csv,
+                       files.mat if files.mat.is_file() else None, float(info.get("wall_time_s", 0.0)),
+                       data, completed, files.provenance)
+    status = classify_run(data, scenario.metrics, completed=completed)
+    return AnalysedRun(scenario, result, metrics, metrics_path if metrics else None, replot(files.folder),
+                       status)
+
+
+def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) -> Path:
+    """``orchestrate report``: ``<out>/report.md`` again from the saved runs of ``orchestrate
+    paper`` in ``out_dir`` (:func:`load_saved_run`; runs not found are left out of the report).
+    The studies section is rebuilt from the tables in ``<out>/studies`` when they exist (a
+    complete table runs nothing).
+
+    Raises
+    ------
+    ValueError
+        If ``out_dir`` holds none of the paper's runs.
+    """
+    out_dir = Path(out_dir)
+    runs: dict[str, AnalysedRun] = {}
+    for name in PAPER_SCENARIOS + tuple(VARIANT_RUNS) + FAULT_SCENARIOS:
+        folder = out_dir / name
+        if (folder / f"{name}.provenance.json").is_file():
+            runs[name] = load_saved_run(folder, fmu_dir)
+    if not runs:
+        raise ValueError(f"{out_dir} holds no saved run of `orchestrate paper` (e.g. {out_dir / 'fig2'})")
+    extra = []
+    if (out_dir / "studies").is_dir():
+        from .studies import run_studies
+
+        extra.append(run_studies(out_dir, fmu_dir, progress=False).section)
+    return write_paper_report(runs, out_dir, extra_sections=extra)
 
 
 # ----------------------------------------------------------------------------- the report

@@ -1436,7 +1436,8 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
     retry_failed : bool
         Also re-run the points whose row has a status other than ``ok``.
     progress : bool
-        Show a tqdm progress bar with ETA on stderr (when it is a terminal).
+        Show progress on stderr: a tqdm bar with ETA on a terminal, progress lines elsewhere
+        (:class:`orchestrator.progress.ProgressBar`).
     log_level : int, optional
         Logging level configured in local worker processes (``None``: not configured).
     on_row : callable, optional
@@ -1451,7 +1452,7 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
     SweepError
         If the options conflict or Dask is not installed.  Failing runs never raise.
     """
-    from tqdm import tqdm
+    from .progress import ProgressBar
 
     t0 = time.perf_counter()
     if workers is not None and scheduler is not None:
@@ -1479,8 +1480,7 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
     n_workers = workers if workers is not None else len(os.sched_getaffinity(0))
     backend = ("dask" if scheduler is not None else
                "in-process" if n_workers == 0 else f"local pool ({n_workers} spawned workers)")
-    bar = tqdm(total=len(todo), unit="run", desc=sweep.name, file=sys.stderr, disable=None if progress else True,
-               dynamic_ncols=True, smoothing=0.1)
+    bar = ProgressBar(len(todo), "run", sweep.name, enabled=progress, tqdm_options={"smoothing": 0.1})
     n_failed = 0
 
     def record(row: dict[str, Any]) -> None:
@@ -1491,7 +1491,7 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
             log.warning("run %s (index %s) %s: %s", row["run_id"], row["index"], row["status"],
                         row.get("error"))
         bar.update(1)
-        bar.set_postfix(failed=n_failed, refresh=False)
+        bar.set_postfix(failed=n_failed)
         if on_row is not None:
             on_row(row)
 

@@ -276,3 +276,26 @@ def test_stale_fmus_detects_changed_sources(tmp_path):
         for n, data in entries.items():
             z.writestr(n, data)
     assert stale_fmus(tmp_path, ["ShaftPlantCurrent"]) == ["ShaftPlantCurrent"]
+
+
+def test_report_command_redraws_the_report_from_saved_results(paper, fmu_dir, tmp_path, capsys):
+    import shutil
+
+    out, _ = paper
+    copy = tmp_path / "results"
+    shutil.copytree(out, copy)
+    (copy / "report.md").unlink()
+    (copy / "fig4" / "fig4.png").unlink()
+    (copy / "fig3.png").unlink()
+    assert cli.main(["report", str(copy), "--fmu-dir", str(fmu_dir)]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == str(copy / "report.md")
+
+    def body(path):
+        # the machine line and nothing else may differ; the wall times come from the saved metrics
+        return [line for line in path.read_text().splitlines() if not line.startswith("Machine:")]
+
+    assert body(copy / "report.md") == body(out / "report.md")
+    assert (copy / "fig4" / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (copy / "fig3.png").is_file()
+    assert cli.main(["report", str(tmp_path / "nothing"), "--fmu-dir", str(fmu_dir)]) == 1
+    assert "holds no saved run" in capsys.readouterr().err
