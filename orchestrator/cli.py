@@ -37,21 +37,30 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def _cmd_list(args: argparse.Namespace) -> int:
+def _describe(path: Path, table: str) -> str:
+    """The ``description`` of the ``[table]`` of a TOML file (a note if unreadable)."""
     import tomllib
 
-    from .scenario import builtin_scenarios
+    try:
+        with path.open("rb") as f:
+            section = tomllib.load(f).get(table, {})
+        return str(section.get("description", "")) if isinstance(section, dict) else ""
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        return f"(unreadable: {exc})"
 
-    scenarios = builtin_scenarios()
-    width = max((len(n) for n in scenarios), default=0)
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from .scenario import builtin_scenarios
+    from .sweep import builtin_sweeps
+
+    scenarios, sweeps = builtin_scenarios(), builtin_sweeps()
+    width = max((len(n) for n in (*scenarios, *sweeps)), default=0)
+    print("scenarios (orchestrate run NAME):")
     for name, path in scenarios.items():
-        try:
-            with path.open("rb") as f:
-                table = tomllib.load(f).get("scenario", {})
-            description = str(table.get("description", "")) if isinstance(table, dict) else ""
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            description = f"(unreadable: {exc})"
-        print(f"{name:<{width}}  {description}".rstrip())
+        print(f"  {name:<{width}}  {_describe(path, 'scenario')}".rstrip())
+    print("sweeps (orchestrate sweep NAME):")
+    for name, path in sweeps.items():
+        print(f"  {name:<{width}}  {_describe(path, 'sweep')}".rstrip())
     return 0
 
 
@@ -231,6 +240,13 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped; %s", sweep.name,
              res.ran, res.runs_per_second, res.backend, res.skipped, res.summary())
     print(res.table)
+    from .plots import plot_sweep
+
+    # the swept metrics vs the parameters, next to the table
+    figure = plot_sweep(res.rows, sweep.variables, res.table.with_suffix(".png"),
+                        title=f"sweep {sweep.name}: {res.summary()}", summary=list(sweep.summary))
+    if figure is not None:
+        print(figure)
     # exit status 1 if any row is not ok (an outcome the base scenario's [metrics] expect
     # declares is already reported as ok, orchestrator/status.py)
     expected = expected_outcomes(sweep.base_raw.get("metrics") or {})
@@ -283,7 +299,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="the Python runtime to try (default: this interpreter's base executable)")
     p.set_defaults(func=_cmd_check)
 
-    p = sub.add_parser("list", help="list the built-in scenarios")
+    p = sub.add_parser("list", help="list the built-in scenarios and sweeps")
     p.set_defaults(func=_cmd_list)
 
     p = sub.add_parser(

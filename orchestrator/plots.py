@@ -7,8 +7,8 @@ from typing import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PLOT_KINDS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_timeseries",
-           "validate_plot_spec"]
+__all__ = ["PLOT_KINDS", "SWEEP_METRICS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep",
+           "plot_timeseries", "sweep_metric_columns", "validate_plot_spec"]
 
 Array = NDArray[np.float64]
 Data = Mapping[str, Array]
@@ -210,3 +210,89 @@ def validate_plot_spec(spec: Mapping[str, object], columns: Sequence[str]) -> No
         if c not in columns:
             why = "" if wanted and c in wanted else f" (drawn by [plot] kind {kind!r})"
             raise ScenarioError(f"[plot] column '{c}'{why} is not recorded{close(c, columns)}")
+
+
+# ----------------------------------------------------------------------------- sweeps
+#: Metrics drawn by :func:`plot_sweep` when present, in this order (patterns of the table's
+#: flattened metric columns); then the sweep's own summary columns.
+SWEEP_METRICS: tuple[str, ...] = ("tracking_*.all.max_abs_error_m", "orbit_*.steady_max_error_m",
+                                  "tracking_*.hold.max_abs_error_m", "coils.all.peak_current_max_A",
+                                  "coils.all.peak_voltage_max_V")
+
+_METRIC_UNITS: tuple[tuple[str, float, str], ...] = (("_m", UM, "µm"), ("_s", 1e3, "ms"), ("_A", 1.0, "A"),
+                                                     ("_V", 1.0, "V"), ("_J", 1.0, "J"), ("_W", 1.0, "W"))
+
+
+def _number(v: object) -> float:
+    """A table cell as a float (booleans 0/1); NaN for text and empty cells."""
+    return float(v) if isinstance(v, (int, float)) else np.nan
+
+
+def sweep_metric_columns(rows: Sequence[Mapping[str, object]], summary: Sequence[str] = (),
+                         limit: int = 4) -> list[str]:
+    """The metric columns :func:`plot_sweep` draws: :data:`SWEEP_METRICS` found in ``rows``
+    with a finite value, then the ``summary`` columns, at most ``limit``."""
+    import fnmatch
+
+    columns = list(rows[0]) if rows else []
+    out: list[str] = []
+    for pattern in tuple(SWEEP_METRICS) + tuple(summary):
+        for c in fnmatch.filter(columns, pattern):
+            if c not in out and any(np.isfinite(_number(r.get(c))) for r in rows):
+                out.append(c)
+    return out[:limit]
+
+
+def plot_sweep(rows: Sequence[Mapping[str, object]], variables: Sequence[str], path: Path,
+               title: str = "", summary: Sequence[str] = ()) -> Path | None:
+    """The swept metrics vs the first swept variable, one line per value of the others.
+
+    One panel per metric (:func:`sweep_metric_columns`, units from the column's suffix: ``_m``
+    in µm, ``_s`` in ms, ``_A``, ``_V``, ``_J``); a run whose status is not ``ok`` is a red
+    cross at its parameter value (its metrics, if any, are not drawn).  Random samples of
+    more than one variable are drawn as points against the first variable.
+
+    Returns
+    -------
+    Path or None
+        ``path``, or None if there is nothing to draw (no rows, no numeric variable or metric).
+    """
+    if not rows or not variables:
+        return None
+    x_name, others = variables[0], list(variables[1:])
+    xs = np.array([_number(r.get(x_name)) for r in rows])
+    metrics = sweep_metric_columns(rows, summary)
+    if not metrics or not np.isfinite(xs).any():
+        return None
+    groups: dict[tuple, list[int]] = {}
+    for i, r in enumerate(rows):
+        groups.setdefault(tuple(r.get(o) for o in others), []).append(i)
+    as_lines = len(groups) <= 8 and all(len(set(xs[idx])) == len(idx) for idx in groups.values())
+    plt = _plt()
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.6 * len(metrics) + 0.6), sharex=True,
+                             squeeze=False)
+    ok = np.array([r.get("status") == "ok" for r in rows])
+    for ax, col in zip(axes[:, 0], metrics):
+        scale, unit = next(((s, u) for suffix, s, u in _METRIC_UNITS if col.endswith(suffix)), (1.0, ""))
+        ys = np.array([_number(r.get(col)) for r in rows]) * scale
+        for key, idx in groups.items():
+            idx = sorted(idx, key=lambda i: xs[i])
+            good = [i for i in idx if ok[i]]
+            label = ", ".join(f"{o} = {v}" for o, v in zip(others, key)) or None
+            ax.plot(xs[good], ys[good], "o-" if as_lines else "o", ms=4, label=label)
+        bad = ~ok
+        if bad.any():       # at the bottom of the panel: such runs have no meaningful metric
+            ax.plot(xs[bad], np.full(int(bad.sum()), 0.04), "rx", ms=7, label="not ok (status)",
+                    transform=ax.get_xaxis_transform())
+        ax.set_ylabel(f"{col}\nin {unit}" if unit else col, fontsize=8)
+        ax.grid(alpha=0.3)
+        if ax is axes[0, 0] and (others or bad.any()):
+            ax.legend(fontsize=7)
+    axes[-1, 0].set_xlabel(x_name)
+    if title:
+        axes[0, 0].set_title(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -88,3 +88,14 @@ def test_run_ends_with_a_one_line_summary_and_prints_progress_in_logs(
     assert "peak current" in last and "J over [0, 20) ms (mean " in last and "200 steps in" in last
     # stderr is not a terminal here: the run's progress is a line, not silence
     assert "fig2-mean: 200/200 steps (100 %) in " in captured.err
+
+
+def test_list_shows_the_builtin_sweeps(capsys: pytest.CaptureFixture[str]) -> None:
+    from orchestrator.sweep import builtin_sweeps
+
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    at = out.index("sweeps (orchestrate sweep NAME):")
+    listed = [line.split()[0] for line in out[at + 1:]]
+    assert listed == list(builtin_sweeps()) and "ta-discretization" in listed
+    assert any("Tracking error vs Ta" in line for line in out[at + 1:])

@@ -521,7 +521,7 @@ def test_cli_list_and_run(fmu_dir: Path, tmp_path: Path,
                           capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["list"]) == 0
     out = capsys.readouterr().out
-    assert any(line.startswith("plant-drop") and "backup bearing" in line
+    assert any(line.strip().startswith("plant-drop") and "backup bearing" in line
                for line in out.splitlines())
     rc = cli.main(["run", "plant-drop", "--fmu-dir", str(fmu_dir), "--out", str(tmp_path),
                    "--set", "scenario.stop_time=0.005", "--set", "plant.Y_0=-1e-5"])

@@ -308,10 +308,14 @@ def test_sweep_command(tmp_path, fmu_dir, capsys):
                    "--fmu-dir", str(fmu_dir)])
     assert rc == 0
     table = tmp_path / "o" / "cli" / "cli.csv"
-    assert str(table) in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert str(table) in out
     rows = read_table(table)
     assert [r["controller.s0"] for r in rows] == [400.0, 600.0]
     assert all(r["status"] == "ok" and math.isfinite(r["tracking_Y.all.max_abs_error_m"]) for r in rows)
+    # a figure of the swept metrics vs the parameter next to the table
+    figure = table.with_suffix(".png")
+    assert str(figure) in out and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rc = cli.main(["sweep", str(tmp_path / "missing.toml"), "--fmu-dir", str(fmu_dir)])
     err = capsys.readouterr().err
     assert rc == 1 and "orchestrate: error: sweep file" in err and len(err.strip().splitlines()) == 1
@@ -448,3 +452,37 @@ def test_concurrent_sweeps_of_one_name_keep_every_row(tmp_path, fmu_dir):
     rows = read_table(out / "small" / "small.csv")
     assert len({r["run_id"] for r in rows}) == 8
     assert sorted({r["controller.s0"] for r in rows}) == [400.0, 450.0, 550.0, 600.0]
+
+
+def test_plot_sweep_draws_each_metric_against_the_first_variable(tmp_path, monkeypatch):
+    import numpy as np
+
+    from orchestrator import plots
+
+    rows = [{"status": "ok" if not (ta == 2e-3 and d == 1) else "touchdown", "Ta": ta,
+             "controller.discretization": d, "tracking_Y.all.max_abs_error_m": ta * (1 + 3 * d) * 1e-2,
+             "coils.all.peak_current_max_A": 3.0 + d, "saturated_samples": 0, "note": "x"}
+            for ta in (0.5e-3, 1e-3, 2e-3) for d in (0, 1)]
+    assert plots.sweep_metric_columns(rows, ["saturated_samples"]) == [
+        "tracking_Y.all.max_abs_error_m", "coils.all.peak_current_max_A", "saturated_samples"]
+    drawn = []
+    real_subplots = plots._plt().subplots
+
+    def spy(*args, **kw):
+        fig, axes = real_subplots(*args, **kw)
+        drawn.append(axes)
+        return fig, axes
+
+    monkeypatch.setattr(plots._plt(), "subplots", spy)
+    path = plots.plot_sweep(rows, ["Ta", "controller.discretization"], tmp_path / "s.png",
+                            summary=["saturated_samples"])
+    assert path == tmp_path / "s.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    axes = drawn[0][:, 0]
+    assert len(axes) == 3 and axes[-1].get_xlabel() == "Ta"
+    assert "µm" in axes[0].get_ylabel()
+    lines = {l.get_label(): l for l in axes[0].get_lines()}
+    # one line per discretization; the touchdown run is not drawn as a value but marked
+    assert np.allclose(lines["controller.discretization = 0"].get_ydata(), [5.0, 10.0, 20.0])
+    assert np.allclose(lines["controller.discretization = 1"].get_xdata(), [0.5e-3, 1e-3])
+    assert lines["not ok (status)"].get_xdata().tolist() == [2e-3]
+    assert plots.plot_sweep([], ["Ta"], tmp_path / "none.png") is None
