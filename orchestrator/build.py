@@ -5,6 +5,8 @@ under ``resources/`` (the shaft model :mod:`maglev_shaft` and the adapter :mod:`
 in every one).  The build then post-processes ``modelDescription.xml``:
 
 * adds ``<UnitDefinitions>`` and a ``unit`` on every Real variable (PythonFMU writes none);
+* turns the variables declared as ``Enumeration`` (held as Integers, PythonFMU has no
+  Enumeration) into ``<Enumeration declaredType=...>`` with their ``<TypeDefinitions>``;
 * sets ``needsExecutionTool="false"`` (PythonFMU writes ``true``; see :func:`_units_and_xml`);
 * replaces PythonFMU's random GUID by one derived from the FMU's content and drops the
   generation time, and writes the archive with sorted entries and fixed time stamps,
@@ -134,6 +136,8 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
 
     slave = _slave_class(spec)(instance_name="build")
     units = {name: info.unit for name, info in slave.variable_info.items()}
+    enumerations = {name: info.enumeration for name, info in slave.variable_info.items()
+                    if info.enumeration is not None}
     root = ET.fromstring(xml_bytes)
     root.attrib.pop("generationDateAndTime", None)
     cosim = root.find("CoSimulation")
@@ -142,9 +146,21 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
     cosim.set("needsExecutionTool", "false")
     root.set("guid", "{" + str(uuid.uuid5(_GUID_NAMESPACE, spec.model_name + content_digest)) + "}")
     used: list[str] = []
+    types: dict[str, tuple[tuple[str, str], ...]] = {}
     for sv in root.iter("ScalarVariable"):
         name = sv.get("name", "")
         unit = units.get(name)
+        if name in enumerations:          # PythonFMU wrote an Integer: make it the Enumeration
+            type_name, items = enumerations[name]
+            if types.setdefault(type_name, items) != items:
+                raise BuildError(f"{spec.model_name}: enumeration type {type_name} declared twice "
+                                 "with different items")
+            integer = sv.find("Integer")
+            if integer is None:
+                raise BuildError(f"{spec.model_name}: enumeration {name} was not written as an Integer")
+            integer.tag = "Enumeration"
+            integer.set("declaredType", type_name)
+            continue
         real = sv.find("Real")
         if real is None:
             continue
@@ -165,6 +181,14 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
     children = list(root)
     idx = next(i for i, c in enumerate(children) if c.tag == "CoSimulation") + 1
     root.insert(idx, unit_defs)
+    if types:                             # after UnitDefinitions (fmi2ModelDescription.xsd order)
+        type_defs = ET.Element("TypeDefinitions")
+        for type_name, items in sorted(types.items()):
+            simple = ET.SubElement(type_defs, "SimpleType", name=type_name)
+            enum = ET.SubElement(simple, "Enumeration")
+            for value, (item, description) in enumerate(items):
+                ET.SubElement(enum, "Item", name=item, value=str(value), description=description)
+        root.insert(idx + 1, type_defs)
     pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     # minidom leaves blank lines from the original pretty print; drop them
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"

@@ -114,6 +114,8 @@ class VariableInfo:
     description : str
     unit : str or None
         The variable's unit (its own or its declared type's), if any.
+    items : tuple of (str, int)
+        An Enumeration's items (name, value) from its declared type; empty otherwise.
     """
 
     name: str
@@ -124,6 +126,7 @@ class VariableInfo:
     start: str | None
     description: str = ""
     unit: str | None = None
+    items: tuple[tuple[str, int], ...] = ()
 
     @property
     def kind(self) -> str:
@@ -239,7 +242,7 @@ def read_interface(path: Path) -> FmuInterface:
             name=v.name, value_reference=int(v.valueReference), type=str(v.type),
             causality=str(v.causality or "local"), variability=str(v.variability or "continuous"),
             start=None if v.start is None else str(v.start), description=str(v.description or ""),
-            unit=_unit_of(v))
+            unit=_unit_of(v), items=_items_of(v))
     iface = FmuInterface(path=path, fmi_version=md.fmiVersion, model_name=str(md.modelName),
                          model_identifier=str(md.coSimulation.modelIdentifier), guid=str(md.guid),
                          generation_tool=str(md.generationTool or ""),
@@ -476,6 +479,36 @@ class _Ctx:
         return value
 
 
+def _enumeration_value(var: VariableInfo, value: object, what: str, bad: ScenarioError) -> int:
+    """An Enumeration's value from an item name (``"quasi_continuous"``) or its number (1)."""
+    names = dict(var.items)
+    listing = ", ".join(f"{n} ({v})" for n, v in var.items)
+    if isinstance(value, str) and value.strip() in names:
+        return names[value.strip()]
+    number: float | None = None
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        number = float(value)
+    elif isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            raise ScenarioError(f"{what}: {value!r} is not an item of the Enumeration {var.name}"
+                                f"{_close(value.strip(), names)}; items: {listing}") from None
+    if number is None:
+        raise bad
+    if number.is_integer() and int(number) in names.values():
+        return int(number)
+    raise ScenarioError(f"{what}: {value!r} is not an item of the Enumeration {var.name}; items: {listing}")
+
+
+def _items_of(v: Any) -> tuple[tuple[str, int], ...]:
+    """``(name, value)`` of the items of an Enumeration variable's declared type (FMI 2.0/3.0)."""
+    if str(v.type) != "Enumeration":
+        return ()
+    declared = getattr(v, "declaredType", None)
+    return tuple((str(i.name), int(i.value)) for i in getattr(declared, "items", None) or ())
+
+
 def coerce_value(var: VariableInfo, value: object, what: str) -> Value:
     """Convert a TOML/CLI value to the Python type of ``var`` (raises ScenarioError)."""
     kind = var.kind
@@ -492,6 +525,8 @@ def coerce_value(var: VariableInfo, value: object, what: str) -> Value:
             except ValueError:
                 raise bad from None
         raise bad
+    if kind == "int" and var.items:
+        return _enumeration_value(var, value, what, bad)
     if kind == "int":
         if isinstance(value, bool):
             raise bad

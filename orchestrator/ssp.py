@@ -181,6 +181,10 @@ def system_structure(scenario: Scenario, sources: Mapping[Path, str],
                 if vmap is not None and ssp_type == "Real":
                     value = vmap.to_fmu(float(value))
                 p = ET.SubElement(params, _q("ssv:Parameter"), {"name": fmu_name})
+                if ssp_type == "Enumeration":
+                    # as its Integer value (FMI 2.0 sets an Enumeration with fmi2SetInteger):
+                    # libcosim (libcosimpy 0.0.6) aborts on an ssv:Enumeration parameter
+                    ssp_type = "Integer"
                 attrs = {"value": _format(value, ssp_type)}
                 if ssp_type == "Real" and var.unit:
                     attrs["unit"] = var.unit

@@ -110,7 +110,7 @@ class FmuInstance:
     # -- values
     def set(self, values: Mapping[str, float]) -> None:
         reals = {k: v for k, v in values.items() if self.variables[k].type == "Real"}
-        ints = {k: v for k, v in values.items() if self.variables[k].type == "Integer"}
+        ints = {k: v for k, v in values.items() if self.variables[k].type in ("Integer", "Enumeration")}
         if reals:
             self.fmu.setReal([self.vr[k] for k in reals], [float(v) for v in reals.values()])
         if ints:

@@ -163,3 +163,41 @@ def test_controller_state_save_restore(fmu_paths):
         ctl.fmu.freeFMUstate(s)
     finally:
         ctl.free()
+
+
+@pytest.mark.parametrize("model", ["ShaftControllerCurrent", "ShaftControllerVoltage"])
+def test_discretization_is_an_enumeration_with_named_items(fmu_paths, model):
+    md = read_model_description(str(fmu_paths[model]))
+    var = next(v for v in md.modelVariables if v.name == "discretization")
+    assert var.type == "Enumeration" and var.variability == "tunable" and var.start == "0"
+    assert [(i.name, int(i.value)) for i in var.declaredType.items] == [("mean_value", 0), ("quasi_continuous", 1)]
+    assert validate_fmu(str(fmu_paths[model])) == []
+    # the other readings of the paper stay Integers; nu_reading is in both controllers, default 0
+    nu = next(v for v in md.modelVariables if v.name == "nu_reading")
+    assert nu.type == "Integer" and nu.start == "0" and "(30)" in nu.description
+
+
+def test_scenarios_set_the_discretization_by_name_or_number(fmu_dir, tmp_path):
+    from orchestrator.errors import ScenarioError
+    from orchestrator.master import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    short = {"scenario.stop_time": "0.015"}
+    by_number = run_scenario(load_scenario("fig2-mean", fmu_dir, {**short, "controller.discretization": "1"}))
+    by_name = run_scenario(load_scenario("fig2-mean", fmu_dir, {**short, "controller.discretization": "quasi_continuous"}))
+    mean = run_scenario(load_scenario("fig2-mean", fmu_dir, short))
+    assert np.array_equal(by_name.data["plant.Y"], by_number.data["plant.Y"])
+    assert not np.array_equal(by_name.data["plant.Y"], mean.data["plant.Y"])
+    with pytest.raises(ScenarioError, match="not an item of the Enumeration discretization; close matches: "
+                                            "quasi_continuous; items: mean_value \\(0\\), quasi_continuous \\(1\\)"):
+        load_scenario("fig2-mean", fmu_dir, {"controller.discretization": "quasi_continous"})
+    with pytest.raises(ScenarioError, match="2 is not an item"):
+        load_scenario("fig2-mean", fmu_dir, {"controller.discretization": 2})
+
+
+def test_nu_reading_parameter_changes_the_observer_input(fmu_paths):
+    law = cosim(fmu_paths, FIG2, 0.02, plant_params={"Y_0": -1e-4}, ctl_params={"nu_reading": 1})
+    applied = cosim(fmu_paths, FIG2, 0.02, plant_params={"Y_0": -1e-4})
+    default = cosim(fmu_paths, FIG2, 0.02, plant_params={"Y_0": -1e-4}, ctl_params={"nu_reading": 0})
+    assert np.array_equal(applied, default)
+    assert not np.allclose(law[6:, 6:16], applied[6:, 6:16])

@@ -90,7 +90,9 @@ def test_declared_expected_touchdown_is_ok(fmu_dir: Path, tmp_path: Path,
                    "--set", "scenario.stop_time=0.02"])
     last = _last_line(capsys.readouterr().out)
     assert rc == 0
-    assert re.fullmatch(r"plant-drop: ok \(plant\.touchdown at \d ms, \d+ ms in contact, expected\)", last), last
+    # the status first, then the one-line summary of the run (orchestrator.report.result_summary)
+    assert re.fullmatch(r"plant-drop: ok \(plant\.touchdown at \d ms, \d+ ms in contact, expected\)"
+                        r"(; .*)?; 20 steps in \d+\.\d\d s", last), last
     # the same touchdown without the declaration is not ok
     scenario = load_scenario("plant-drop", fmu_dir, {"scenario.stop_time": "0.02"})
     data = run_scenario(scenario).data

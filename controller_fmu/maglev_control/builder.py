@@ -30,14 +30,18 @@ class ControllerParameter:
     description: str
     kind: str = "Real"
     variability: str = "fixed"
+    #: ``kind="Enumeration"``: the type name and the items ``(name, description)``, values 0, 1, ...
+    enumeration: tuple[str, tuple[tuple[str, str], ...]] | None = None
 
 
 _COMMON = (
     ControllerParameter("Ta", 1.0e-3, "s", "sampling period Ta; the communication step must be Ta/N"),
     ControllerParameter("n_sub", 11, None, "number n of sub-samples tau_i = i Ta/(n-1) of the mean-value "
                         "discretization (10), (11), (30)", "Integer"),
-    ControllerParameter("discretization", 0, None, "0 = mean-value discretization (10)-(12), 1 = quasi-continuous "
-                        "U_k = u(t_k); tunable", "Integer", "tunable"),
+    ControllerParameter("discretization", 0, None, "discretization of the law: mean_value (0) = mean-value "
+                        "(10)-(12), quasi_continuous (1) = U_k = u(t_k); tunable", "Enumeration", "tunable",
+                        ("Discretization", (("mean_value", "mean-value discretization (10)-(12)"),
+                                            ("quasi_continuous", "quasi-continuous: U_k = u(t_k)")))),
     ControllerParameter("nu_reading", 0, None, "observer input nu of (30), section 5.3: 0 = mean accelerations "
                         "that the applied (clipped) inputs produce at the predicted positions on the sub-samples, "
                         "1 = mean of the law's own auxiliary accelerations (6) a(t_k + tau_i) (quasi-continuous: "

@@ -44,7 +44,7 @@ class ControllerSlaveBase(ModelSlave):
         self._parameters = controller_parameters(self.kind)
         for p in self._parameters:
             self.declare(p.name, "parameter", p.unit, p.description, p.default, kind=p.kind,
-                         variability=p.variability)
+                         variability=p.variability, enumeration=p.enumeration)
         for name, unit, desc in (
                 ("X", "m", "measured axial position X"),
                 ("Y_mv", "m", "measured y displacement at sensor plane v, eq. (4)"),

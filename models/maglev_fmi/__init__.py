@@ -78,7 +78,7 @@ import operator
 import sys
 import traceback
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Optional
+from typing import Any, Callable, ClassVar, Optional, Sequence
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.default_experiment import DefaultExperiment
@@ -138,6 +138,8 @@ class VariableInfo:
     name: str
     unit: Optional[str]
     causality: str
+    #: an Enumeration: its type name and items ``(name, description)`` with the values 0, 1, ...
+    enumeration: Optional[tuple[str, tuple[tuple[str, str], ...]]] = None
 
 
 _CAUSALITY = {
@@ -251,7 +253,8 @@ class ModelSlave(Fmi2Slave):
     def declare(self, name: str, causality: str, unit: Optional[str], description: str,
                 start: Any = 0.0, *, kind: str = "Real", variability: Optional[str] = None,
                 getter: Optional[Callable[[], Any]] = None,
-                setter: Optional[Callable[[Any], None]] = None) -> None:
+                setter: Optional[Callable[[Any], None]] = None,
+                enumeration: Optional[tuple[str, Sequence[tuple[str, str]]]] = None) -> None:
         """Declare one FMI variable held in the attribute ``name``.
 
         Parameters
@@ -264,12 +267,26 @@ class ModelSlave(Fmi2Slave):
         description : str
         start : float, int or str
             Start value (becomes the ``start`` attribute for parameters and inputs).
-        kind : {"Real", "Integer", "Boolean", "String"}
+        kind : {"Real", "Integer", "Boolean", "String", "Enumeration"}
+            ``Enumeration`` (FMI 2.0: set and got as an Integer) needs ``enumeration``.
         variability : {"fixed", "tunable", "constant", "continuous", "discrete"}, optional
             Defaults: ``fixed`` for parameters, ``continuous`` for Real inputs/outputs.
             A ``tunable`` parameter may be set after initialization: the slave must then
             read it in every step.
+        enumeration : (str, sequence of (str, str)), optional
+            For ``kind="Enumeration"``: the type name and the items ``(name, description)``,
+            which take the values 0, 1, ...  PythonFMU has no Enumeration: the slave holds an
+            Integer and the build (``orchestrator.build``) writes the ``<Enumeration>`` and its
+            ``<TypeDefinitions>`` into ``modelDescription.xml``.
         """
+        if (kind == "Enumeration") != (enumeration is not None):
+            raise ValueError(f"{name}: an Enumeration needs its items, and only an Enumeration has items")
+        enum_info = None
+        if enumeration is not None:
+            enum_info = (str(enumeration[0]), tuple((str(n), str(d)) for n, d in enumeration[1]))
+            if not enum_info[1] or not 0 <= int(start) < len(enum_info[1]):
+                raise ValueError(f"{name}: start {start!r} is not one of the items 0..{len(enum_info[1]) - 1}")
+            kind = "Integer"
         if unit is not None and unit not in UNIT_DEFINITIONS:
             raise ValueError(f"unit {unit!r} of {name} has no definition")
         if name in self.variable_info:
@@ -288,7 +305,7 @@ class ModelSlave(Fmi2Slave):
             var_kw["initial"] = Fmi2Initial.exact
         cls = _KIND_CLASS[kind]
         self.register_variable(cls(name, **var_kw))
-        self.variable_info[name] = VariableInfo(name, unit, causality)
+        self.variable_info[name] = VariableInfo(name, unit, causality, enum_info)
         if causality == "input" and kind == "Real" and name not in self.nonfinite_inputs_ok:
             self._input_names.append(name)
 
