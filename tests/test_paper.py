@@ -27,7 +27,8 @@ def test_paper_report_and_files(paper):
     report = (out / "report.md").read_text()
     # every verdict of our default method is met; the one failure is the paper's own method of
     # Fig. 4 against our hold threshold (in its column of the Fig. 4 table and the remark below it)
-    not_met = [line for line in report.splitlines() if "NOT met" in line]
+    body = report[:report.index("## Verdict thresholds (ours)")]
+    not_met = [line for line in body.splitlines() if "NOT met" in line]
     assert all(line.startswith(("| max abs(X - 100 um)", "- With the paper's method")) for line in not_met), not_met
     assert report.count("**met**") >= 7
     for name in ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4"):
@@ -291,8 +292,10 @@ def test_report_command_redraws_the_report_from_saved_results(paper, fmu_dir, tm
     assert capsys.readouterr().out.strip().splitlines()[-1] == str(copy / "report.md")
 
     def body(path):
-        # the machine line and nothing else may differ; the wall times come from the saved metrics
-        return [line for line in path.read_text().splitlines() if not line.startswith("Machine:")]
+        # only the machine line and the studies' count of runs done now (none) may differ; the
+        # wall times come from the saved metrics
+        return [line for line in path.read_text().splitlines()
+                if not line.startswith(("Machine:", "Run with `orchestrate sweep`"))]
 
     assert body(copy / "report.md") == body(out / "report.md")
     assert (copy / "fig4" / "fig4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
