@@ -31,7 +31,7 @@ import numpy as np
 from .report import AnalysedRun, run_and_analyse
 
 __all__ = ["COMPARISON_RUNS", "ComparisonResult", "Variant", "measure", "phase_windows",
-           "plot_comparison", "run_pid_comparison"]
+           "plot_comparison", "pid_comparison_from_saved", "run_pid_comparison"]
 
 log = logging.getLogger(__name__)
 
@@ -250,12 +250,39 @@ def run_pid_comparison(out_dir: Path | str, fmu_dir: Path | str | None = None,
     out_dir = Path(out_dir)
     folder = out_dir / "pid-comparison"
     runs: dict[str, AnalysedRun] = {}
-    rows: list[dict[str, Any]] = []
     for v in variants:
         log.info("pid comparison: %s", v.key)
-        run = run_and_analyse(v.scenario, folder / v.key, Path(fmu_dir) if fmu_dir else None, dict(v.overrides))
-        runs[v.key] = run
-        rows.append(measure(v, run))
+        runs[v.key] = run_and_analyse(v.scenario, folder / v.key, Path(fmu_dir) if fmu_dir else None,
+                                      dict(v.overrides))
+    return _compare(runs, variants, out_dir)
+
+
+def pid_comparison_from_saved(out_dir: Path | str, fmu_dir: Path | str | None = None,
+                              variants: tuple[Variant, ...] = COMPARISON_RUNS) -> ComparisonResult:
+    """:func:`run_pid_comparison` from the runs it saved in ``<out>/pid-comparison/<key>/``
+    (``orchestrate report``; nothing simulated, :func:`orchestrator.report.load_saved_run`).
+
+    Raises
+    ------
+    ValueError
+        If a variant's saved run is missing.
+    """
+    from .report import load_saved_run
+
+    out_dir = Path(out_dir)
+    runs: dict[str, AnalysedRun] = {}
+    for v in variants:
+        found = sorted((out_dir / "pid-comparison" / v.key).glob("*/*.provenance.json"))
+        if len(found) != 1:
+            raise ValueError(f"{out_dir / 'pid-comparison' / v.key}: no saved run of the PID comparison")
+        runs[v.key] = load_saved_run(found[0].parent, fmu_dir)
+    return _compare(runs, variants, out_dir)
+
+
+def _compare(runs: Mapping[str, AnalysedRun], variants: tuple[Variant, ...], out_dir: Path) -> ComparisonResult:
+    """Measure the runs, write the JSON and the figure, build the section."""
+    folder = out_dir / "pid-comparison"
+    rows = [measure(v, runs[v.key]) for v in variants]
     (folder / "pid-comparison.json").write_text(json.dumps(rows, indent=2) + "\n")
     fig = plot_comparison(runs, folder / "pid-comparison.png")
     return ComparisonResult(rows, fig, _section(rows, str(fig.relative_to(out_dir))))

@@ -300,7 +300,8 @@ def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) 
     """``orchestrate report``: ``<out>/report.md`` again from the saved runs of ``orchestrate
     paper`` in ``out_dir`` (:func:`load_saved_run`; runs not found are left out of the report).
     The studies section is rebuilt from the tables in ``<out>/studies`` when they exist (a
-    complete table runs nothing).
+    complete table runs nothing), the PID comparison from its saved runs in
+    ``<out>/pid-comparison`` (:func:`orchestrator.pid_comparison.pid_comparison_from_saved`).
 
     Raises
     ------
@@ -320,6 +321,10 @@ def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) 
         from .studies import run_studies
 
         extra.append(run_studies(out_dir, fmu_dir, progress=False).section)
+    if (out_dir / "pid-comparison").is_dir():
+        from .pid_comparison import pid_comparison_from_saved
+
+        extra.append(pid_comparison_from_saved(out_dir, fmu_dir).section)
     return write_paper_report(runs, out_dir, extra_sections=extra)
 
 

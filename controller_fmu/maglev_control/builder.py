@@ -5,7 +5,7 @@ the benchmark, so both are configured identically.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 import numpy as np
@@ -81,6 +81,8 @@ _PID_MEANING = {
     "s0": "rate of the PID's pole placement: triple pole exp(-s0 Ta) per bearing loop where the delayed loop "
           "allows it, else the largest rate below s0 that it does",
     "s_obs": "not used by the PID (it has no observer; the derivative filter is s_d)",
+    "nu_reading": "not used by the PID (it has no observer; accepted so that a scenario of "
+                  "ShaftControllerCurrent runs unchanged)",
     "beta_feedback": "integral action of the PID loops (the PID's counterpart of the disturbance estimation)",
 }
 KINDS = ("current", "voltage", "pid")
@@ -94,8 +96,7 @@ def controller_parameters(kind: str) -> tuple[ControllerParameter, ...]:
     model = tuple(ControllerParameter(s.name, s.default, s.unit, "controller model: " + s.description)
                   for s in PARAMETER_SPECS)
     if kind == "pid":
-        common = tuple(ControllerParameter(p.name, p.default, p.unit, _PID_MEANING.get(p.name, p.description),
-                                           p.kind, p.variability) for p in _COMMON)
+        common = tuple(replace(p, description=_PID_MEANING.get(p.name, p.description)) for p in _COMMON)
         return model + common + _PID
     return model + _COMMON + (_VOLTAGE if kind == "voltage" else ())
 
