@@ -48,12 +48,13 @@ EXERCISE_GROUPS: dict[str, tuple[tuple[str, Mapping[str, str]], ...]] = {
                 ("dropout", {}), ("noise", {}), ("unbalance", {}), ("impulse", {})),
     "voltage": (("fig4", {}), ("fig4", {"controller.end_state": "1", "controller.flux_prediction": "1"}),
                 ("fig4", {"controller.n_sub": "2"})),
+    "pid": (("fig2-pid", {}), ("fig3-pid", {})),
 }
 EXERCISE_SCENARIOS = tuple(sc for group in EXERCISE_GROUPS.values() for sc in group)
 #: the exercise group whose loads an FMU ships (others: every file of its packages)
 FMU_GROUPS = {"ShaftPlantCurrent": "current", "ShaftControllerCurrent": "current",
               "ShaftPlantVoltage": "voltage", "ShaftControllerVoltage": "voltage",
-              "ShaftControllerPID": "current"}     # the PID's compiled calls are the current group's
+              "ShaftControllerPID": "pid"}
 
 _EXERCISE = r"""
 import json, sys
