@@ -338,6 +338,10 @@ def _vendor_raw(vendor_fmu: Path, base: str = "fig2-mean", **plant: Any) -> dict
     raw["fmus"]["plant"] = {"fmu": str(vendor_fmu), "parameters": params, "map": dict(VENDOR_MAP), **plant}
     raw["record"]["variables"] = [v for v in raw["record"]["variables"]
                                   if not v.startswith("plant.") or v.split(".", 1)[1] in VENDOR_MAP]
+    # the vendor plant has no P_loss: metrics that use unrecorded columns are refused at load
+    coils = raw.get("metrics", {}).get("coils", {})
+    if coils.get("power", "").split(".", 1)[-1] not in VENDOR_MAP:
+        coils.pop("power", None)
     return raw
 
 
