@@ -172,7 +172,9 @@ def test_per_user_fallback_when_the_shipped_cache_does_not_fit(fmu_paths: dict[s
     assert first["stats"]["compiled"] > 0 and first["stats"]["shipped_hits"] == 0, first["stats"]
     assert first["Y"] == reference["Y"]
     user = _numba_files(tmp_path / "user-cache")
-    assert user and all("maglev_shaft.kernels" in p.parts for p in user)
+    # compiled into folders named after the modules of the functions called from Python
+    assert user and all(p.parts[-2].startswith(("maglev_shaft.", "maglev_plant.")) for p in user)
+    assert any(p.parts[-2] == "maglev_plant.integrator" for p in user)
     assert _numba_files(unzipdir) == shipped                          # extraction folder untouched
     second = _json(_run(_PLANT, [str(fmu), str(unzipdir)], tmp_path, **other_cpu))
     assert second["stats"]["compiled"] == 0 and second["stats"]["user_hits"] > 0, second["stats"]

@@ -1,13 +1,15 @@
-"""The compiled kernels against the numpy form of the same equations (issue 8).
+"""The compiled functions: one form each, run compiled and as Python, checked analytically.
 
-Every fast path has a reference: ``ShaftSimulator(compiled=False)`` (numpy model throughout),
-``DiscreteFlatnessController(compiled=False)`` (numpy composition of predict/subsample_currents),
-``Reference.evaluate`` and Ackermann's formula.  The kernels must agree with them to rounding,
-and must also run uncompiled (``MAGLEV_JIT=0``, the fallback without numba).
+There is no second implementation to compare with (issue 17).  The checks are: the compiled
+run and the uncompiled run (``MAGLEV_JIT=0``, as without numba) of the same closed loops agree;
+invariants and hand solutions of the right-hand side (energy without forces, central finite
+differences of the integrated motion, the amplifier's exponential, the current limit);
+the closed-form observer gain against Ackermann's formula; the declared layouts.
 """
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -19,11 +21,10 @@ import pytest
 from maglev_control import (MEAN_VALUE, QUASI_CONTINUOUS, ControllerSettings, DiscreteFlatnessController,
                             Measurement, Reference)
 from maglev_control.observer import SubsystemObserver, ackermann_observer_gain, discrete_matrices
-from maglev_control.voltage import VoltageFlatnessController
-from maglev_control.controller import NU_APPLIED, NU_LAW
+from maglev_control.voltage import VoltageFlatnessController, VoltageSettings
 from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator
 from maglev_shaft import AirGapClosedError, ShaftModel, ShaftParameters
-from maglev_shaft.kernels import pack_plant, rk_free_flight
+from maglev_shaft.layout import MODEL, Layout
 
 P = ShaftParameters()
 M = ShaftModel(P)
@@ -36,148 +37,197 @@ FIG3 = {"ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0},
         "spin": {"omega0": 500.0}}
 
 
-def _pair(mode: str, effects: PlantEffects, v0: np.ndarray) -> list[ShaftSimulator]:
-    return [ShaftSimulator(P, mode=mode, effects=effects, compiled=c, initial=InitialState(v=v0))
-            for c in (False, True)]
-
-
-@pytest.mark.parametrize("mode", ["current", "voltage"])
-@pytest.mark.parametrize("unbalance", [0.0, 2e-5])
-def test_plant_kernel_equals_numpy_model(mode: str, unbalance: float) -> None:
-    v0 = np.zeros(6)
-    v0[3], v0[4], v0[5] = 2e-3, -1e-3, 400.0          # tilt rates and spin: gyroscopic terms active
-    sims = _pair(mode, PlantEffects(unbalance_e=unbalance), v0)
-    rng = np.random.default_rng(3)
-    base = M.hover_currents() if mode == "current" else np.full(10, 0.3)
-    for k in range(8 if mode == "current" else 5):     # no flux yet: falls 0.2 mm in 6 ms
-        coil = base * (1.0 + 0.05 * rng.standard_normal(10))
-        inp = PlantInputs(coil=coil, D_phi=0.2, F_dist=np.array([1.0, -3.0, 2.0]))
-        for s in sims:
-            s.step(1e-3, inp)
-    ref, fast = sims
-    assert not ref.touchdown and not fast.touchdown
-    scale = np.maximum(np.abs(ref.x), 1e-9)
-    assert np.max(np.abs(fast.x - ref.x) / scale) < 1e-10
-    assert ref.steps == fast.steps                    # same tableau, same number of stages
-    # moved: the comparison is not between two resting states
-    assert np.abs(ref.x[:5]).max() > 1e-7
-
-
-def test_plant_kernel_hands_contact_to_the_contact_model() -> None:
-    """Free fall onto the backup bearing: the compiled path must give the numpy path's result."""
-    sims = _pair("current", PlantEffects(), np.zeros(6))
-    for _ in range(60):
-        for s in sims:
-            s.step(1e-3, PlantInputs())
-    ref, fast = sims
-    assert ref.touchdown and fast.touchdown
-    assert np.abs(fast.x - ref.x).max() < 1e-12
-
-
-def test_plant_kernel_runs_uncompiled() -> None:
-    """The Python fallback (``py_func``) of the Runge-Kutta kernel gives the compiled result."""
-    sim = ShaftSimulator(P, compiled=True)
-    geo, consts = pack_plant(M, sim.bearings.clearance_axial, sim.bearings.clearance_radial)
-    x0 = np.zeros(12)
-    x0[1], x0[10] = 2e-5, 0.01
-    ki2 = M.k * M.hover_currents() ** 2
-    sim.step(1e-3, PlantInputs(coil=M.hover_currents()))     # builds the scaled tableau
-    args = (x0, 1, sim._hA_full, sim._hB, False, ki2, 0.0, np.zeros(3), geo, consts)
-    a = rk_free_flight(*args)
-    b = rk_free_flight.py_func(*args)
-    assert a[1] == b[1] == 0
-    assert np.abs(a[0] - b[0]).max() <= 1e-15 * np.abs(a[0]).max()
-    assert np.abs(a[0] - x0).max() > 1e-8
-
-
-def _law_pair(traj: dict, **kw) -> list[DiscreteFlatnessController]:
-    return [DiscreteFlatnessController(M, Reference(traj), ControllerSettings(**kw), compiled=c)
-            for c in (False, True)]
-
-
-@pytest.mark.parametrize("traj", [FIG2, FIG3], ids=["moves", "ellipse"])
-@pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
-@pytest.mark.parametrize("beta", [True, False])
-@pytest.mark.parametrize("nu_reading", [NU_APPLIED, NU_LAW])
-def test_discrete_law_kernel_equals_numpy(traj: dict, disc: int, beta: bool, nu_reading: int) -> None:
-    ref, fast = _law_pair(traj, discretization=disc, beta_feedback=beta, i_max=6.0, nu_reading=nu_reading)
-    rng = np.random.default_rng(11)
-    n_sat = 0
-    for _ in range(60):
-        q = rng.normal(0.0, 1.5e-4, 6)
-        v = rng.normal(0.0, 3e-2, 6)
-        v[5] = rng.uniform(-600.0, 600.0)
-        b = rng.normal(0.0, 2.0, 5)
-        t = rng.uniform(0.0, 0.06)
-        a, c = ref.control(t, q, v, b), fast.control(t, q, v, b)
-        assert a.saturated == c.saturated and a.both_on == c.both_on
-        n_sat += a.saturated
-        for x, y in zip(a, c):
-            x, y = np.asarray(x, float), np.asarray(y, float)
-            assert np.allclose(x, y, rtol=1e-12, atol=1e-12 * max(np.abs(x).max(), 1e-30))
-    assert 0 < n_sat < 60          # both branches of the current limit were exercised
-
-
-def _current_loop(compiled: bool, traj: dict, disc: int, steps: int = 60,
-                  nu_reading: int = NU_APPLIED) -> tuple[np.ndarray, int]:
-    """Closed loop at Ta = 1 ms; sample 25 has a failed sensor (the Python path bridges it)."""
-    ctl = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(discretization=disc,
-                                                                            nu_reading=nu_reading),
-                                     compiled=compiled)
+def current_loop(traj: dict, disc: int, steps: int = 50, nu_reading: int = 0) -> np.ndarray:
+    """Closed loop at Ta = 1 ms through every branch of the sample: the first sample, a failed
+    sensor at sample 25, levitation off from sample 40 (the shaft falls onto the bearing)."""
+    ctl = DiscreteFlatnessController(M, Reference(traj), ControllerSettings(discretization=disc, i_max=6.0,
+                                                                            nu_reading=nu_reading))
     spin = traj.get("spin", {}).get("omega0", 0.0)
-    sim = ShaftSimulator(P, initial=InitialState(v=np.array([0, 0, 0, 0, 0, spin], float)))
+    sim = ShaftSimulator(P, initial=InitialState(q=np.array([0, -1e-4, 0, 0, 0, 0.0]),
+                                                 v=np.array([0, 0, 0, 0, 0, spin], float)))
     out = ctl.initialize(0.0)
     U, D = out.coil, out.D_phi
-    rows, fast = [], 0
+    rows = []
     for k in range(steps):
         q = sim.q
         s = M.sensor_outputs(q).tolist()
         if k == 25:
             s[1] = float("nan")
-        before = ctl.n_missing
+        ctl.enabled = k < 40
         nxt = ctl.step(k * 1e-3, Measurement(float(q[0]), *s, omega=float(sim.v[5]), phi=float(q[5])))
-        fast += ctl.n_missing == before and k > 0
         sim.step(1e-3, PlantInputs(coil=U, D_phi=D))
         U, D = nxt.coil, nxt.D_phi
         rows.append(np.concatenate((sim.x, U, [D], nxt.nu, nxt.q_hat, nxt.v_hat, nxt.beta_hat, nxt.ref,
-                                    nxt.requested, [ctl.n_saturated, ctl.n_missing])))
-    return np.array(rows), fast
+                                    nxt.requested, [ctl.n_saturated, ctl.n_missing, sim.touchdown])))
+    return np.array(rows)
 
 
-@pytest.mark.parametrize("traj", [FIG2, FIG3], ids=["moves", "ellipse"])
+def voltage_loop(end_state: int = 0, flux_prediction: int = 0, beta: bool = True, steps: int = 30,
+                 nu_reading: int = 0) -> np.ndarray:
+    """Voltage loop at Ta = 0.5 ms (Fig. 4's axial move) with a failed sensor at sample 20."""
+    traj = {"X": {"initial": 0.0, "moves": [{"start": 0.002, "duration": 0.005, "to": 1e-4}]}}
+    ctl = VoltageFlatnessController(M, Reference(traj), ControllerSettings(Ta=5e-4, beta_feedback=beta,
+                                                                           nu_reading=nu_reading),
+                                    voltage=VoltageSettings(end_state=end_state, flux_prediction=flux_prediction))
+    sim = ShaftSimulator(P, mode="voltage")
+    U = ctl.initialize(0.0).coil
+    rows = []
+    for k in range(steps):
+        q = sim.q
+        s = M.sensor_outputs(q).tolist()
+        if k == 20:
+            s[2] = float("nan")
+        nxt = ctl.step(k * 5e-4, Measurement(float(q[0]), *s, omega=float(sim.v[5]), phi=float(q[5]),
+                                             currents=sim.measured_currents()))
+        sim.step(5e-4, PlantInputs(coil=U))
+        U = nxt.coil
+        rows.append(np.concatenate((sim.x, U, nxt.nu, nxt.q_hat, ctl.wanted_currents)))
+    return np.array(rows)
+
+
+#: (kind, trajectory or end_state, discretization or flux_prediction, nu_reading)
+_LOOPS = (("current", FIG2, MEAN_VALUE, 0), ("current", FIG3, QUASI_CONTINUOUS, 0), ("current", FIG2, MEAN_VALUE, 1),
+          ("voltage", 0, 0, 0), ("voltage", 1, 1, 0), ("voltage", 0, 0, 1))
+
+
+def _run_loops() -> list[list[list[float]]]:
+    out = []
+    for kind, a, b, nu in _LOOPS:
+        rows = current_loop(a, b, nu_reading=nu) if kind == "current" else voltage_loop(a, b, nu_reading=nu)
+        out.append(rows.tolist())
+    return out
+
+
+_UNCOMPILED = """
+import json, sys
+sys.path.insert(0, "tests")
+from maglev_shaft._jit import JIT_ENABLED
+import test_kernels as t
+print(json.dumps({"jit": JIT_ENABLED, "loops": t._run_loops()}))
+"""
+
+
+def test_compiled_and_uncompiled_runs_agree() -> None:
+    """``MAGLEV_JIT=0`` runs every function as plain Python: the same closed loops (all branches
+    of both samples, contact in the plant) give the compiled numbers."""
+    env = dict(os.environ, MAGLEV_JIT="0")
+    proc = subprocess.run([sys.executable, "-c", _UNCOMPILED], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert res["jit"] is False
+    for (kind, *_), a, b in zip(_LOOPS, res["loops"], _run_loops()):
+        a, b = np.asarray(a), np.asarray(b)
+        assert np.abs(b[:, 1]).max() > 2e-5 or np.abs(b[:, 0]).max() > 2e-5      # the shaft moved
+        # per column: numba's libm and Python's differ in the last bit; signals below 1e-12 of
+        # the loop's scale are rounding noise on both
+        scale = np.abs(b).max(axis=0)
+        live = scale > 1e-12 * scale.max()
+        assert np.max(np.abs(a - b)[:, live] / scale[live]) < 1e-9, kind
+    first = np.asarray(res["loops"][0])
+    assert first[:, -1].max() == 1.0 and first[-1, -2] == 1.0   # touchdown; the failed sample counted
+
+
 @pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
-@pytest.mark.parametrize("nu_reading", [NU_APPLIED, NU_LAW])
-def test_current_sample_kernel_equals_numpy_loop(traj: dict, disc: int, nu_reading: int) -> None:
-    """The one-call sample (observers + law) equals the numpy controller in closed loop."""
-    a, _ = _current_loop(False, traj, disc, nu_reading=nu_reading)
-    b, fast = _current_loop(True, traj, disc, nu_reading=nu_reading)
-    assert fast >= 55                               # the fused path ran (all but 3 samples)
-    assert a[-1, -1] == b[-1, -1] == 1              # the failed sample was bridged
-    assert np.abs(a[:, 1]).max() > 2e-5             # the shaft moved
-    # signals below 1e-9 (SI) are rounding noise on both paths (the tilt of these
-    # trajectories: 1e-18 rad); the others agree to 1e-9 of their range
-    scale = np.abs(a).max(axis=0)
-    live = scale > 1e-9
-    assert live.sum() > 30
-    assert np.max(np.abs(a - b)[:, live] / scale[live]) < 1e-9
-    assert np.abs(b[:, ~live]).max() < 1e-9
+def test_closed_loop_through_every_branch_tracks(disc: int) -> None:
+    rows = current_loop(FIG2, disc, steps=40)
+    Y = rows[:, 1]
+    assert abs(Y[11] - 1e-4) < 1.5e-5 and abs(Y[-1] - (-1e-4)) < 1.5e-5    # both transitions done
 
 
-def test_discrete_law_kernel_refuses_non_finite_prediction() -> None:
-    for ctl in _law_pair(FIG2):
-        q = np.zeros(6)
-        q[1] = np.nan
-        with pytest.raises(AirGapClosedError, match="non-finite"):
-            ctl.control(0.0, q, np.zeros(6), np.zeros(5))
+def test_energy_is_conserved_without_forces() -> None:
+    """No gravity, no currents, no contact: the kinetic energy of translation, tilt and spin is
+    constant (the gyroscopic terms of (1d)/(1e) do no work)."""
+    p = P.with_values(g_y=0.0)
+    v0 = np.array([1e-3, -2e-3, 1.5e-3, 2e-3, -3e-3, 400.0])
+    sim = ShaftSimulator(p, initial=InitialState(v=v0))
+
+    def energy(v: np.ndarray) -> float:
+        return 0.5 * (p.m * (v[:3] @ v[:3]) + p.Theta2 * (v[3] ** 2 + v[4] ** 2) + p.Theta1 * v[5] ** 2)
+
+    e0 = energy(sim.v)
+    for _ in range(20):
+        sim.step(1e-3, PlantInputs())
+        assert not sim.touchdown
+    assert abs(energy(sim.v) - e0) <= 1e-12 * e0
+    assert np.abs(sim.v[3:5] - v0[3:5]).max() > 5e-4             # the tilt rates precessed
 
 
-def test_reference_grid_equals_evaluate() -> None:
-    for traj in (FIG2, FIG3, {**FIG2, **FIG3}):
-        ref = Reference(traj)
-        for t0 in np.linspace(-0.003, 0.06, 400):
-            t = t0 + np.linspace(0.0, 1e-3, 11)
-            for x, y in zip(ref.evaluate(t), ref.evaluate_grid(t)):
-                assert np.allclose(x, y, rtol=1e-13, atol=1e-13 * max(np.abs(x).max(), 1e-12))
+@pytest.mark.parametrize("mode", ["current", "voltage"])
+def test_right_hand_side_is_the_rate_of_the_integrated_state(mode: str) -> None:
+    """Central finite differences of the integrated motion equal the right-hand side (with
+    unbalance, external force, torque, gyroscopic terms and, in voltage mode, the flux law)."""
+    v0 = np.array([1e-3, -2e-3, 1.5e-3, 0.02, -0.03, 400.0])
+    q0 = np.array([2e-5, -3e-5, 1e-5, 1e-4, -2e-4, 0.3])
+    init = InitialState(q=q0, v=v0, psi=np.full(10, 1e-3))
+    eff = PlantEffects(unbalance_e=2e-5, unbalance_angle=0.4)
+    coil = M.hover_currents() * 1.1 if mode == "current" else np.linspace(-2.0, 3.0, 10)
+    inp = PlantInputs(coil=coil, D_phi=0.2, F_dist=np.array([1.0, -3.0, 2.0]))
+    sim = ShaftSimulator(P, mode=mode, initial=init, effects=eff)
+    dx, touching = sim.rhs(sim.x, inp)
+    assert not touching
+    h = 1e-6
+    ahead = ShaftSimulator(P, mode=mode, initial=init, effects=eff)
+    ahead.step(h, inp)
+    back = ShaftSimulator(P, mode=mode, initial=init, effects=eff)
+    back.step(h, PlantInputs(coil=coil, D_phi=0.2, F_dist=inp.F_dist))    # forward twice: 2nd order
+    back.step(h, inp)
+    fd = (4.0 * ahead.x - back.x - 3.0 * sim.x) / (2.0 * h)                 # one-sided, O(h^2)
+    scale = np.maximum(np.abs(dx), 1e-12)
+    assert np.max(np.abs(fd - dx) / scale) < 1e-4
+
+
+def test_amplifier_lag_is_the_exponential_of_the_held_command() -> None:
+    tau, dt = 2e-4, 1e-3
+    sim = ShaftSimulator(P, effects=PlantEffects(amp_tau=tau))
+    cmd = M.hover_currents()
+    sim.step(dt, PlantInputs(coil=cmd))
+    assert np.allclose(sim.i_amp, cmd * (1.0 - math.exp(-dt / tau)), rtol=1e-14, atol=0.0)
+    # with the current rising from 0 the shaft falls less than it would with no current at all
+    free = ShaftSimulator(P)
+    free.step(dt, PlantInputs())
+    assert free.q[1] < sim.q[1] < 0.0
+
+
+def test_amplifier_limit_equals_clipped_commands() -> None:
+    coil = M.hover_currents() * 1.3                       # the upper coils exceed 1.5 A
+    assert coil.max() > 1.5
+    limited = ShaftSimulator(P, effects=PlantEffects(amp_i_max=1.5))
+    clipped = ShaftSimulator(P)
+    for _ in range(5):
+        limited.step(1e-3, PlantInputs(coil=coil))
+        clipped.step(1e-3, PlantInputs(coil=np.clip(coil, -1.5, 1.5)))
+    assert np.array_equal(limited.x, clipped.x)
+    free = ShaftSimulator(P)
+    for _ in range(5):
+        free.step(1e-3, PlantInputs(coil=coil))
+    assert np.abs(free.x - limited.x).max() > 1e-8             # the limit changed the motion
+    with pytest.raises(ValueError, match="non-finite"):
+        limited.step(1e-3, PlantInputs(coil=np.full(10, np.nan)))
+
+
+def test_non_finite_prediction_is_refused_with_one_exception() -> None:
+    ctl = DiscreteFlatnessController(M, Reference(FIG2), ControllerSettings())
+    q = np.zeros(6)
+    q[1] = np.nan
+    with pytest.raises(AirGapClosedError, match="non-finite"):
+        ctl.control(0.0, q, np.zeros(6), np.zeros(5))
+
+
+def test_layouts_are_generated_without_gaps_or_overlaps() -> None:
+    from maglev_control.estimation import LAW, OUT, STATE
+    from maglev_control.observer import OBSERVER
+    from maglev_control.voltage_law import GRID
+
+    for layout in (MODEL, LAW, OUT, STATE, OBSERVER, GRID):
+        covered = np.zeros(layout.size, int)
+        for name in layout.blocks:
+            covered[layout.slice(name)] += 1
+        assert np.all(covered == 1), layout.name
+    packed = M.packed
+    assert MODEL.view(packed, "m") == P.m and np.array_equal(MODEL.view(packed, "sigma"), np.array(P.sigma))
+    with pytest.raises(ValueError):
+        Layout("bad", [("a", 1), ("a", 2)])
 
 
 @pytest.mark.parametrize("omega", [0.0, 35.0, 500.0, -2500.0, 1.0e4])
@@ -191,70 +241,6 @@ def test_closed_form_observer_gain_equals_ackermann(omega: float) -> None:
     assert np.allclose(obs.Phi, Phi, rtol=1e-14, atol=0) and np.allclose(obs.bd, bd, rtol=1e-14, atol=0)
     # characteristic polynomial of the error dynamics is the designed one
     assert np.allclose(np.poly(obs.error_matrix()), np.poly(np.array(poles)), atol=1e-12)
-
-
-def _voltage_loop(compiled: bool, steps: int = 40, end_state: int = 0, flux_prediction: int = 0,
-                  beta: bool = True, nu_reading: int = NU_APPLIED) -> np.ndarray:
-    from maglev_control.voltage import VoltageSettings
-
-    traj = {"X": {"initial": 0.0, "moves": [{"start": 0.002, "duration": 0.005, "to": 1e-4}]}}
-    settings = ControllerSettings(Ta=5e-4, n_sub=11, beta_feedback=beta, nu_reading=nu_reading)
-    ctl = VoltageFlatnessController(M, Reference(traj), settings, compiled=compiled,
-                                    voltage=VoltageSettings(end_state=end_state,
-                                                            flux_prediction=flux_prediction))
-    sim = ShaftSimulator(P, mode="voltage")
-    out = ctl.initialize(0.0)
-    U = out.coil
-    rows = []
-    for k in range(steps):
-        q = sim.q
-        s = M.sensor_outputs(q)
-        nxt = ctl.step(k * 5e-4, Measurement(float(q[0]), *s.tolist(), omega=float(sim.v[5]),
-                                             phi=float(q[5]), currents=sim.measured_currents()))
-        sim.step(5e-4, PlantInputs(coil=U))
-        U = nxt.coil
-        rows.append(np.concatenate((sim.x, U, nxt.nu)))
-    return np.array(rows)
-
-
-@pytest.mark.parametrize("end_state,flux_prediction,beta,nu_reading",
-                         [(0, 0, True, NU_APPLIED), (1, 0, True, NU_APPLIED), (0, 1, True, NU_APPLIED),
-                          (0, 0, False, NU_APPLIED), (0, 0, True, NU_LAW), (1, 0, False, NU_LAW)])
-def test_voltage_controller_compiled_equals_numpy(end_state: int, flux_prediction: int, beta: bool,
-                                                  nu_reading: int) -> None:
-    a = _voltage_loop(False, end_state=end_state, flux_prediction=flux_prediction, beta=beta,
-                      nu_reading=nu_reading)
-    b = _voltage_loop(True, end_state=end_state, flux_prediction=flux_prediction, beta=beta,
-                      nu_reading=nu_reading)
-    assert np.abs(a[-1, 0]) > 1e-5                    # the axial move happened
-    scale = np.maximum(np.abs(a).max(axis=0), 1e-12)
-    assert np.max(np.abs(a - b) / scale) < 1e-9
-
-
-_UNCOMPILED = """
-import json, sys
-sys.path.insert(0, "tests")
-from maglev_shaft._jit import JIT_ENABLED
-import test_kernels as t
-print(json.dumps({"jit": JIT_ENABLED, "x": t._voltage_loop(True, 12)[-1].tolist()}))
-"""
-
-
-def test_kernels_without_numba_give_the_compiled_results() -> None:
-    """``MAGLEV_JIT=0`` (as without numba): every kernel runs as plain Python, same numbers."""
-    env = dict(os.environ, MAGLEV_JIT="0")
-    proc = subprocess.run([sys.executable, "-c", _UNCOMPILED], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    res = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert res["jit"] is False
-    compiled = _voltage_loop(True, 12)[-1]
-    uncompiled = np.asarray(res["x"])
-    # per quantity (positions, rates, flux linkages, voltages, nu): 1e-11 of the relative
-    # error and 1e-11 of the block's scale (numba's libm and Python's differ in the last bit)
-    for block in (slice(0, 6), slice(6, 12), slice(12, 22), slice(22, 32), slice(32, 37)):
-        a, b = uncompiled[block], compiled[block]
-        assert np.allclose(a, b, rtol=1e-11, atol=1e-11 * np.abs(b).max())
 
 
 @pytest.mark.parametrize("identical", [True, False])
@@ -305,19 +291,3 @@ def test_planned_bulk_access_equals_pythonfmu() -> None:
         s.set_real([other], [1.0])
 
 
-def test_plant_step_kernel_limits_currents_like_numpy() -> None:
-    """Current limit of the amplifiers in the compiled step equals the numpy path."""
-    sims = _pair("current", PlantEffects(amp_i_max=1.5), np.zeros(6))
-    coil = M.hover_currents() * 1.3                       # the upper coils exceed 1.5 A
-    assert coil.max() > 1.5
-    for _ in range(5):
-        for s in sims:
-            s.step(1e-3, PlantInputs(coil=coil))
-    ref, fast = sims
-    assert np.abs(fast.x - ref.x).max() <= 1e-12 * max(np.abs(ref.x).max(), 1e-9)
-    free = ShaftSimulator(P)
-    for _ in range(5):
-        free.step(1e-3, PlantInputs(coil=coil))
-    assert np.abs(free.x - fast.x).max() > 1e-8             # the limit changed the motion
-    with pytest.raises(ValueError, match="non-finite"):
-        fast.step(1e-3, PlantInputs(coil=np.full(10, np.nan)))

@@ -238,12 +238,13 @@ def test_allocation_vectorised_matches_scalar(model: ShaftModel) -> None:
     assert i.shape == (8, N_COILS)
 
 
-def test_generalized_forces_lever_arms_by_hand(model: ShaftModel) -> None:
+def test_bearing_accelerations_lever_arms_by_hand(model: ShaftModel) -> None:
     F = np.array([1.0, 2.0, 3.0, 5.0, 7.0])     # (F_x, F_vy, F_hy, F_vz, F_hz)
     X = 1e-4
-    Q = model.generalized_forces(X, F)
-    expected = [1.0, 5.0, 12.0, -(L_FV - X) * 5.0 + (L_FH + X) * 7.0, (L_FV - X) * 2.0 - (L_FH + X) * 3.0]
-    np.testing.assert_allclose(Q, expected, rtol=1e-14)
+    a = model.bearing_accelerations(X, F)
+    Q = [1.0, 5.0, 12.0, -(L_FV - X) * 5.0 + (L_FH + X) * 7.0, (L_FV - X) * 2.0 - (L_FH + X) * 3.0]
+    expected = [Q[0] / M, Q[1] / M - G, Q[2] / M, Q[3] / THETA2, Q[4] / THETA2]
+    np.testing.assert_allclose(a, expected, rtol=1e-14)
 
 
 # ---------------------------------------------------------------------- flux law (31)-(33)
@@ -319,11 +320,21 @@ def test_backup_bearing_validation(model: ShaftModel) -> None:
         BackupBearings().validate(small)
 
 
+def _contact(model: ShaftModel, b: BackupBearings, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, bool]:
+    from maglev_shaft.contact import contact_pair_forces
+
+    m = model.packed_with(clearance_radial=b.clearance_radial, clearance_axial=b.clearance_axial,
+                          k_td=b.k_td, d_td=b.d_td)
+    F = np.empty(5)
+    touching = contact_pair_forces(m, q, v, F)
+    return F, touching
+
+
 def test_backup_contact_forces_by_hand(model: ShaftModel) -> None:
     b = BackupBearings()
     q = np.zeros(6)
     v = np.zeros(6)
-    F, touching = b.contact_pair_forces(model, q, v)
+    F, touching = _contact(model, b, q, v)
     assert not touching and not np.any(F)
     # plane v pushed down and sideways by d beyond the clearance, moving outward
     d = 2e-6
@@ -337,7 +348,7 @@ def test_backup_contact_forces_by_hand(model: ShaftModel) -> None:
     rate = 0.01                           # outward normal velocity of plane v
     v = np.array([0.0, L_FH * rate * ny / (L_FV + L_FH), -L_FH * (-rate * nz / (L_FV + L_FH)),
                   -rate * nz / (L_FV + L_FH), rate * ny / (L_FV + L_FH), 0.0])
-    F, touching = b.contact_pair_forces(model, q, v)
+    F, touching = _contact(model, b, q, v)
     assert touching
     fn = b.k_td * d + b.d_td * rate
     np.testing.assert_allclose(F, [0.0, -fn * ny, 0.0, -fn * nz, 0.0], rtol=1e-6, atol=1e-9)

@@ -17,8 +17,10 @@ driven by the mean accelerations ``nu_k`` of (30), with ``exp(A Ta)`` and
 the eigenvalues of ``Phi - l_d C``, also in closed form (:func:`observer_gain`, checked
 against Ackermann's formula :func:`ackermann_observer_gain` in complex arithmetic;
 ``scipy.signal.place_poles`` refuses complex systems).  The matrices of ``chi`` are
-recomputed whenever the measured ``omega`` changes (a few microseconds of scalar complex
-arithmetic).
+recomputed whenever the measured ``omega`` changes (:func:`observer_discretize`, scalar
+complex arithmetic).  Every observer is one complex row of the declared layout
+:data:`OBSERVER`; prediction and correction are scalar loops over its state, compiled with
+the laws.
 
 Also here, for the erratum of (28): the continuous-time gains that make the error dynamics
 (27) time-invariant, as corrected in docs/design.md section 5, and the gains as printed.
@@ -26,24 +28,28 @@ Also here, for the erratum of (28): the continuous-time gains that make the erro
 from __future__ import annotations
 
 import cmath
-from dataclasses import dataclass
+import math
 from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
+from maglev_shaft._jit import njit
+from maglev_shaft.layout import Layout
+
 __all__ = [
-    "PACK_B",
-    "PACK_L",
-    "PACK_P",
-    "PACK_SIZE",
-    "PACK_X",
+    "N_STATES",
+    "OBSERVER",
+    "OBSERVER_STATES",
     "SubsystemObserver",
     "ackermann_observer_gain",
     "continuous_error_matrix",
     "continuous_observer_gains",
     "discrete_matrices",
+    "g1_g2",
+    "new_observer_row",
     "observer_correct",
+    "observer_discretize",
     "observer_gain",
     "observer_predict",
     "printed_observer_gains_28",
@@ -52,7 +58,12 @@ __all__ = [
 CArray = NDArray[np.complex128]
 
 
-def _g1_g2(z: complex, T: float) -> tuple[complex, complex, complex]:
+#: n! for the series of :func:`g1_g2` (numba freezes the array into the machine code)
+_FACT = np.array([float(math.factorial(n)) for n in range(14)])
+
+
+@njit
+def g1_g2(z: complex, T: float) -> tuple[complex, complex, complex]:
     """``e = exp(z)``, ``g1 = T (e^z - 1)/z``, ``g2 = T^2 (e^z - 1 - z)/z^2`` (series near 0)."""
     if abs(z) < 0.1:
         # Taylor series to z^9: truncation error below 1e-16 relative for |z| < 0.1
@@ -66,24 +77,20 @@ def _g1_g2(z: complex, T: float) -> tuple[complex, complex, complex]:
     return e, T * (e - 1.0) / z, T * T * (e - 1.0 - z) / (z * z)
 
 
-_FACT = [1.0]
-for _n in range(1, 14):
-    _FACT.append(_FACT[-1] * _n)
-
-
 def discrete_matrices(phi: complex, Ta: float) -> tuple[CArray, CArray]:
-    """``Phi = exp(A(phi) Ta)`` and ``b_d`` of section 5.3 in closed form.
+    """``Phi = exp(A(phi) Ta)`` and ``b_d`` of section 5.3 in closed form (:func:`g1_g2`).
 
     With ``e = exp(phi Ta)``, ``g1 = (e - 1)/phi``, ``g2 = (e - 1 - phi Ta)/phi^2``::
 
         Phi = [[1, g1, g2], [0, e, g1], [0, 0, 1]],   b_d = (g2, g1, 0).
     """
-    e, g1, g2 = _g1_g2(complex(phi) * Ta, Ta)
+    e, g1, g2 = g1_g2.py_func(complex(phi) * Ta, Ta)
     Phi = np.array([[1.0, g1, g2], [0.0, e, g1], [0.0, 0.0, 1.0]], dtype=complex)
     return Phi, np.array([g2, g1, 0.0], dtype=complex)
 
 
-def observer_gain(e: complex, g1: complex, g2: complex, coeffs: Sequence[complex]
+@njit
+def observer_gain(e: complex, g1: complex, g2: complex, a2: complex, a1: complex, a0: complex
                   ) -> tuple[complex, complex, complex]:
     """Gain ``l_d`` with ``det(z I - (Phi - l_d C)) = z^3 + a2 z^2 + a1 z + a0``, closed form.
 
@@ -96,14 +103,8 @@ def observer_gain(e: complex, g1: complex, g2: complex, coeffs: Sequence[complex
         c1 = a1 - e + (l0 - 1)(1 + e),   c0 = a0 - (l0 - 1) e,
         l2 = (c0 + c1) / (g1^2 - g2 (e - 1)),   l1 = (c1 - g2 l2) / g1.
 
-    Parameters
-    ----------
-    e, g1, g2 : complex
-        Entries of ``Phi`` (``g1 != 0`` for ``Ta > 0``: the subsystem is observable).
-    coeffs : sequence of complex
-        ``(1, a2, a1, a0)``, e.g. ``numpy.poly(poles)``.
+    ``g1 != 0`` for ``Ta > 0``: the subsystem is observable.
     """
-    _, a2, a1, a0 = (complex(c) for c in coeffs)
     l0 = a2 + 2.0 + e
     c1 = a1 - e + (l0 - 1.0) * (1.0 + e)
     c0 = a0 - (l0 - 1.0) * e
@@ -164,43 +165,74 @@ def continuous_error_matrix(l: Sequence[complex], phi: complex) -> CArray:
     return np.array([[-l1, 1.0, 0.0], [-l2, phi, 1.0], [-l3, 0.0, 0.0]], dtype=complex)
 
 
-#: columns of :attr:`SubsystemObserver.packed`: the estimate ``(x, x', beta)``, then the
-#: entries ``Phi[0,1], Phi[0,2], Phi[1,1], Phi[1,2]``, ``b_d[0], b_d[1]`` and the gain ``l_d``
-PACK_X, PACK_P, PACK_B, PACK_L, PACK_SIZE = 0, 3, 7, 9, 12
+#: the state of one subsystem observer, (21): position, rate, constant disturbance acceleration
+OBSERVER_STATES: tuple[str, ...] = ("position", "rate", "beta")
+N_STATES = len(OBSERVER_STATES)
+#: one subsystem observer as a complex row: the estimate ``x``, ``Phi`` (row-major), ``b_d``,
+#: the gain ``l_d``, the ``omega`` the matrices belong to, the ratio ``Theta1/Theta2`` of
+#: ``phi = j omega ratio`` (0: time-invariant), ``Ta`` and the designed characteristic
+#: polynomial ``(a2, a1, a0)`` of ``Phi - l_d C``.  An extended state (e.g. harmonic
+#: disturbances) adds its entries here and its closed form to :func:`observer_discretize`.
+OBSERVER = Layout("observer", [("x", N_STATES), ("Phi", N_STATES * N_STATES), ("bd", N_STATES),
+                               ("l", N_STATES), ("omega", 1), ("ratio", 1), ("Ta", 1), ("coeffs", N_STATES)])
+_X, _PHI, _BD, _L, _OMEGA, _RATIO, _TA, _COEFFS = OBSERVER.offsets("x", "Phi", "bd", "l", "omega", "ratio",
+                                                                   "Ta", "coeffs")
 
 
-def observer_correct(x0: complex, x1: complex, x2: complex, p01: complex, p02: complex,
-                     p11: complex, p12: complex, b0: complex, b1: complex, l0: complex,
-                     l1: complex, l2: complex, y: complex, nu: complex
-                     ) -> tuple[complex, complex, complex]:
-    """Observer step ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])`` of section 5.3
-    (``Phi[0] = (1, p01, p02)``, ``Phi[1] = (0, p11, p12)``, ``Phi[2] = (0, 0, 1)``,
-    ``b_d = (b0, b1, 0)``).
-
-    Scalar arithmetic only: the observer calls it as Python, the compiled voltage kernel
-    (:mod:`maglev_control.kernels`) as machine code.  With a zero gain it is the model
-    prediction ``Phi x + b_d nu`` (:func:`observer_predict`).
-    """
-    innov = y - x0
-    return (x0 + p01 * x1 + p02 * x2 + b0 * nu + l0 * innov,
-            p11 * x1 + p12 * x2 + b1 * nu + l1 * innov,
-            x2 + l2 * innov)
-
-
-def observer_predict(x0: complex, x1: complex, x2: complex, p01: complex, p02: complex,
-                     p11: complex, p12: complex, b0: complex, b1: complex, nu: complex
-                     ) -> tuple[complex, complex, complex]:
-    """Model prediction ``Phi x + b_d nu``: :func:`observer_correct` with zero gain."""
-    return observer_correct(x0, x1, x2, p01, p02, p11, p12, b0, b1, 0j, 0j, 0j, x0, nu)
+@njit
+def observer_discretize(o: CArray, omega: float) -> None:
+    """``Phi = exp(A(phi) Ta)``, ``b_d`` (:func:`g1_g2`) and the gain ``l_d``
+    (:func:`observer_gain`) of the row ``o`` at ``phi = j omega ratio``, (22) and section 5.3;
+    nothing to do when ``omega`` is the row's already."""
+    if o[_OMEGA].real == omega:
+        return
+    Ta = o[_TA].real
+    e, g1, g2 = g1_g2(1j * omega * o[_RATIO].real * Ta, Ta)
+    for j in range(N_STATES * N_STATES):
+        o[_PHI + j] = 0.0
+    o[_PHI + 0], o[_PHI + 1], o[_PHI + 2] = 1.0, g1, g2
+    o[_PHI + 4], o[_PHI + 5] = e, g1
+    o[_PHI + 8] = 1.0
+    o[_BD + 0], o[_BD + 1], o[_BD + 2] = g2, g1, 0.0
+    l0, l1, l2 = observer_gain(e, g1, g2, o[_COEFFS], o[_COEFFS + 1], o[_COEFFS + 2])
+    o[_L + 0], o[_L + 1], o[_L + 2] = l0, l1, l2
+    o[_OMEGA] = omega
 
 
-@dataclass
+@njit
+def observer_predict(o: CArray, nu: complex, out: CArray) -> None:
+    """Model prediction one period ahead, ``Phi x + b_d nu`` (section 5.3), into ``out``."""
+    for r in range(N_STATES):
+        acc = o[_PHI + N_STATES * r] * o[_X]
+        for c in range(1, N_STATES):
+            acc += o[_PHI + N_STATES * r + c] * o[_X + c]
+        out[r] = acc + o[_BD + r] * nu
+
+
+@njit
+def observer_correct(o: CArray, y: complex, nu: complex) -> None:
+    """Observer step of section 5.3 in place, ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])``,
+    driven by the mean accelerations ``nu`` (30) and the measured position ``y``."""
+    innov = y - o[_X]
+    new = np.empty(N_STATES, dtype=np.complex128)
+    observer_predict(o, nu, new)
+    for r in range(N_STATES):
+        o[_X + r] = new[r] + o[_L + r] * innov
+
+
+def new_observer_row(Ta: float, poles: Sequence[complex], ratio: float) -> CArray:
+    """A row of :data:`OBSERVER` at ``omega = 0`` with zero estimate."""
+    o = np.zeros(OBSERVER.size, dtype=complex)
+    _, a2, a1, a0 = (complex(c) for c in np.poly(np.asarray(poles, dtype=complex)))
+    o[OBSERVER.slice("coeffs")] = (a2, a1, a0)
+    o[_RATIO], o[_TA], o[_OMEGA] = ratio, Ta, math.nan
+    observer_discretize(o, 0.0)
+    return o
+
+
 class SubsystemObserver:
-    """Discrete observer of one disturbance-extended subsystem ``(x, x', beta)``.
-
-    The estimate and the matrices at the current ``omega`` are kept in one complex row,
-    :attr:`packed` (columns :data:`PACK_X`, ...), which the compiled voltage kernel reads and
-    updates in place.
+    """View of one disturbance-extended subsystem observer ``(x, x', beta)``: a row of
+    :data:`OBSERVER` (its own, or with :meth:`view` one of a controller's observer array).
 
     Parameters
     ----------
@@ -213,90 +245,69 @@ class SubsystemObserver:
         ``X`` and ``p``.
     """
 
-    Ta: float
-    poles: tuple[complex, ...]
-    ratio: float = 0.0
+    def __init__(self, Ta: float, poles: Sequence[complex], ratio: float = 0.0) -> None:
+        #: the row (layout :data:`OBSERVER`)
+        self.packed: CArray = new_observer_row(Ta, poles, ratio)
 
-    def __post_init__(self) -> None:
-        self.packed: CArray = np.zeros(PACK_SIZE, dtype=complex)
-        self._omega: float | None = None
-        self._coeffs = tuple(complex(c) for c in np.poly(np.asarray(self.poles, dtype=complex)))
-        self._set_omega(0.0)
+    @classmethod
+    def view(cls, row: CArray) -> "SubsystemObserver":
+        """The observer whose row is ``row`` (no copy)."""
+        obs = cls.__new__(cls)
+        obs.packed = row
+        return obs
+
+    @property
+    def ratio(self) -> float:
+        """``Theta1/Theta2`` of ``phi = j omega ratio`` (0 for a time-invariant subsystem)."""
+        return float(self.packed[_RATIO].real)
 
     @property
     def x(self) -> CArray:
         """The estimate ``(x, x', beta)`` (a view: item assignment changes the estimate)."""
-        return self.packed[PACK_X:PACK_X + 3]
+        return self.packed[OBSERVER.slice("x")]
 
     @x.setter
     def x(self, value: Sequence[complex]) -> None:
-        self.packed[PACK_X:PACK_X + 3] = value
+        self.packed[OBSERVER.slice("x")] = value
 
     def set_omega(self, omega: float) -> None:
         """Recompute ``Phi(omega)``, ``b_d`` and ``l_d`` if ``omega`` changed (tilt subsystem)."""
         if self.ratio:
-            self._set_omega(float(omega))
-
-    def _set_omega(self, omega: float) -> None:
-        if omega == self._omega:
-            return
-        # scalars of discrete_matrices and observer_gain (pure-Python complex arithmetic)
-        e, g1, g2 = _g1_g2(1j * omega * self.ratio * self.Ta, self.Ta)
-        self._p = (g1, g2, e, g1)
-        self._b = (g2, g1)
-        self._l = observer_gain(e, g1, g2, self._coeffs)
-        self.packed[PACK_P:] = self._p + self._b + self._l
-        self._omega = omega
+            observer_discretize(self.packed, float(omega))
 
     @property
     def Phi(self) -> CArray:
-        """``Phi = exp(A(phi) Ta)`` at the current ``omega`` (:func:`discrete_matrices`)."""
-        g1, g2, e, _ = self._p
-        return np.array([[1.0, g1, g2], [0.0, e, g1], [0.0, 0.0, 1.0]], dtype=complex)
+        """``Phi = exp(A(phi) Ta)`` at the current ``omega``."""
+        return self.packed[OBSERVER.slice("Phi")].reshape(N_STATES, N_STATES).copy()
 
     @property
     def bd(self) -> CArray:
-        """``b_d`` at the current ``omega`` (:func:`discrete_matrices`)."""
-        return np.array([self._b[0], self._b[1], 0.0], dtype=complex)
+        """``b_d`` at the current ``omega``."""
+        return self.packed[OBSERVER.slice("bd")].copy()
 
     @property
     def L(self) -> CArray:
-        """Observer gain ``l_d`` at the current ``omega`` (:func:`observer_gain`)."""
-        return np.array(self._l, dtype=complex)
+        """Observer gain ``l_d`` at the current ``omega``."""
+        return self.packed[OBSERVER.slice("l")].copy()
 
     def reset(self, position: complex, velocity: complex = 0j, beta: complex = 0j) -> None:
         """Set the estimate ``(x, x', beta)``."""
         self.x = (complex(position), complex(velocity), complex(beta))
 
     def update(self, y: complex, nu: complex, omega: float = 0.0) -> list[complex]:
-        """One observer step (:func:`observer_correct`).
-
-        Parameters
-        ----------
-        y : complex
-            Measured position at ``t_k``.
-        nu : complex
-            Mean acceleration (30) of the inputs applied on ``[t_k, t_{k+1})``.
-        omega : float
-            Measured spin rate (only used when ``ratio != 0``).
-
-        Returns
-        -------
-        list of complex
-            The prediction ``(x, x', beta)`` for ``t_{k+1}``.
-        """
-        if self.ratio:
-            self._set_omega(float(omega))
-        new = observer_correct(*self.packed[PACK_X:PACK_X + 3].tolist(), *self._p, *self._b, *self._l,
-                               y, nu)
-        self.packed[PACK_X:PACK_X + 3] = new
-        return list(new)
+        """One observer step (:func:`observer_correct`); returns the prediction for ``t_{k+1}``."""
+        self.set_omega(omega)
+        observer_correct(self.packed, complex(y), complex(nu))
+        return self.x.tolist()
 
     def predict(self, nu: complex) -> list[complex]:
         """Model prediction one period ahead, ``Phi x + b_d nu``, without changing the estimate."""
-        return list(observer_predict(*self.packed[PACK_X:PACK_X + 3].tolist(), *self._p, *self._b, nu))
+        out = np.empty(N_STATES, dtype=complex)
+        observer_predict(self.packed, complex(nu), out)
+        return out.tolist()
 
     def error_matrix(self) -> CArray:
         """``Phi - l_d C``: the observer error dynamics at the current ``omega``."""
-        C = np.array([1.0, 0.0, 0.0])
+        C = np.zeros(N_STATES)
+        C[0] = 1.0
         return self.Phi - np.outer(self.L, C)

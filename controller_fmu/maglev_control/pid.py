@@ -103,6 +103,7 @@ from numpy.polynomial import polynomial as npoly
 from numpy.typing import NDArray
 
 from maglev_shaft import N_COILS, N_PAIRS, PAIRS, ParameterError, ShaftModel
+from maglev_shaft.parameters import param
 
 from .controller import ControllerOutput, ControllerSettings, Measurement
 from .trajectory import Reference
@@ -129,9 +130,10 @@ class PidSettings:
         Add the reference's acceleration through the linearized model.
     """
 
-    i0: float = 2.25
-    s_d: float = 5000.0
-    feedforward: bool = True
+    i0: float = param(2.25, "A", "bias current of every coil: coil currents i0 +- di per pair (PID only)")
+    s_d: float = param(5000.0, "rad/s", "pole of the PID's derivative filter, a = exp(-s_d Ta)")
+    feedforward: bool = param(True, None, "add the reference's acceleration through the linearized "
+                              "force law (off: the plain PID on the tracking error alone)")
 
     def validate(self, i_max: float) -> None:
         """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
@@ -473,7 +475,7 @@ class PidController:
         positions_ok = all(math.isfinite(v) for v in values[:5])
         spin_ok = math.isfinite(y.omega)
         # reference at the sample, at the start and at the middle of the coming period
-        r, rd, rdd = self.reference.evaluate_grid(np.array([t_k, t_next, t_next + 0.5 * Ta]))
+        r, rd, rdd = self.reference.evaluate(np.array([t_k, t_next, t_next + 0.5 * Ta]))
         if positions_ok:
             Y, Z, psi, theta = self.model.coordinates_from_sensors(y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh)
             self._q = np.array([y.X, Y, Z, psi, theta])

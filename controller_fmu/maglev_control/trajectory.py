@@ -21,13 +21,12 @@ rad/s).
   derivatives use the exact product rule.
 * **Spin** ``phi_ref = omega0 t + phi0`` (``omega_ref = omega0``).
 
-Every function takes an array of times and returns arrays with a trailing axis of 6 in the
-order ``(X, Y, Z, psi, theta, phi)``, so the ``n`` sub-samples of the mean-value
-discretization are evaluated in one call.
+The trajectory is packed into one float array (layout :data:`REFERENCE`, the moves after it)
+and evaluated at one time by the compiled :func:`reference_at`; :meth:`Reference.evaluate`
+loops it over an array of times (trailing axis of 6 in the order ``(X, Y, Z, psi, theta, phi)``).
 """
 from __future__ import annotations
 
-import bisect
 import difflib
 import json
 import math
@@ -37,7 +36,11 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FLAT_OUTPUTS", "Move", "Reference", "TrajectoryError", "polynomial_p"]
+from maglev_shaft._jit import njit
+from maglev_shaft.layout import Layout
+
+__all__ = ["FLAT_OUTPUTS", "Move", "REFERENCE", "Reference", "TrajectoryError", "ellipse_terms",
+           "polynomial_p", "polynomial_p_clipped", "reference_at"]
 
 Array = NDArray[np.float64]
 
@@ -45,8 +48,12 @@ Array = NDArray[np.float64]
 FLAT_OUTPUTS: tuple[str, ...] = ("X", "Y", "Z", "psi", "theta", "phi")
 _MOVABLE = FLAT_OUTPUTS[:5]
 
-
-_reference_grid: Any = None     # maglev_control.kernels.reference_grid, bound at first use
+#: the packed trajectory: set points at the start, the ellipse ``(on, t_star, r_y, r_z, Omega,
+#: start)`` and the spin ``(omega0, phi0)``, the number of moves; then 5 values per move
+#: ``(axis, start, duration, from, to)``, sorted by axis and start
+REFERENCE = Layout("reference", [("initial", 6), ("ellipse", 6), ("spin", 2), ("n_moves", 1)])
+_INITIAL, _ELLIPSE, _SPIN, _N_MOVES = REFERENCE.offsets("initial", "ellipse", "spin", "n_moves")
+_MOVES = REFERENCE.size
 
 
 class TrajectoryError(ValueError):
@@ -59,11 +66,12 @@ def polynomial_p(tau: Array) -> tuple[Array, Array, Array]:
     ``p = 10 tau^3 - 15 tau^4 + 6 tau^5`` on ``[0, 1]``, 0 before and 1 after.
     """
     # both derivatives vanish at t = 0 and t = 1, so clipping gives them outside too
-    return polynomial_p_clipped(np.clip(tau, 0.0, 1.0))
+    return polynomial_p_clipped.py_func(np.clip(tau, 0.0, 1.0))
 
 
-def polynomial_p_clipped(t: Array | float) -> tuple[Array, Array, Array]:
-    """:func:`polynomial_p` for ``0 <= t <= 1`` (arrays or floats; compiled by the kernels)."""
+@njit
+def polynomial_p_clipped(t):  # type: ignore[no-untyped-def]
+    """:func:`polynomial_p` for ``0 <= t <= 1`` (arrays or floats)."""
     t1 = 1.0 - t
     p = t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
     dp = 30.0 * (t * t1) ** 2
@@ -71,15 +79,50 @@ def polynomial_p_clipped(t: Array | float) -> tuple[Array, Array, Array]:
     return p, dp, ddp
 
 
-def ellipse_terms(p: Array | float, dp: Array | float, ddp: Array | float, c: Array | float,
-                  s: Array | float, r_y: float, r_z: float, Omega: float) -> tuple[Any, ...]:
+@njit
+def ellipse_terms(p, dp, ddp, c, s, r_y, r_z, Omega):  # type: ignore[no-untyped-def]
     """The elliptic orbit of (9), ``Y = r_y p cos(Omega t)``, ``Z = r_z p sin(Omega t)``, with the
     exact product rule: ``(Y, Y', Y'', Z, Z', Z'')`` from the ramp ``p`` and its time derivatives
-    and ``c, s = cos, sin(Omega t)`` (arrays or floats; compiled by the kernels)."""
+    and ``c, s = cos, sin(Omega t)`` (arrays or floats)."""
     return (r_y * p * c, r_y * (dp * c - p * Omega * s),
             r_y * (ddp * c - 2.0 * dp * Omega * s - p * Omega ** 2 * c),
             r_z * p * s, r_z * (dp * s + p * Omega * c),
             r_z * (ddp * s + 2.0 * dp * Omega * c - p * Omega ** 2 * s))
+
+
+@njit
+def reference_at(ref: Array, t: float, r: Array, rd: Array, rdd: Array) -> None:
+    """The reference (9) of the flat output and its first two derivatives at the time ``t``
+    (``ref``: the packed trajectory, :data:`REFERENCE`) into ``r, rd, rdd`` (6 values each)."""
+    for a in range(6):
+        r[a] = ref[_INITIAL + a]
+        rd[a] = 0.0
+        rdd[a] = 0.0
+    for k in range(int(ref[_N_MOVES])):
+        o = _MOVES + 5 * k
+        a = int(ref[o])
+        start, dur, frm, to = ref[o + 1], ref[o + 2], ref[o + 3], ref[o + 4]
+        if t >= start + dur:
+            r[a] = to
+        elif t > start:
+            p, dp, ddp = polynomial_p_clipped((t - start) / dur)
+            delta = to - frm
+            r[a] = frm + delta * p
+            rd[a] += delta * dp / dur
+            rdd[a] += delta * ddp / (dur * dur)
+    if ref[_ELLIPSE] != 0.0:
+        t_star, ry, rz, Om, start = ref[_ELLIPSE + 1], ref[_ELLIPSE + 2], ref[_ELLIPSE + 3], ref[_ELLIPSE + 4], ref[_ELLIPSE + 5]
+        p, dp, ddp = polynomial_p_clipped(min(max((t - start) / t_star, 0.0), 1.0))
+        y, yd, ydd, z, zd, zdd = ellipse_terms(p, dp / t_star, ddp / (t_star * t_star),
+                                               math.cos(Om * t), math.sin(Om * t), ry, rz, Om)
+        r[1] += y
+        rd[1] += yd
+        rdd[1] += ydd
+        r[2] += z
+        rd[2] += zd
+        rdd[2] += zdd
+    r[5] = ref[_SPIN] * t + ref[_SPIN + 1]
+    rd[5] = ref[_SPIN]
 
 
 @dataclass(frozen=True)
@@ -170,13 +213,6 @@ class Reference:
                         f"trajectory: moves of {name} overlap ({a.start} + {a.duration} > {b.start})")
             if moves:
                 self.moves[axis] = moves
-        # set point before move j (levels[j]) and end times, for evaluating only active moves
-        self._levels: dict[int, list[float]] = {}
-        self._ends: dict[int, list[float]] = {}
-        for axis, moves in self.moves.items():
-            levels = [float(self.initial[axis])] + [mv.to for mv in moves]
-            self._levels[axis] = levels
-            self._ends[axis] = [mv.start + mv.duration for mv in moves]
         self.ellipse: tuple[float, float, float, float, float] | None = None
         if "ellipse" in spec:
             e = spec["ellipse"]
@@ -193,12 +229,17 @@ class Reference:
         self.omega0 = _number(s, "omega0", "spin", default=0.0)
         self.phi0 = _number(s, "phi0", "spin", default=0.0)
         self.initial[5] = self.phi0
-        # the same trajectory as tables for the compiled evaluation (evaluate_grid)
-        rows = [(axis, mv.start, mv.duration, self._levels[axis][j], mv.to)
-                for axis, moves in self.moves.items() for j, mv in enumerate(moves)]
-        self._move_table = np.array(rows, dtype=float).reshape(-1, 5)
-        e6 = (1.0,) + self.ellipse if self.ellipse is not None else (0.0,) * 6
-        self._ellipse_table = np.array(e6 + (self.omega0, self.phi0))
+        rows = []
+        for axis, moves in self.moves.items():
+            level = float(self.initial[axis])
+            for mv in moves:
+                rows.append((axis, mv.start, mv.duration, level, mv.to))
+                level = mv.to
+        head = REFERENCE.pack({"initial": self.initial,
+                               "ellipse": (1.0,) + self.ellipse if self.ellipse is not None else (0.0,) * 6,
+                               "spin": (self.omega0, self.phi0), "n_moves": len(rows)})
+        #: the packed trajectory (:data:`REFERENCE`, then the moves)
+        self.packed = np.concatenate((head, np.array(rows, dtype=float).reshape(-1)))
 
     def check_times(self, per_feature: int = 64) -> Array:
         """Times that resolve every feature of the trajectory: ``t = 0``, ``per_feature``
@@ -242,56 +283,17 @@ class Reference:
         row = np.asarray(margins(self.evaluate(np.array([hi]))[0]))[0]
         return hi, int(np.argmin(row))
 
-    def evaluate_grid(self, t: Array) -> tuple[Array, Array, Array]:
-        """:meth:`evaluate` for a 1-D array of times by the compiled kernel (the controller's
-        hot path; equal to :meth:`evaluate` up to rounding, checked by the tests)."""
-        global _reference_grid
-        if _reference_grid is None:         # maglev_control.kernels imports this module
-            from .kernels import reference_grid as _reference_grid
-        return _reference_grid(np.asarray(t, dtype=float), self.initial, self._move_table,
-                              self._ellipse_table)
-
     def evaluate(self, t: float | Array) -> tuple[Array, Array, Array]:
-        """Reference, first and second derivative at the time(s) ``t``.
+        """Reference, first and second derivative at the time(s) ``t`` (:func:`reference_at`).
 
         Returns
         -------
         r, rd, rdd : ndarray, shape ``np.shape(t) + (6,)``
         """
         t = np.asarray(t, dtype=float)
+        flat = t.reshape(-1)
+        r, rd, rdd = (np.empty((flat.size, 6)) for _ in range(3))
+        for i in range(flat.size):
+            reference_at(self.packed, float(flat[i]), r[i], rd[i], rdd[i])
         shape = t.shape + (6,)
-        r = np.empty(shape)
-        r[...] = self.initial
-        rd = np.zeros(shape)
-        rdd = np.zeros(shape)
-        if t.size:
-            t_lo, t_hi = float(t.min()), float(t.max())
-            for axis, moves in self.moves.items():
-                # moves finished before t_lo add their full step; only overlapping ones are evaluated
-                j = bisect.bisect_right(self._ends[axis], t_lo)
-                r[..., axis] = self._levels[axis][j]
-                levels = self._levels[axis]
-                for idx in range(j, len(moves)):
-                    mv = moves[idx]
-                    if mv.start >= t_hi:
-                        break
-                    p, dp, ddp = polynomial_p((t - mv.start) / mv.duration)
-                    delta = mv.to - levels[idx]
-                    r[..., axis] += delta * p
-                    rd[..., axis] += delta * dp / mv.duration
-                    rdd[..., axis] += delta * ddp / mv.duration ** 2
-        if self.ellipse is not None:
-            t_star, ry, rz, Om, start = self.ellipse
-            p, dp, ddp = polynomial_p((t - start) / t_star)
-            dp = dp / t_star
-            ddp = ddp / t_star ** 2
-            y, yd, ydd, z, zd, zdd = ellipse_terms(p, dp, ddp, np.cos(Om * t), np.sin(Om * t), ry, rz, Om)
-            r[..., 1] += y
-            rd[..., 1] += yd
-            rdd[..., 1] += ydd
-            r[..., 2] += z
-            rd[..., 2] += zd
-            rdd[..., 2] += zdd
-        r[..., 5] = self.omega0 * t + self.phi0
-        rd[..., 5] = self.omega0
-        return r, rd, rdd
+        return r.reshape(shape), rd.reshape(shape), rdd.reshape(shape)

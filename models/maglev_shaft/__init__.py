@@ -1,19 +1,21 @@
 """The one mathematical model of the electromagnetically levitated rotating shaft.
 
 Paper: J. von Loewis, J. Rudolph, F. Woittennek, "Discrete-time flatness-based control of
-an electromagnetically levitated rotating shaft".  numpy, with the hot paths as compiled kernels
-(:mod:`maglev_shaft.kernels`, numba when available); no FMI, no I/O.  Bundled into
-every FMU of the project; :data:`MODEL_SHA256` fingerprints the bundled sources so that a
-co-simulation master can refuse FMUs built from different physics.
+an electromagnetically levitated rotating shaft".  Each equation is one scalar function that
+runs as Python or compiled by numba (:mod:`maglev_shaft._jit`), in the module named by what it
+holds (:mod:`maglev_shaft.model` lists them); no FMI, no I/O.  Bundled into every FMU of the
+project; :data:`MODEL_SHA256` fingerprints the bundled sources so that a co-simulation master
+can refuse FMUs built from different physics.
 """
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
 
-from .backup import BACKUP_SPECS, BackupBearings
-from .model import N_COILS, N_PAIRS, N_Q, Q_INDEX, AirGapClosedError, ShaftModel
+from .contact import BACKUP_SPECS, BackupBearings
+from .model import N_COILS, N_PAIRS, N_Q, Q_INDEX, ShaftModel
 from .parameters import COILS, PAIRS, PARAMETER_SPECS, ParameterError, ParameterSpec, ShaftParameters
+from .status import AirGapClosedError, SimulationError
 
 
 def _fingerprint() -> str:
@@ -31,5 +33,5 @@ MODEL_SHA256: str = _fingerprint()
 __all__ = [
     "AirGapClosedError", "BACKUP_SPECS", "BackupBearings", "COILS", "MODEL_SHA256", "N_COILS",
     "N_PAIRS", "N_Q", "PAIRS", "PARAMETER_SPECS", "ParameterError", "ParameterSpec", "Q_INDEX",
-    "ShaftModel", "ShaftParameters",
+    "ShaftModel", "ShaftParameters", "SimulationError",
 ]

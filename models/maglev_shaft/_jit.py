@@ -282,7 +282,7 @@ def _relative_file_name(fn: Callable[..., Any]) -> None:
     numba writes the source location of every ``raise`` in a kernel into the compiled code (for
     the error message), so with absolute paths the shipped cache would depend on where the
     sources lay when it was compiled: a checkout, an installed copy or an extraction folder.
-    Tracebacks through a kernel then show ``maglev_shaft/kernels.py`` and the line.
+    Tracebacks through a compiled function then show e.g. ``maglev_shaft/dynamics.py`` and the line.
     """
     path = fn.__code__.co_filename
     parts = path.replace(os.sep, "/").rsplit("/", 2)

@@ -1,23 +1,31 @@
-"""Parameter set of the levitated-shaft model (paper section 2, docs/design.md section 6).
+"""Parameters of the levitated-shaft model (paper section 2, docs/design.md section 6), and the
+one declaration of every FMU parameter: dataclass fields carry their unit and description.
 
 The paper gives no numbers.  The defaults below are *estimates* chosen so that the
 simulations reproduce the magnitudes of the paper's figures (hover current about
 1.45 A per ``v`` coil, Fig. 2 peaks of 4-6 A, Fig. 4 currents below 7 A at
 ``|u| <= 300 V``).  Every value is SI and every one is exposed as an FMU parameter.
+
+:func:`param` declares a dataclass field with its FMU metadata and :func:`parameter_specs`
+turns a dataclass into its :class:`ParameterSpec` table (the FMU adapters declare one FMI
+parameter per entry), so a default is written once.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
-from typing import Iterable, Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, Iterable, Mapping
 
 __all__ = [
     "COILS",
     "PAIRS",
+    "PARAMETER_SPECS",
     "ParameterError",
     "ParameterSpec",
     "ShaftParameters",
-    "PARAMETER_SPECS",
+    "from_values",
+    "param",
+    "parameter_specs",
 ]
 
 #: The ten coils, ``p`` pulls in the positive, ``n`` in the negative axis direction.
@@ -27,7 +35,7 @@ COILS: tuple[str, ...] = (
 #: The five coil pairs; pair ``j`` is made of coils ``2 j`` (p) and ``2 j + 1`` (n).
 PAIRS: tuple[str, ...] = ("x", "vy", "hy", "vz", "hz")
 
-_RADIAL = tuple(c for c in COILS if not c.startswith("x"))
+_KINDS = {"float": "Real", "int": "Integer", "bool": "Boolean", "str": "String"}
 
 
 class ParameterError(ValueError):
@@ -36,51 +44,83 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class ParameterSpec:
-    """Metadata of one scalar model parameter (mirrors an FMI ``ScalarVariable``)."""
+    """One FMU parameter (mirrors an FMI ``ScalarVariable``): plant, controller and model alike.
+
+    ``positive``: the model requires a value > 0 (checked by :meth:`ShaftParameters.validate`).
+    """
 
     name: str
-    default: float
-    unit: str
+    default: Any
+    unit: str | None
     description: str
-    positive: bool = True
+    kind: str = "Real"
+    variability: str = "fixed"
+    positive: bool = False
+    #: ``kind="Enumeration"``: the type name and the items ``(name, description)``, values 0, 1, ...
+    enumeration: tuple[str, tuple[tuple[str, str], ...]] | None = None
 
 
-def _coil_specs() -> list[ParameterSpec]:
-    specs: list[ParameterSpec] = []
-    for c in COILS:
-        radial = c in _RADIAL
-        specs.append(ParameterSpec(
-            f"k_{c}", 3.8e-6 if radial else 9.5e-6, "N.m2/A2",
-            f"force constant k of coil {c} in F = k i^2/(sigma - s)^2, eq. (2) (estimate)"))
-    for c in COILS:
-        radial = c in _RADIAL
-        specs.append(ParameterSpec(
-            f"sigma_{c}", 0.5e-3 if radial else 1.0e-3, "m",
-            f"nominal air gap sigma of coil {c} at the centre position, eq. (2) (estimate)"))
-    for c in COILS:
-        radial = c in _RADIAL
-        specs.append(ParameterSpec(
-            f"R_{c}", 1.0 if radial else 1.2, "Ohm",
-            f"winding resistance R of coil {c}, eq. (31) (estimate)"))
-    return specs
+def param(default: Any, unit: str | None, description: str, *, positive: bool = False,
+          variability: str = "fixed", kind: str | None = None, per_coil: tuple[float, float] | None = None,
+          fmu: bool = True, enumeration: tuple[str, tuple[tuple[str, str], ...]] | None = None) -> Any:
+    """A dataclass field with its FMU metadata.
+
+    ``per_coil = (radial, axial)`` declares a tuple of ten values (order :data:`COILS`), one
+    FMU parameter ``<field>_<coil>`` each, ``description`` formatted with ``{c}``.  ``fmu=False``:
+    a field that is not an FMU parameter of its own.  ``kind="Enumeration"`` with
+    ``enumeration = (type name, ((item, description), ...))`` (values 0, 1, ...).
+    """
+    meta = {"unit": unit, "description": description, "positive": positive, "variability": variability,
+            "kind": kind, "per_coil": per_coil, "fmu": fmu, "enumeration": enumeration}
+    if per_coil is not None:
+        values = tuple(per_coil[0] if not c.startswith("x") else per_coil[1] for c in COILS)
+        return field(default_factory=lambda: values, metadata=meta)
+    return field(default=default, metadata=meta)
 
 
-#: Every scalar parameter of the shaft model, in FMU order.
-PARAMETER_SPECS: tuple[ParameterSpec, ...] = tuple([
-    ParameterSpec("m", 6.0, "kg", "shaft mass m, eq. (1a)-(1c) (estimate)"),
-    ParameterSpec("Theta1", 3.0e-3, "kg.m2", "polar moment of inertia Theta1 about the spin axis x, eq. (1f) (estimate)"),
-    ParameterSpec("Theta2", 5.5e-2, "kg.m2", "transverse moment of inertia Theta2 about y and z through G, eq. (1d)/(1e) (estimate)"),
-    ParameterSpec("l_fv", 0.11, "m", "distance from G to the force plane of bearing v, eq. (1), (3) (estimate)"),
-    ParameterSpec("l_fh", 0.13, "m", "distance from G to the force plane of bearing h, eq. (1), (3) (estimate)"),
-    ParameterSpec("l_mv", 0.135, "m", "distance from G to the sensor plane v, eq. (4) (estimate)"),
-    ParameterSpec("l_mh", 0.155, "m", "distance from G to the sensor plane h, eq. (4) (estimate)"),
-    ParameterSpec("g_x", 0.0, "m/s2", "gravity component along x", positive=False),
-    ParameterSpec("g_y", -9.81, "m/s2", "gravity component along y (vertical)", positive=False),
-    ParameterSpec("g_z", 0.0, "m/s2", "gravity component along z", positive=False),
-    *_coil_specs(),
-])
+def parameter_specs(cls: type, prefix: str = "", exclude: Iterable[str] = ()) -> tuple[ParameterSpec, ...]:
+    """The FMU parameters declared by the fields of dataclass ``cls`` (see :func:`param`), in
+    field order; ``prefix`` is put before each description."""
+    out: list[ParameterSpec] = []
+    skip = set(exclude)
+    for f in fields(cls):
+        meta = f.metadata
+        if not meta or not meta.get("fmu", True) or f.name in skip:
+            continue
+        kind = meta["kind"] or _KINDS[str(f.type).split("[")[0].replace("tuple", "float")]
+        if meta["per_coil"] is not None:
+            radial, axial = meta["per_coil"]
+            for c in COILS:
+                out.append(ParameterSpec(f"{f.name}_{c}", axial if c.startswith("x") else radial, meta["unit"],
+                                         prefix + meta["description"].format(c=c), "Real",
+                                         meta["variability"], meta["positive"]))
+            continue
+        default = f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
+        out.append(ParameterSpec(f.name, default, meta["unit"], prefix + meta["description"], kind,
+                                 meta["variability"], meta["positive"], meta["enumeration"]))
+    return tuple(out)
 
-_SPEC_BY_NAME = {s.name: s for s in PARAMETER_SPECS}
+
+_CASTS = {"Real": float, "Integer": int, "Enumeration": int, "Boolean": bool, "String": str}
+
+
+def from_values(cls: type, values: Mapping[str, Any]) -> Any:
+    """An instance of dataclass ``cls`` from FMU parameter ``values`` of its fields (cast by
+    their FMI type; fields missing from ``values`` keep their defaults)."""
+    return cls(**{p.name: _CASTS[p.kind](values[p.name]) for p in parameter_specs(cls) if p.name in values})
+
+
+def check_finite(obj: Any, nonnegative: Iterable[str] = (), positive: Iterable[str] = ()) -> None:
+    """Raise :class:`ParameterError` naming the first field of ``obj`` that is not finite, or
+    negative (``nonnegative``), or not > 0 (``positive``)."""
+    for name in nonnegative:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ParameterError(f"parameter {name} = {value!r} must be finite and >= 0")
+    for name in positive:
+        value = getattr(obj, name)
+        if not (math.isfinite(value) and value > 0.0):
+            raise ParameterError(f"parameter {name} = {value!r} must be finite and > 0")
 
 
 @dataclass(frozen=True)
@@ -102,19 +142,24 @@ class ShaftParameters:
         gap [m] of eq. (2), winding resistance [Ohm] of eq. (31).
     """
 
-    m: float = 6.0
-    Theta1: float = 3.0e-3
-    Theta2: float = 5.5e-2
-    l_fv: float = 0.11
-    l_fh: float = 0.13
-    l_mv: float = 0.135
-    l_mh: float = 0.155
-    g_x: float = 0.0
-    g_y: float = -9.81
-    g_z: float = 0.0
-    k: tuple[float, ...] = field(default_factory=lambda: tuple(_SPEC_BY_NAME[f"k_{c}"].default for c in COILS))
-    sigma: tuple[float, ...] = field(default_factory=lambda: tuple(_SPEC_BY_NAME[f"sigma_{c}"].default for c in COILS))
-    R: tuple[float, ...] = field(default_factory=lambda: tuple(_SPEC_BY_NAME[f"R_{c}"].default for c in COILS))
+    m: float = param(6.0, "kg", "shaft mass m, eq. (1a)-(1c) (estimate)", positive=True)
+    Theta1: float = param(3.0e-3, "kg.m2", "polar moment of inertia Theta1 about the spin axis x, eq. (1f) (estimate)",
+                          positive=True)
+    Theta2: float = param(5.5e-2, "kg.m2", "transverse moment of inertia Theta2 about y and z through G, eq. (1d)/(1e) "
+                          "(estimate)", positive=True)
+    l_fv: float = param(0.11, "m", "distance from G to the force plane of bearing v, eq. (1), (3) (estimate)", positive=True)
+    l_fh: float = param(0.13, "m", "distance from G to the force plane of bearing h, eq. (1), (3) (estimate)", positive=True)
+    l_mv: float = param(0.135, "m", "distance from G to the sensor plane v, eq. (4) (estimate)", positive=True)
+    l_mh: float = param(0.155, "m", "distance from G to the sensor plane h, eq. (4) (estimate)", positive=True)
+    g_x: float = param(0.0, "m/s2", "gravity component along x")
+    g_y: float = param(-9.81, "m/s2", "gravity component along y (vertical)")
+    g_z: float = param(0.0, "m/s2", "gravity component along z")
+    k: tuple[float, ...] = param(None, "N.m2/A2", "force constant k of coil {c} in F = k i^2/(sigma - s)^2, eq. (2) "
+                                 "(estimate)", positive=True, per_coil=(3.8e-6, 9.5e-6))
+    sigma: tuple[float, ...] = param(None, "m", "nominal air gap sigma of coil {c} at the centre position, eq. (2) "
+                                     "(estimate)", positive=True, per_coil=(0.5e-3, 1.0e-3))
+    R: tuple[float, ...] = param(None, "Ohm", "winding resistance R of coil {c}, eq. (31) (estimate)", positive=True,
+                                 per_coil=(1.0, 1.2))
 
     def __post_init__(self) -> None:
         for name in ("k", "sigma", "R"):
@@ -148,11 +193,11 @@ class ShaftParameters:
         unknown = sorted(set(values) - set(_SPEC_BY_NAME))
         if unknown:
             raise ParameterError(f"unknown shaft parameter(s): {', '.join(unknown)}")
-        merged = cls().to_flat()
+        merged = {s.name: s.default for s in PARAMETER_SPECS}
         merged.update({k: float(v) for k, v in values.items()})
         kwargs: dict[str, object] = {}
         for f in fields(cls):
-            if f.name in ("k", "sigma", "R"):
+            if f.metadata["per_coil"] is not None:
                 kwargs[f.name] = tuple(merged[f"{f.name}_{c}"] for c in COILS)
             else:
                 kwargs[f.name] = merged[f.name]
@@ -182,7 +227,11 @@ class ShaftParameters:
             raise ParameterError("bearing distances l_fv + l_fh must be > 0")
 
 
+#: Every scalar parameter of the shaft model, in FMU order.
+PARAMETER_SPECS: tuple[ParameterSpec, ...] = parameter_specs(ShaftParameters)
+_SPEC_BY_NAME = {s.name: s for s in PARAMETER_SPECS}
+
+
 def parameter_names() -> Iterable[str]:
     """Names of all model parameters in FMU order."""
     return (s.name for s in PARAMETER_SPECS)
-

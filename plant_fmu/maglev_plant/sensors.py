@@ -13,15 +13,30 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["SENSOR_NAMES", "SensorChain"]
+from maglev_shaft.parameters import param
+
+__all__ = ["SENSOR_NAMES", "SensorChain", "SensorSettings"]
 
 #: Signals of the chain, in order (the index + 1 is the dropout code).
 SENSOR_NAMES: tuple[str, ...] = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh")
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    """The FMU parameters of the measurement chain (:class:`SensorChain`)."""
+
+    noise_std: float = param(0.0, "m", "standard deviation of white Gaussian noise on the position sensors X, "
+                             "Y_mv, Y_mh, Z_mv, Z_mh")
+    noise_seed: int = param(0, None, "seed of the sensor-noise generator (reproducible runs)")
+    quantization: float = param(0.0, "m", "quantization step of the position sensors (0 = none)")
+    sensor_dropout: int = param(0, None, "tunable: the position sensor that reads NaN (0 = none, 1 = X, "
+                                "2 = Y_mv, 3 = Y_mh, 4 = Z_mv, 5 = Z_mh)", variability="tunable")
 
 
 class SensorChain:

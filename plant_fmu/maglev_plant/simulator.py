@@ -1,53 +1,39 @@
 """Time integration of the shaft model between communication points (no FMI here).
 
 The plant FMUs are thin adapters around :class:`ShaftSimulator`; the in-process closed loop
-and the tests use it directly.
-
-Integration
------------
-The explicit 8th-order Runge-Kutta method of Dormand and Prince (the propagating solution of
-DOP853, 12 stages) with a fixed number of equal sub-steps per communication step,
-``n = ceil(dt / h_max)``.  Inputs are held constant over the communication step, so the
-right-hand side is smooth between communication points except at a backup-bearing contact.
-When any stage of a step meets a backup-bearing contact, the step is integrated again with
-the contact sub-step ``min(h_max / contact_refinement, 0.3 / omega_c)``, ``omega_c`` the
-highest contact frequency (about 9700 rad/s with the default stiffness, far above the
-free dynamics).  The accuracy (well below 1 nm in position over 100 ms of Fig. 2-like motion
-with ``h_max = 1 ms``; measured about 5e-12 m) is verified against an adaptive DOP853
-reference at ``rtol = 1e-12`` by the tests.  A fixed step keeps the cost per communication
-step constant and the result independent of the history of step sizes.
+and the tests use it directly.  A communication step is one call of the compiled
+:func:`maglev_plant.integrator.plant_step` (fixed-step DOP853 of the one right-hand side
+:func:`maglev_shaft.dynamics.shaft_rhs`: free flight, backup-bearing contact, amplifier lag),
+compiled by numba or run as Python with ``MAGLEV_JIT=0``.  The accuracy (well below 1 nm in
+position over 100 ms of Fig. 2-like motion with ``h_max = 1 ms``) is verified against an
+adaptive DOP853 reference at ``rtol = 1e-12`` by the tests.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-from maglev_plant import dop853_tableau as _tableau
-from maglev_shaft import N_COILS, N_Q, AirGapClosedError, BackupBearings, ShaftModel, ShaftParameters
-from maglev_shaft.kernels import FREE, NONFINITE_INPUT, NONFINITE_STATE, pack_plant, plant_step, rk_free_flight
+from maglev_shaft import N_COILS, N_Q, BackupBearings, ShaftModel, ShaftParameters
+from maglev_shaft.contact import contact_margins
+from maglev_shaft.dynamics import INPUTS, RHS_WORK, shaft_rhs
+from maglev_shaft.parameters import ParameterError, check_finite, param
+from maglev_shaft.status import CONTACT, GAP_CLOSED, OK, SimulationError, raise_for_status
 
-# Butcher tableau of the Dormand-Prince 8(5,3) pair (the propagating 8th-order solution),
-# used here with fixed steps (maglev_plant.dop853_tableau: Hairer, Norsett, Wanner).
-_RK_STAGES: int = _tableau.N_STAGES
-_RK_A: list[Array] = [np.array(row, dtype=np.float64) for row in _tableau.A]
-_RK_B: Array = np.array(_tableau.B, dtype=np.float64)
-_RK_C: list[float] = list(_tableau.C)
-_RK_A_FULL: Array = np.zeros((_RK_STAGES, _RK_STAGES))
-for _s, _row in enumerate(_tableau.A):
-    _RK_A_FULL[_s, :_s] = _row
+from .integrator import STEP, plant_step
 
 __all__ = ["InitialState", "PlantEffects", "PlantInputs", "ShaftSimulator", "SimulationError"]
 
 Array = NDArray[np.float64]
 Mode = Literal["current", "voltage"]
 
-
-class SimulationError(RuntimeError):
-    """The integration produced a non-finite state or met a closed air gap."""
+_COIL, _F_DIST, _I_AMP = (INPUTS.slice(n) for n in ("coil", "F_dist", "i_amp"))
+_D_PHI = INPUTS.at("D_phi")
+_STATUS, _TOUCHDOWN, _STAGES = STEP.offsets("status", "touchdown", "stages")
+_N_HELD = INPUTS.at("i_amp")        # coil, D_phi, F_dist come first
 
 
 @dataclass
@@ -73,36 +59,27 @@ class PlantInputs:
 
 @dataclass(frozen=True)
 class PlantEffects:
-    """Non-ideal effects of a real rig (all off by default).
+    """Non-ideal effects of a real rig (all off by default)."""
 
-    Attributes
-    ----------
-    unbalance_e : float
-        Eccentricity [m] of the centre of mass (static unbalance, see
-        :meth:`ShaftModel.unbalance_force`); 0 = balanced.
-    unbalance_angle : float
-        Angle [rad] of the eccentricity relative to ``phi``.
-    amp_tau : float
-        Time constant [s] of the first-order current amplifiers (current mode); 0 = ideal.
-    amp_i_max : float
-        Current limit [A] of the amplifiers (commands are clipped to ``+-amp_i_max``); 0 = none.
-    """
-
-    unbalance_e: float = 0.0
-    unbalance_angle: float = 0.0
-    amp_tau: float = 0.0
-    amp_i_max: float = 0.0
+    unbalance_e: float = param(0.0, "m", "eccentricity of the centre of mass (static unbalance, force m e omega^2 "
+                               "rotating with phi); balance grade G = e omega, G2.5 at 500 rad/s: 5 um")
+    unbalance_angle: float = param(0.0, "rad", "angle of the unbalance relative to phi")
+    amp_tau: float = param(0.0, "s", "time constant of the first-order current amplifiers (0 = ideal)")
+    amp_i_max: float = param(0.0, "A", "current limit of the amplifiers, commands clipped to +-amp_i_max (0 = none)")
 
     def validate(self) -> None:
         """Raise :class:`~maglev_shaft.ParameterError` for impossible values."""
-        from maglev_shaft import ParameterError
-
-        for name in ("unbalance_e", "amp_tau", "amp_i_max"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ParameterError(f"parameter {name} = {value!r} must be finite and >= 0")
+        check_finite(self, nonnegative=("unbalance_e", "amp_tau", "amp_i_max"))
         if not math.isfinite(self.unbalance_angle):
             raise ParameterError(f"parameter unbalance_angle = {self.unbalance_angle!r} must be finite")
+
+
+@dataclass(frozen=True)
+class Integration:
+    """Settings of the plant integration."""
+
+    h_max: float = param(1.0e-3, "s", "largest Runge-Kutta sub-step of the plant integration (8th order, fixed step)")
+    contact_refinement: int = param(10, None, "sub-step refinement factor while a backup bearing is touched")
 
 
 class ShaftSimulator:
@@ -117,13 +94,11 @@ class ShaftSimulator:
     h_max : float
         Largest Runge-Kutta sub-step [s].
     contact_refinement : int
-        Sub-step refinement factor near or in backup-bearing contact.
+        Sub-step refinement factor near or in backup-bearing contact: the contact sub-step is
+        ``min(h_max / contact_refinement, 0.3 / omega_c)``, ``omega_c`` the highest contact
+        frequency (about 9700 rad/s with the default stiffness).
     effects : PlantEffects, optional
         Unbalance and amplifier dynamics (off by default).
-    compiled : bool
-        Integrate free flight with the compiled kernel :func:`maglev_shaft.kernels.rk_free_flight`
-        (default); ``False`` uses the numpy form of the model throughout (the reference the
-        tests compare the kernel with).  Contact steps and amplifier lag always use numpy.
 
     Raises
     ------
@@ -134,9 +109,7 @@ class ShaftSimulator:
     def __init__(self, params: ShaftParameters, bearings: BackupBearings | None = None,
                  mode: Mode = "current", initial: InitialState | None = None,
                  h_max: float = 1.0e-3, contact_refinement: int = 10,
-                 effects: PlantEffects | None = None, compiled: bool = True) -> None:
-        from maglev_shaft import ParameterError
-
+                 effects: PlantEffects | None = None) -> None:
         if mode not in ("current", "voltage"):
             raise ParameterError(f"mode must be 'current' or 'voltage', not {mode!r}")
         if not (math.isfinite(h_max) and h_max > 0.0):
@@ -151,6 +124,17 @@ class ShaftSimulator:
         self.mode: Mode = mode
         self.h_max = float(h_max)
         self.contact_refinement = int(contact_refinement)
+        p, b, e = params, self.bearings, self.effects
+        # highest contact frequency (translation plus tilt at the farther bearing plane)
+        omega_c = math.sqrt(b.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
+        #: sub-step used while in contact: at most h_max/contact_refinement and 0.3/omega_c
+        self.h_contact = min(self.h_max / self.contact_refinement, 0.3 / omega_c)
+        #: the packed model the compiled step reads (layout maglev_shaft.layout.MODEL)
+        self.packed = self.model.packed_with(
+            clearance_radial=b.clearance_radial, clearance_axial=b.clearance_axial, k_td=b.k_td, d_td=b.d_td,
+            unbalance_e=e.unbalance_e, unbalance_angle=e.unbalance_angle, amp_tau=e.amp_tau,
+            amp_i_max=e.amp_i_max, voltage=1.0 if mode == "voltage" else 0.0, h_max=self.h_max,
+            h_contact=self.h_contact)
         initial = initial or InitialState()
         n = 2 * N_Q + (N_COILS if mode == "voltage" else 0)
         x = np.zeros(n)
@@ -160,7 +144,7 @@ class ShaftSimulator:
             x[2 * N_Q:] = initial.psi
         if not np.all(np.isfinite(x)):
             raise ParameterError("initial state contains NaN or Inf")
-        ax, pv, ph = self.bearings.margins(self.model, x[:N_Q])
+        ax, pv, ph = contact_margins(self.packed, x[:N_Q])
         if min(ax, pv, ph) < 0.0:
             raise ParameterError(
                 "initial state (X, Y, Z, psi, theta) = "
@@ -169,27 +153,10 @@ class ShaftSimulator:
         self.x = x
         self.touchdown = False
         self.steps = 0  # Runge-Kutta stages evaluated (cost accounting)
-        #: actual amplifier currents at the current time (current mode with amp_tau > 0)
-        self.i_amp = np.zeros(N_COILS)
-        self._cmd: Array | None = None   # limited current commands during a step
-        self._ki2: Array | None = None   # k i^2 of the held commands (no amplifier lag)
-        self._has_dist = True            # any external force this step
-        self._tableau_h = -1.0
-        self._hA: list[Array] = []
-        self._hB: Array = _RK_B
-        self._hC: list[float] = []
-        self._hA_full: Array = _RK_A_FULL
-        self.compiled = bool(compiled)
-        self._zero3 = np.zeros(3)
-        p = params
-        # highest contact frequency (translation plus tilt at the farther bearing plane)
-        omega_c = math.sqrt(self.bearings.k_td * (1.0 / p.m + max(p.l_fv, p.l_fh) ** 2 / p.Theta2))
-        #: sub-step used while in contact: at most h_max/contact_refinement and 0.3/omega_c
-        self.h_contact = min(self.h_max / self.contact_refinement, 0.3 / omega_c)
-        self._geo, self._consts = pack_plant(self.model, self.bearings.clearance_axial,
-                                             self.bearings.clearance_radial, self.effects.unbalance_e,
-                                             self.effects.unbalance_angle)
-        self._end_contact: bool | None = None   # compiled step: new state beyond a clearance
+        #: packed inputs of the step (layout maglev_shaft.dynamics.INPUTS); holds the amplifier
+        #: currents at the current time
+        self._u = np.zeros(INPUTS.size)
+        self._out = np.zeros(STEP.size)
 
     # ------------------------------------------------------------------ derived outputs
     @property
@@ -202,140 +169,72 @@ class ShaftSimulator:
         """Generalized velocities."""
         return self.x[N_Q:2 * N_Q]
 
+    @property
+    def i_amp(self) -> Array:
+        """Actual amplifier currents at the current time (current mode with ``amp_tau > 0``)."""
+        return self._u[_I_AMP].copy()
+
+    @i_amp.setter
+    def i_amp(self, value: Array) -> None:
+        self._u[_I_AMP] = value
+
     def commanded_currents(self, coil: Array) -> Array:
         """Current commands after the amplifier limit (current mode)."""
         coil = np.asarray(coil, dtype=float)
         lim = self.effects.amp_i_max
         return np.clip(coil, -lim, lim) if lim > 0.0 else coil
 
-    def coil_currents(self, inputs: PlantInputs) -> Array:
-        """Coil currents [A] now: the (limited) inputs, the amplifier states (with a lag), or
-        from the flux linkages, eq. (32) (voltage mode)."""
+    def coil_currents(self, inputs: PlantInputs | None = None) -> Array:
+        """Coil currents [A] now: the (limited) inputs (``inputs``, else the held ones), the
+        amplifier states (with a lag), or from the flux linkages, eq. (32) (voltage mode)."""
         if self.mode == "current":
             if self.effects.amp_tau > 0.0:
-                return self.i_amp.copy()
-            return self.commanded_currents(inputs.coil)
-        return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
+                return self.i_amp
+            return self.commanded_currents(self._u[_COIL] if inputs is None else inputs.coil)
+        return self.measured_currents()
 
-    def settle_amplifiers(self, coil: Array) -> None:
-        """Set the amplifier currents to the (limited) commands, as after a long hold."""
-        self.i_amp = self.commanded_currents(coil).copy()
+    def hold_inputs(self, values: Sequence[float]) -> None:
+        """Hold the inputs ``(coil x 10, D_phi, F_dist x 3)`` for the following :meth:`step`
+        calls without ``inputs`` (the FMU adapters write their input variables so)."""
+        self._u[:_N_HELD] = values
+
+    def settle_amplifiers(self, coil: Array | None = None) -> None:
+        """Set the amplifier currents to the (limited) commands (``coil``, else the held ones),
+        as after a long hold."""
+        self.i_amp = self.commanded_currents(self._u[_COIL] if coil is None else coil)
 
     def measured_currents(self) -> Array:
         """Voltage mode: coil currents from the flux-linkage states, eq. (32)."""
         return self.model.current_from_flux(self.x[2 * N_Q:], self.model.air_gaps(self.q))
 
     # ------------------------------------------------------------------ dynamics
-    def _currents_at(self, inputs: PlantInputs, tau: float) -> Array:
-        """Coil currents ``tau`` after the start of the communication step (current mode).
-
-        With amplifier lag the exact solution of ``i' = (i_cmd - i)/amp_tau`` for the held
-        command is used: ``i(tau) = i_cmd + (i_0 - i_cmd) exp(-tau/amp_tau)``.
-        """
-        cmd = self._cmd if self._cmd is not None else inputs.coil
-        if self.effects.amp_tau > 0.0:
-            return cmd + (self.i_amp - cmd) * math.exp(-tau / self.effects.amp_tau)
-        return cmd
+    def _pack(self, inputs: PlantInputs) -> Array:
+        u = self._u
+        u[_COIL] = inputs.coil
+        u[_D_PHI] = inputs.D_phi
+        u[_F_DIST] = inputs.F_dist
+        return u
 
     def rhs(self, x: Array, inputs: PlantInputs, tau: float = 0.0) -> tuple[Array, bool]:
-        """State derivative for held inputs; returns ``(x', touching)``.
-
-        Parameters
-        ----------
-        x : array
-            State.
-        inputs : PlantInputs
-            Held inputs.
-        tau : float
-            Time since the start of the communication step (amplifier lag only).
+        """State derivative for held inputs (:func:`maglev_shaft.dynamics.shaft_rhs`);
+        returns ``(x', touching)``.
 
         Raises
         ------
-        AirGapClosedError
+        SimulationError
+            Where an air gap is closed.
         """
-        model = self.model
-        q = x[:N_Q]
-        v = x[N_Q:2 * N_Q]
-        s = q @ model.ST                                                          # (3)
-        gaps = model.sigma - s
-        touching = self.bearings.in_contact(s.tolist())
-        if touching and not gaps.min() > 0.0:
-            model.checked_air_gaps(q)          # raises AirGapClosedError naming the coil
-        # (outside the clearance every gap is open: BackupBearings.validate)
-        if self.mode == "current":
-            if self._ki2 is not None:                 # held commands, ideal amplifier
-                coil_forces = self._ki2 / (gaps * gaps)                          # (2), k i^2 precomputed
-            else:
-                i = self._currents_at(inputs, tau)
-                coil_forces = model.k * (i * i) / (gaps * gaps)                   # (2)
-        else:
-            coil_forces = model.coil_forces_from_flux(x[2 * N_Q:])               # (2), (32)
-        F_ext = inputs.F_dist if self._has_dist else None
-        e = self.effects.unbalance_e
-        if e > 0.0:
-            Fy, Fz = model.unbalance_force(float(q[5]), float(v[5]), inputs.D_phi / model.params.Theta1,
-                                           e, self.effects.unbalance_angle)
-            F_ext = np.array([inputs.F_dist[0], inputs.F_dist[1] + Fy, inputs.F_dist[2] + Fz])
-        if touching:
-            Fc, touching = self.bearings.contact_pair_forces(model, q, v)
-            acc = model.accelerations(q, v, model.pair_forces(coil_forces) + Fc, inputs.D_phi, F_ext)
-        else:
-            acc = model.accelerations_from_coil_forces(q, v, coil_forces, inputs.D_phi, F_ext)
-        if self.mode == "voltage":
-            return np.concatenate((v, acc, model.flux_rate(x[2 * N_Q:], inputs.coil, gaps))), touching
-        return np.concatenate((v, acc)), touching
+        u = self._pack(inputs).copy()
+        u[_COIL] = self.commanded_currents(inputs.coil) if self.mode == "current" else inputs.coil
+        dx = np.empty(np.size(x))
+        status = shaft_rhs(self.packed, np.asarray(x, dtype=float), u, float(tau), dx, np.empty(RHS_WORK.size))
+        if status == GAP_CLOSED:
+            raise SimulationError("air gap closed")
+        return dx, status == CONTACT
 
-    def _integrate(self, x: Array, dt: float, h_max: float, inputs: PlantInputs,
-                   compiled: bool = False) -> tuple[Array, bool]:
-        """Explicit 8th-order Runge-Kutta over ``dt`` in ``ceil(dt/h_max)`` equal sub-steps.
-
-        Returns the new state and whether any stage met a backup-bearing contact.  With
-        ``compiled`` free flight goes to the compiled kernel, which stops at a contact (the
-        state is then not advanced and the caller must integrate the step again).
-        """
-        n = self._scale_tableau(dt, h_max)
-        h = dt / n
-        if compiled and (self.mode == "voltage" or self._ki2 is not None):
-            return self._integrate_compiled(x, n, inputs)
-        hA, hB, hC = self._hA, self._hB, self._hC
-        rhs = self.rhs
-        touched = False
-        K = np.empty((_RK_STAGES, x.size))
-        for j in range(n):
-            t0 = j * h
-            K[0], touched0 = rhs(x, inputs, t0)
-            touched = touched or touched0
-            for s in range(1, _RK_STAGES):
-                K[s], t = rhs(x + hA[s] @ K[:s], inputs, t0 + hC[s])
-                touched = touched or t
-            x = x + hB @ K
-        self.steps += _RK_STAGES * n
-        return x, touched
-
-    def _scale_tableau(self, dt: float, h_max: float) -> int:
-        """Number of sub-steps ``ceil(dt/h_max)``; the tableau scaled by the sub-step is kept."""
-        n = max(1, math.ceil(dt / h_max - 1e-9))
-        h = dt / n
-        if h != self._tableau_h:
-            self._tableau_h = h
-            self._hA = [a * h for a in _RK_A]
-            self._hB = _RK_B * h
-            self._hC = [c * h for c in _RK_C]
-            self._hA_full = _RK_A_FULL * h
-        return n
-
-    def _integrate_compiled(self, x: Array, n: int, inputs: PlantInputs) -> tuple[Array, bool]:
-        """:meth:`_integrate` of free flight by the compiled kernel; ``(x, True)`` on a contact."""
-        coil = np.asarray(inputs.coil, dtype=float) if self.mode == "voltage" else self._ki2
-        F_dist = np.asarray(inputs.F_dist, dtype=float) if self._has_dist else self._zero3
-        x_new, status, self._end_contact = rk_free_flight(
-            x, n, self._hA_full, self._hB, self.mode == "voltage", coil, float(inputs.D_phi), F_dist,
-            self._geo, self._consts)
-        self.steps += _RK_STAGES * n
-        return x_new, status != FREE
-
-    def step(self, dt: float, inputs: PlantInputs) -> None:
-        """Advance the state by ``dt`` with the inputs held constant.
+    def step(self, dt: float, inputs: PlantInputs | None = None) -> None:
+        """Advance the state by ``dt`` with the inputs held constant (``None``: the inputs of
+        :meth:`hold_inputs`).
 
         Raises
         ------
@@ -346,66 +245,19 @@ class ShaftSimulator:
         """
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"communication step {dt!r} must be finite and > 0")
-        if self.compiled and self.effects.amp_tau == 0.0:
-            # the usual step in one compiled call; a contact falls through to the general path
-            n = self._scale_tableau(dt, self.h_max)
-            x, status, end_contact = plant_step(
-                self.x, n, self._hA_full, self._hB, self.mode == "voltage",
-                np.asarray(inputs.coil, dtype=float), self.effects.amp_i_max, float(inputs.D_phi),
-                np.asarray(inputs.F_dist, dtype=float), self._geo, self._consts)
-            if status == FREE:
-                self.steps += _RK_STAGES * n
-                self.x = x
-                self.touchdown = end_contact
-                return
-            if status == NONFINITE_INPUT:
-                raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
-            if status == NONFINITE_STATE:
-                raise SimulationError("integration produced a non-finite state")
-            self._step_general(dt, inputs, contact_known=True)   # status CONTACT
-            return
-        self._step_general(dt, inputs)
-
-    def _step_general(self, dt: float, inputs: PlantInputs, contact_known: bool = False) -> None:
-        """:meth:`step` through the numpy path (contacts, amplifier lag, ``compiled=False``);
-        with ``contact_known`` the step goes straight to the contact sub-step."""
-        coil = np.asarray(inputs.coil, dtype=float)
-        F_dist = np.asarray(inputs.F_dist, dtype=float)
-        if not (np.isfinite(coil).all() and math.isfinite(inputs.D_phi) and np.isfinite(F_dist).all()):
-            raise ValueError("non-finite input (NaN or Inf) among coil inputs, D_phi, F_dist")
-        self._cmd = self.commanded_currents(coil) if self.mode == "current" else None
-        if self._cmd is not None and self.effects.amp_tau == 0.0:
-            self._ki2 = self.model.k * (self._cmd * self._cmd)
-        self._has_dist = bool(F_dist.any())
-        self._end_contact = None
-        try:
-            if contact_known:
-                touched = True
-            else:
-                try:
-                    x, touched = self._integrate(self.x, dt, self.h_max, inputs, self.compiled)
-                except AirGapClosedError:
-                    touched = True      # a coarse step through a contact can overshoot the stop
-            if touched:
-                # contact met somewhere in the step: redo it with the contact sub-step
-                self._end_contact = None
-                try:
-                    x, touched = self._integrate(self.x, dt, self.h_contact, inputs)
-                except AirGapClosedError as exc:
-                    raise SimulationError(str(exc)) from exc
-            if not np.isfinite(x).all():
-                raise SimulationError("integration produced a non-finite state")
-            if self.mode == "current" and self.effects.amp_tau > 0.0:
-                self.i_amp = self._currents_at(inputs, dt)
-        finally:
-            self._cmd = None
-            self._ki2 = None
-            self._has_dist = True
+        out = self._out
+        u = self._u if inputs is None else self._pack(inputs)
+        x = plant_step(self.packed, self.x, u, float(dt), out)
+        self.steps += int(out[_STAGES])
+        status = int(out[_STATUS])
+        if status != OK:
+            detail = ""
+            if status == GAP_CLOSED:
+                gaps = self.model.air_gaps(self.q)
+                detail = f"smallest gap {gaps.min():.3e} m at the step's start, coil {int(np.argmin(gaps))}"
+            raise_for_status(status, detail)
         self.x = x
-        if self._end_contact is not None:       # the compiled step tested the new state
-            self.touchdown = touched or self._end_contact
-        else:
-            self.touchdown = touched or min(self.bearings.margins(self.model, x[:N_Q])) < 0.0
+        self.touchdown = bool(out[_TOUCHDOWN])
 
     # ------------------------------------------------------------------ state save/restore
     def get_state(self) -> dict[str, object]:

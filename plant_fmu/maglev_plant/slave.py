@@ -14,7 +14,7 @@ from maglev_fmi import ModelSlave
 from maglev_shaft import COILS, MODEL_SHA256
 
 from .builder import INITIAL_STATE_SPECS, build_plant, plant_parameters
-from .simulator import PlantInputs, ShaftSimulator
+from .simulator import ShaftSimulator
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
 
@@ -94,10 +94,9 @@ class ShaftPlantBase(ModelSlave):
     def _initialize(self) -> None:
         self.sim, self.sensors = build_plant({p.name: getattr(self, p.name) for p in self._parameters},
                                              self.mode)
-        self._inputs = PlantInputs()
         self._read_inputs()
         if self.mode == "current":
-            self.sim.settle_amplifiers(self._inputs.coil)
+            self.sim.settle_amplifiers()
         self._update_outputs()
 
     def _step_size_problem(self, step_size: float) -> str | None:
@@ -110,16 +109,13 @@ class ShaftPlantBase(ModelSlave):
         return None
 
     def _read_inputs(self) -> None:
-        inputs = self._inputs
-        values = self._read_input_values(self)
-        inputs.coil = np.array(values[:10], dtype=float)
-        inputs.D_phi = float(values[10])
-        inputs.F_dist = np.array(values[11:], dtype=float)
+        assert self.sim is not None
+        self.sim.hold_inputs(self._read_input_values(self))
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         self._read_inputs()
         assert self.sim is not None
-        self.sim.step(step_size, self._inputs)
+        self.sim.step(step_size)
         self._update_outputs()
 
     def _update_outputs(self) -> None:
@@ -130,7 +126,7 @@ class ShaftPlantBase(ModelSlave):
         dropout = int(self.sensor_dropout)
         measured = true if dropout == 0 and self.sensors.ideal else (
             self.sensors.measure(np.array(true), dropout).tolist())
-        currents = sim.coil_currents(self._inputs)
+        currents = sim.coil_currents()
         self.__dict__.update(zip(_OUTPUT_ORDER, [Y, Z, psi, theta, phi, float(sim.x[11])] + measured + [
             1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)]))
         self._update_extra_outputs(currents)

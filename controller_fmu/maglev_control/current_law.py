@@ -1,0 +1,155 @@
+"""The discrete current law (paper eqs. 5-8, 10-12, 30) and one whole sample of the current
+controller, compiled (numba) or run as Python (``MAGLEV_JIT=0``).
+
+Arrays are the packed model ``m`` (:data:`maglev_shaft.layout.MODEL`) and the controller's
+``law, sub, state, obs, y, out`` (:mod:`maglev_control.estimation`).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maglev_shaft._jit import njit
+from maglev_shaft.allocation import currents_for_pair_forces
+from maglev_shaft.geometry import bounded_air_gaps
+from maglev_shaft.magnetics import pair_forces_from_currents
+from maglev_shaft.rigid_body import bearing_accelerations, pair_forces_for_accelerations
+from maglev_shaft.status import NONFINITE_PREDICTION, OK
+
+from .estimation import LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples
+
+__all__ = ["commit", "current_law", "current_sample", "current_start"]
+
+Array = NDArray[np.float64]
+CArray = NDArray[np.complex128]
+
+_TA, _I_MAX, _BETA_FB, _FLOOR, _NU_LAW = LAW.offsets("Ta", "i_max", "beta_feedback", "floor", "nu_law")
+_WEIGHT = SUB.at("weight")
+_U, _D, _NU, _ENABLED, _QUASI, _N_SAT, _N_BOTH = STATE.offsets("U", "D", "nu", "enabled", "quasi", "n_saturated",
+                                                              "n_both_on")
+(_O_COIL, _O_REQ, _O_D, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_SAT, _O_BOTH) = OUT.offsets(
+    "coil", "requested", "D_phi", "nu", "q_hat", "v_hat", "beta", "r0", "saturated", "both_on")
+
+
+@njit
+def current_law(m: Array, law: Array, sub: Array, q_hat: Array, v_hat: Array, beta: Array, t: float,
+                quasi: bool, out: Array) -> int:
+    """Constant coil currents of the period starting at ``t`` from the estimate at ``t``.
+
+    Mean-value (10)-(12): the state predicted on the sub-samples by (12)
+    (:func:`~maglev_control.estimation.predict_subsamples`), at each the auxiliary
+    accelerations (6) (less the disturbance estimate ``beta`` with ``beta_feedback``), the
+    pair forces and torque (5), the currents (8) at the bounded predicted gaps, and the mean
+    (11).  Quasi-continuous: the same at ``tau_0 = 0`` only.  Currents above ``i_max`` are
+    clipped; ``nu`` (30) is the mean of the accelerations the applied currents produce at the
+    predicted positions (``nu_reading = 1``: the law's own accelerations,
+    :func:`~maglev_control.estimation.law_accelerations`).  Writes ``coil, requested, D_phi, nu, r0, saturated, both_on`` of
+    ``out``; returns :data:`~maglev_shaft.status.OK` or ``NONFINITE_PREDICTION``.
+    """
+    n = sub.shape[0]
+    q = np.empty((n, 6))
+    v = np.empty((n, 6))
+    a = np.empty((n, 6))
+    refs = np.empty((4, 6))
+    predict_subsamples(law, sub, t, q_hat, v_hat, q, v, a, refs)
+    gaps = np.empty((n, 10))
+    for i in range(n):
+        if not bounded_air_gaps(m, q[i], law[_FLOOR], gaps[i]):
+            return NONFINITE_PREDICTION
+    for j in range(6):
+        out[_O_R0 + j] = refs[0, j]
+    used = 1 if quasi else n
+    nu = out[_O_NU:_O_NU + 5]
+    nu_law = law[_NU_LAW] != 0.0
+    if nu_law:
+        law_accelerations(sub, a, used, beta, law[_BETA_FB] != 0.0, nu)
+    requested = out[_O_REQ:_O_REQ + 10]
+    requested[:] = 0.0
+    D_phi = 0.0
+    both_on = 0
+    F = np.empty(5)
+    I = np.empty(10)
+    for i in range(used):
+        if law[_BETA_FB] != 0.0:
+            for j in range(5):
+                a[i, j] -= beta[j]
+        D = pair_forces_for_accelerations(m, a[i], q[i, 0], v[i, 5], v[i, 3], v[i, 4], F)
+        both_on += currents_for_pair_forces(m, F, gaps[i], I)
+        w = 1.0 if quasi else sub[i, _WEIGHT]
+        for c in range(10):
+            requested[c] += w * I[c]
+        D_phi += w * D
+    i_max = law[_I_MAX]
+    saturated = False
+    for c in range(10):
+        saturated = saturated or requested[c] > i_max
+    for c in range(10):
+        out[_O_COIL + c] = min(requested[c], i_max) if saturated else requested[c]
+    if not nu_law:
+        nu[:] = 0.0
+        acc = np.empty(5)
+        for i in range(n):
+            pair_forces_from_currents(m, out[_O_COIL:_O_COIL + 10], gaps[i], F)
+            bearing_accelerations(m, F, q[i, 0], acc)
+            for j in range(5):
+                nu[j] += sub[i, _WEIGHT] * acc[j]
+    out[_O_D] = D_phi
+    out[_O_SAT] = 1.0 if saturated else 0.0
+    out[_O_BOTH] = both_on
+    return OK
+
+
+@njit
+def levitation_off(m: Array, out: Array) -> None:
+    """Levitation off: no coil input, no torque; ``nu`` is gravity alone (the observer runs on)."""
+    for c in range(10):
+        out[_O_COIL + c] = 0.0
+    out[_O_D] = 0.0
+    out[_O_SAT] = 0.0
+    out[_O_BOTH] = 0.0
+    zero = np.zeros(5)
+    bearing_accelerations(m, zero, out[_O_Q], out[_O_NU:_O_NU + 5])
+
+
+@njit
+def commit(state: Array, out: Array) -> None:
+    """Make the law's result the pending input; count saturation and both-coils-on events."""
+    if out[_O_SAT] != 0.0:
+        state[_N_SAT] += 1.0
+    state[_N_BOTH] += out[_O_BOTH]
+    for c in range(10):
+        state[_U + c] = out[_O_COIL + c]
+    state[_D] = out[_O_D]
+    for j in range(5):
+        state[_NU + j] = out[_O_NU + j]
+
+
+@njit
+def _law_at(m: Array, law: Array, sub: Array, state: Array, obs: CArray, t: float, out: Array) -> int:
+    estimate(state, obs, out)
+    status = current_law(m, law, sub, out[_O_Q:_O_Q + 6], out[_O_V:_O_V + 6], out[_O_BETA:_O_BETA + 5], t,
+                         state[_QUASI] != 0.0, out)
+    if status != OK:
+        return status
+    if state[_ENABLED] == 0.0:
+        levitation_off(m, out)
+    commit(state, out)
+    return OK
+
+
+@njit
+def current_start(m: Array, law: Array, sub: Array, state: Array, obs: CArray, t0: float, out: Array) -> int:
+    """``U_0`` from the initial estimate (the law at ``t0``), see :func:`current_sample`."""
+    return _law_at(m, law, sub, state, obs, t0, out)
+
+
+@njit
+def current_sample(m: Array, law: Array, sub: Array, state: Array, obs: CArray, y: Array, t_k: float,
+                   out: Array) -> int:
+    """One sample of the current controller at ``t_k``: the observer step
+    (:func:`~maglev_control.estimation.observe`: first sample, failed sensors) driven by the
+    ``nu`` of the input applied now, the law (:func:`current_law`) for ``t_k + Ta`` from the
+    new estimate (zero with levitation off), committed as the next input.  Returns the status
+    of the law (the state is then unchanged but for the observer step)."""
+    observe(m, law, state, obs, y, state[_NU:_NU + 5])
+    return _law_at(m, law, sub, state, obs, t_k + law[_TA], out)

@@ -1,0 +1,211 @@
+"""What both discrete laws share: the declared layouts of their packed arrays, the prediction
+(12) on the sub-samples, and the observer step of section 5.3 with its guards.
+
+Packed arrays (offsets generated from the layouts, read by the compiled laws):
+
+* ``law`` -- :data:`LAW` (settings, fixed per controller) followed by the packed reference
+  (:data:`~maglev_control.trajectory.REFERENCE`);
+* ``sub`` -- one row per sub-sample ``tau_i`` (:data:`SUB` columns): ``tau_i``, the weight of
+  the mean (11)/(30) and ``exp(A_e tau_i)`` of (12) with the row ``(-k0, -k1)`` of it;
+* ``state`` -- :data:`STATE`, what a controller carries from sample to sample besides its
+  observers (``obs``: three rows of :data:`~maglev_control.observer.OBSERVER` for ``X``,
+  ``p = Y + jZ`` and ``chi = psi + j theta``);
+* ``y`` -- :data:`SAMPLES`, the sampled inputs; ``out`` -- :data:`OUT`, the results of a sample.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from maglev_shaft._jit import njit
+from maglev_shaft.geometry import sensor_coordinates
+from maglev_shaft.layout import MODEL, Layout
+
+from .observer import OBSERVER, observer_correct, observer_discretize, observer_predict
+from .trajectory import reference_at
+
+__all__ = ["LAW", "OUT", "SAMPLES", "STATE", "SUB", "estimate", "observe", "predict_subsamples"]
+
+Array = NDArray[np.float64]
+CArray = NDArray[np.complex128]
+
+#: settings of a discrete law; the packed reference follows (at ``LAW.size``)
+LAW = Layout("law", [("Ta", 1), ("k0", 1), ("k1", 1), ("i_max", 1), ("beta_feedback", 1), ("u_max", 1),
+                     ("f0", 5), ("flux_paper", 1), ("end_by_model", 1), ("h", 1), ("floor", 1), ("nu_law", 1)])
+#: columns of the sub-sample table
+SUB = Layout("sub", [("tau", 1), ("weight", 1), ("E", 6)])
+#: the controller's state between samples (besides the observers)
+STATE = Layout("state", [("U", 10), ("D", 1), ("nu", 5), ("phi_hat", 1), ("omega_hat", 1), ("first", 1),
+                         ("enabled", 1), ("quasi", 1), ("n_saturated", 1), ("n_both_on", 1), ("n_missing", 1),
+                         ("missing", 7), ("psi_next", 10), ("grid_valid", 1)])
+#: the sampled inputs: position sensors, spin, coil currents (voltage control)
+SAMPLES = Layout("samples", [("X", 1), ("Y_mv", 1), ("Y_mh", 1), ("Z_mv", 1), ("Z_mh", 1), ("omega", 1),
+                             ("phi", 1), ("currents", 10)])
+#: the results of one sample (the input for the coming period and the estimate)
+OUT = Layout("out", [("coil", 10), ("requested", 10), ("D_phi", 1), ("nu", 5), ("q_hat", 6), ("v_hat", 6),
+                     ("beta", 5), ("r0", 6), ("saturated", 1), ("both_on", 1), ("wanted", 10)])
+
+_TA, _BETA_FB, _FLOOR = LAW.offsets("Ta", "beta_feedback", "floor")
+_REF = LAW.size
+_TAU, _WEIGHT, _E = SUB.offsets("tau", "weight", "E")
+(_PHI_HAT, _OMEGA_HAT, _FIRST, _N_MISSING, _MISSING, _D) = STATE.offsets(
+    "phi_hat", "omega_hat", "first", "n_missing", "missing", "D")
+_OX = OBSERVER.at("x")
+_THETA1, _L_MV, _L_MH = MODEL.offsets("Theta1", "l_mv", "l_mh")
+_Q_HAT, _V_HAT, _BETA_OUT = OUT.offsets("q_hat", "v_hat", "beta")
+
+
+@njit
+def reference_of(law: Array) -> Array:
+    """The packed reference inside ``law``."""
+    return law[_REF:]
+
+
+@njit
+def predict_subsamples(law: Array, sub: Array, t: float, q_hat: Array, v_hat: Array,
+                       q: Array, v: Array, a: Array, refs: Array) -> None:
+    """Reference (9) at ``t + tau_i`` and the predicted state there, rows of ``q, v, a``:
+    the error ``e = q_hat - r(t)`` propagated by (12), ``q = r + e``, ``v = r' + e'``,
+    ``a = r'' + e''`` = (6).  ``refs`` (4 x 6) gets ``r(t)`` and ``r, r', r''`` at the last
+    sub-sample."""
+    ref = reference_of(law)
+    n = sub.shape[0]
+    r = np.empty(6)
+    rd = np.empty(6)
+    rdd = np.empty(6)
+    e = np.empty(6)
+    ed = np.empty(6)
+    for i in range(n):
+        reference_at(ref, t + sub[i, _TAU], r, rd, rdd)
+        if i == 0:
+            for j in range(6):
+                refs[0, j] = r[j]
+                e[j] = q_hat[j] - r[j]
+                ed[j] = v_hat[j] - rd[j]
+        E = sub[i, _E:_E + 6]
+        for j in range(6):
+            q[i, j] = r[j] + (E[0] * e[j] + E[1] * ed[j])
+            v[i, j] = rd[j] + (E[2] * e[j] + E[3] * ed[j])
+            a[i, j] = rdd[j] + (E[4] * e[j] + E[5] * ed[j])
+    for j in range(6):
+        refs[1, j] = r[j]
+        refs[2, j] = rd[j]
+        refs[3, j] = rdd[j]
+
+
+@njit
+def law_accelerations(sub: Array, a: Array, used: int, beta: Array, use_beta: bool, nu: Array) -> None:
+    """Reading (b) of the observer input (30), ``nu_reading = 1``: the law's own auxiliary
+    accelerations (6) ``a(t + tau_i)`` (rows of ``a``, before ``beta`` is subtracted) averaged
+    over the sub-samples the law uses (``used = 1``: ``a(t)`` alone), less ``beta`` when it is
+    fed back: the accelerations the law asks the magnets for, ignoring clipping and the force
+    law at the predicted positions."""
+    for j in range(5):
+        s = a[0, j]
+        if used > 1:
+            s = 0.0
+            for i in range(used):
+                s += sub[i, _WEIGHT] * a[i, j]
+        nu[j] = s - beta[j] if use_beta else s
+
+
+@njit
+def estimate(state: Array, obs: CArray, out: Array) -> None:
+    """The estimate ``q_hat, v_hat, beta`` of the observers and the spin into ``out`` (:data:`OUT`)."""
+    ox, op, oc = obs[0], obs[1], obs[2]
+    out[_Q_HAT + 0], out[_Q_HAT + 1], out[_Q_HAT + 2] = ox[_OX].real, op[_OX].real, op[_OX].imag
+    out[_Q_HAT + 3], out[_Q_HAT + 4], out[_Q_HAT + 5] = oc[_OX].real, oc[_OX].imag, state[_PHI_HAT]
+    out[_V_HAT + 0], out[_V_HAT + 1], out[_V_HAT + 2] = ox[_OX + 1].real, op[_OX + 1].real, op[_OX + 1].imag
+    out[_V_HAT + 3], out[_V_HAT + 4], out[_V_HAT + 5] = oc[_OX + 1].real, oc[_OX + 1].imag, state[_OMEGA_HAT]
+    out[_BETA_OUT + 0], out[_BETA_OUT + 1], out[_BETA_OUT + 2] = ox[_OX + 2].real, op[_OX + 2].real, op[_OX + 2].imag
+    out[_BETA_OUT + 3], out[_BETA_OUT + 4] = oc[_OX + 2].real, oc[_OX + 2].imag
+
+
+@njit
+def measured_position(m: Array, y: Array, q: Array) -> bool:
+    """``q = (X, Y, Z, psi, theta, 0)`` from the sampled sensors by (4); False (``q``
+    untouched) when a position sample is not finite."""
+    for j in range(5):
+        if not math.isfinite(y[j]):
+            return False
+    Y, Z, psi, theta = sensor_coordinates(y[1], y[2], y[3], y[4], m[_L_MV], m[_L_MH])
+    q[0], q[1], q[2], q[3], q[4], q[5] = y[0], Y, Z, psi, theta, 0.0
+    return True
+
+
+@njit
+def observe(m: Array, law: Array, state: Array, obs: CArray, y: Array, nu: Array) -> None:
+    """Observer step (section 5.3) from the samples ``y`` at ``t_k`` and the mean accelerations
+    ``nu`` (30) of the input applied on ``[t_k, t_{k+1})``; the spin predicted with the torque.
+
+    A non-finite sample (a failed sensor) removes the correction of the subsystems that need
+    it: ``X`` needs ``X``; ``p`` and ``chi`` need all four radial sensors (4).  Those are then
+    predicted with the model alone (``Phi x + b_d nu``); a missing ``omega``/``phi`` is
+    replaced by its prediction.  ``state[missing]`` flags the signals, ``n_missing`` counts
+    such samples.  At the first sample with all positions finite the observers start from
+    the measured positions.
+    """
+    any_missing = False
+    for j in range(7):
+        bad = not math.isfinite(y[j])
+        state[_MISSING + j] = 1.0 if bad else 0.0
+        any_missing = any_missing or bad
+    if any_missing:
+        state[_N_MISSING] += 1.0
+    x_ok = state[_MISSING] == 0.0
+    r_ok = True
+    for j in range(1, 5):
+        r_ok = r_ok and state[_MISSING + j] == 0.0
+    w_ok = state[_MISSING + 5] == 0.0 and state[_MISSING + 6] == 0.0
+    omega = y[5] if w_ok else state[_OMEGA_HAT]
+    p_meas = 0j
+    chi_meas = 0j
+    if r_ok:
+        Y, Z, psi, theta = sensor_coordinates(y[1], y[2], y[3], y[4], m[_L_MV], m[_L_MH])
+        p_meas, chi_meas = complex(Y, Z), complex(psi, theta)
+    ox, op, oc = obs[0], obs[1], obs[2]
+    if state[_FIRST] != 0.0 and x_ok and r_ok:
+        ox[_OX] = complex(y[0])
+        op[_OX] = p_meas
+        oc[_OX] = chi_meas
+        state[_FIRST] = 0.0
+    tmp = np.empty(3, dtype=np.complex128)
+    if x_ok:
+        observer_correct(ox, complex(y[0]), complex(nu[0]))
+    else:
+        observer_predict(ox, complex(nu[0]), tmp)
+        ox[_OX:_OX + 3] = tmp
+    observer_discretize(oc, omega)
+    if r_ok:
+        observer_correct(op, p_meas, complex(nu[1], nu[2]))
+        observer_correct(oc, chi_meas, complex(nu[3], nu[4]))
+    else:
+        observer_predict(op, complex(nu[1], nu[2]), tmp)
+        op[_OX:_OX + 3] = tmp
+        observer_predict(oc, complex(nu[3], nu[4]), tmp)
+        oc[_OX:_OX + 3] = tmp
+    Ta = law[_TA]
+    alpha = state[_D] / m[_THETA1]
+    phi0 = y[6] if w_ok else state[_PHI_HAT]
+    state[_PHI_HAT] = phi0 + omega * Ta + 0.5 * alpha * Ta * Ta
+    state[_OMEGA_HAT] = omega + alpha * Ta
+
+
+@njit
+def predicted_end_state(m: Array, law: Array, state: Array, obs: CArray, nu: Array, q2: Array, v2: Array) -> None:
+    """State one period ahead predicted by the observer model under the mean accelerations
+    ``nu``: ``Phi x_hat + b_d nu`` per subsystem, the spin with the applied torque."""
+    tmp = np.empty(3, dtype=np.complex128)
+    tp = np.empty(3, dtype=np.complex128)
+    tc = np.empty(3, dtype=np.complex128)
+    observer_predict(obs[0], complex(nu[0]), tmp)
+    observer_predict(obs[1], complex(nu[1], nu[2]), tp)
+    observer_predict(obs[2], complex(nu[3], nu[4]), tc)
+    Ta = law[_TA]
+    alpha = state[_D] / m[_THETA1]
+    q2[0], q2[1], q2[2], q2[3], q2[4] = tmp[0].real, tp[0].real, tp[0].imag, tc[0].real, tc[0].imag
+    q2[5] = state[_PHI_HAT] + state[_OMEGA_HAT] * Ta + 0.5 * alpha * Ta * Ta
+    v2[0], v2[1], v2[2], v2[3], v2[4] = tmp[1].real, tp[1].real, tp[1].imag, tc[1].real, tc[1].imag
+    v2[5] = state[_OMEGA_HAT] + alpha * Ta

@@ -1,0 +1,89 @@
+"""Declared layouts of the packed float64 arrays handed to the compiled code.
+
+A :class:`Layout` is a list of named blocks ``(name, size)``; the offsets are generated from
+it, never typed by hand.  Kernel modules bind the offsets they read as module constants
+(``_M = MODEL.at("m")``), which numba freezes into the machine code.  One packed array per
+role keeps a compiled call at a handful of arguments (MEASURED_CALL_COST).
+
+:data:`MODEL` is the shaft model of section 2 (parameters of eqs. (1)-(4), (31)-(33)) with
+the plant's extras (backup bearings, unbalance, amplifiers, integration settings), so plant
+and controller read one declaration.
+"""
+from __future__ import annotations
+
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Layout", "MODEL"]
+
+
+class Layout:
+    """Names to slices of a packed 1-D array.
+
+    Parameters
+    ----------
+    name : str
+        What the array holds (for error messages).
+    blocks : sequence of (str, int)
+        Block names and sizes, in storage order.
+    """
+
+    def __init__(self, name: str, blocks: Sequence[tuple[str, int]]) -> None:
+        self.name = name
+        self.blocks: dict[str, tuple[int, int]] = {}
+        offset = 0
+        for block, size in blocks:
+            if block in self.blocks:
+                raise ValueError(f"layout {name}: block {block!r} declared twice")
+            self.blocks[block] = (offset, int(size))
+            offset += int(size)
+        #: total number of entries
+        self.size: int = offset
+
+    def at(self, block: str) -> int:
+        """Offset of ``block``."""
+        return self.blocks[block][0]
+
+    def slice(self, block: str) -> slice:
+        """Slice of ``block``."""
+        start, size = self.blocks[block]
+        return slice(start, start + size)
+
+    def offsets(self, *names: str) -> tuple[int, ...]:
+        """Offsets of several blocks (for unpacking into module constants)."""
+        return tuple(self.at(n) for n in names)
+
+    def extended(self, name: str, blocks: Iterable[tuple[str, int]]) -> "Layout":
+        """A new layout: this one followed by ``blocks``."""
+        return Layout(name, [(b, s) for b, (_, s) in self.blocks.items()] + list(blocks))
+
+    def pack(self, values: Mapping[str, object], out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """A new (or filled) array from ``{block: scalar or sequence}``; missing blocks are 0."""
+        unknown = sorted(set(values) - set(self.blocks))
+        if unknown:
+            raise KeyError(f"layout {self.name}: unknown block(s) {', '.join(unknown)}")
+        arr = np.zeros(self.size) if out is None else out
+        for block, value in values.items():
+            arr[self.slice(block)] = value
+        return arr
+
+    def view(self, arr: NDArray[np.float64], block: str) -> NDArray[np.float64] | float:
+        """The entries of ``block`` in ``arr`` (a float for a block of one)."""
+        start, size = self.blocks[block]
+        return float(arr[start]) if size == 1 else arr[start:start + size]
+
+
+#: the packed shaft model (:func:`maglev_shaft.model.ShaftModel.packed`): paper parameters, then
+#: the plant's extras (zero for a controller's model)
+MODEL = Layout("model", [
+    ("m", 1), ("Theta1", 1), ("Theta2", 1), ("l_fv", 1), ("l_fh", 1), ("l_mv", 1), ("l_mh", 1),
+    ("g", 3), ("k", 10), ("sigma", 10), ("R", 10),
+    # backup bearings (maglev_shaft.contact)
+    ("clearance_radial", 1), ("clearance_axial", 1), ("k_td", 1), ("d_td", 1),
+    # non-ideal effects of the plant
+    ("unbalance_e", 1), ("unbalance_angle", 1), ("amp_tau", 1), ("amp_i_max", 1),
+    # plant integration: 1 = coil voltages in (flux states), sub-steps
+    ("voltage", 1), ("h_max", 1), ("h_contact", 1),
+])
