@@ -24,28 +24,26 @@ same SI dimension.  The mapped FMU variable is known to the scenario only under 
 every other variable keeps its own name.  Unit definitions come from the FMUs'
 ``UnitDefinitions`` and, for names they do not define, from :data:`maglev_fmi.UNIT_DEFINITIONS`.
 
-:func:`check_connection_units` (called by the scenario validation and again by the master)
-refuses every connection whose two ends have units that differ: a different dimension, or
+The scenario validation (:func:`orchestrator.scenario.check_compatibility`, run again by the
+master) refuses every connection whose two ends have units that differ: a different dimension, or
 the same dimension with another factor (then a mapping is the fix, and the message says so).
 """
 from __future__ import annotations
 
-import difflib
 import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from .errors import ScenarioError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .scenario import FmuInterface, Scenario
+from .fmu_interface import FmuInterface
+from .schema import IDENTIFIER, check_keys, close_matches
 
 __all__ = ["VariableMap", "UnitDef", "parse_mapping", "mapped_interface", "connection_transform", "fmu_value", "check_mapped_causality",
-           "check_connection_units", "fmu_units", "unit_table"]
+           "fmu_units", "unit_table"]
 
 _KEYS = ("variable", "unit", "sign", "offset")
 _BASE = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
@@ -117,11 +115,6 @@ class VariableMap:
         return text
 
 
-def _close(word: str, candidates: Any) -> str:
-    matches = difflib.get_close_matches(word, list(candidates), n=3, cutoff=0.6)
-    return f"; close matches: {', '.join(matches)}" if matches else ""
-
-
 # ----------------------------------------------------------------------------- units
 @functools.lru_cache(maxsize=64)
 def _fmu_units_cached(path: str, size: int, mtime: int) -> Mapping[str, UnitDef]:
@@ -173,7 +166,7 @@ def _scale(name: str, unit: str | None, fmu_unit: str | None, sign: float,
     for u in (unit, fmu_unit):
         if u not in units:
             raise ScenarioError(f"{where}: unit {u!r} is not defined by any FMU of the scenario"
-                                f"{_close(u, units)}")
+                                f"{close_matches(u, units)}")
     a, b = units[unit], units[fmu_unit]
     if a.exponents != b.exponents:
         raise ScenarioError(f"{where}: {name} [{unit}] has dimension {a.dimension()}, the FMU "
@@ -185,7 +178,7 @@ def _scale(name: str, unit: str | None, fmu_unit: str | None, sign: float,
 
 
 # ----------------------------------------------------------------------------- parsing
-def parse_mapping(table: Mapping[str, Any], iface: "FmuInterface", instance: str,
+def parse_mapping(table: Mapping[str, Any], iface: FmuInterface, instance: str,
                   units: Mapping[str, UnitDef]) -> dict[str, VariableMap]:
     """Validate the ``[fmus.<instance>.map]`` table against the FMU's interface.
 
@@ -212,31 +205,26 @@ def parse_mapping(table: Mapping[str, Any], iface: "FmuInterface", instance: str
         collides with another variable of the FMU, a non-numeric sign/offset, sign not +-1,
         scale or offset on a non-real variable, incompatible units.
     """
-    from .scenario import _IDENT
-
     out: dict[str, VariableMap] = {}
     used: dict[str, str] = {}
     base_where = f"[fmus.{instance}.map]"
     for name, entry in table.items():
         where = f"{base_where} {name}"
-        if not _IDENT.match(str(name)):
+        if not IDENTIFIER.match(str(name)):
             raise ScenarioError(f"{where}: the scenario name must be an identifier")
         if isinstance(entry, str):
             entry = {"variable": entry}
         if not isinstance(entry, dict):
             raise ScenarioError(f"{where}: expected an FMU variable name or a table with keys "
                                 f"{', '.join(_KEYS)}, not {entry!r}")
-        for key in entry:
-            if key not in _KEYS:
-                raise ScenarioError(f"{where}: unknown key '{key}'"
-                                    f"{_close(key, _KEYS) or '; allowed keys: ' + ', '.join(_KEYS)}")
+        check_keys(entry, _KEYS, where)
         variable = entry.get("variable")
         if not isinstance(variable, str):
             raise ScenarioError(f"{where}: missing key 'variable' (the FMU's variable name)")
         var = iface.variables.get(variable)
         if var is None:
             raise ScenarioError(f"{where}: {iface.model_name} has no variable '{variable}'"
-                                f"{_close(variable, iface.variables)}")
+                                f"{close_matches(variable, iface.variables)}")
         if variable in used:
             raise ScenarioError(f"{where}: {iface.model_name}.{variable} is already mapped as {used[variable]}")
         used[variable] = name
@@ -264,13 +252,11 @@ def parse_mapping(table: Mapping[str, Any], iface: "FmuInterface", instance: str
     return out
 
 
-def mapped_interface(iface: "FmuInterface", mapping: Mapping[str, VariableMap]) -> "FmuInterface":
+def mapped_interface(iface: FmuInterface, mapping: Mapping[str, VariableMap]) -> FmuInterface:
     """``iface`` as the scenario sees it: mapped variables under their scenario names and units."""
     if not mapping:
         return iface
     import dataclasses
-
-    from .scenario import FmuInterface
 
     by_fmu = {m.variable: m for m in mapping.values()}
     variables = {}
@@ -314,7 +300,7 @@ def connection_transform(source: VariableMap | None,
 
 
 def check_mapped_causality(mappings: Mapping[str, Mapping[str, VariableMap]],
-                           interfaces: Mapping[str, "FmuInterface"]) -> None:
+                           interfaces: Mapping[str, FmuInterface]) -> None:
     """A mapped name that another instance uses must have the causality that fits it.
 
     ``plant.Y_mv`` mapped to an FMU input, while ``controller.Y_mv`` is an input too, would
@@ -345,36 +331,3 @@ def check_mapped_causality(mappings: Mapping[str, Mapping[str, VariableMap]],
                         f"[fmus.{inst}.map] {name}: {inst}.{name} ({iface.model_name}.{vmap.variable}) "
                         f"is an {mine}, but {other}.{name} needs an {wanted} (it is an "
                         f"{peer.causality}); map an {wanted} of {iface.model_name} to {name}")
-
-
-def check_connection_units(scenario: "Scenario", interfaces: Mapping[str, "FmuInterface"]) -> None:
-    """Refuse connections whose ends have different units (see the module docstring).
-
-    ``interfaces`` are the interfaces as the scenario sees them (after mapping).  Connections
-    with a unit on one end only, or none, are accepted (many FMUs declare no units).
-
-    Raises
-    ------
-    ScenarioError
-    """
-    units: dict[str, UnitDef] | None = None
-    for c in scenario.connections:
-        su = interfaces[c.source.instance].variables[c.source.name].unit
-        du = interfaces[c.target.instance].variables[c.target.name].unit
-        if not su or not du or su == du:
-            continue
-        if units is None:
-            units = unit_table(inst.fmu for inst in scenario.instances)
-        a, b = units.get(su), units.get(du)
-        if a is None or b is None:
-            unknown = su if a is None else du
-            raise ScenarioError(f"connection {c}: units {su!r} and {du!r} differ and "
-                                f"{unknown!r} is not defined by any FMU")
-        if a.exponents != b.exponents:
-            raise ScenarioError(f"connection {c}: {c.source} is in {su} ({a.dimension()}), {c.target} "
-                                f"in {du} ({b.dimension()}): different quantities")
-        if (a.factor, a.offset) != (b.factor, b.offset):
-            raise ScenarioError(f"connection {c}: {c.source} is in {su}, {c.target} in {du} "
-                                f"(factor {a.factor / b.factor:g}); declare a mapping with "
-                                f"unit = {du!r} in [fmus.{c.source.instance}.map] or "
-                                f"unit = {su!r} in [fmus.{c.target.instance}.map]")

@@ -46,7 +46,6 @@ Values are SI; the JSON written by :func:`write_metrics` carries the units in th
 """
 from __future__ import annotations
 
-import difflib
 import json
 import math
 from pathlib import Path
@@ -57,6 +56,7 @@ from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
 from .errors import ScenarioError
+from .schema import check_keys, close_matches
 
 __all__ = ["compute_metrics", "lag_by_cross_correlation", "transition_delays", "validate_metrics_spec",
            "write_metrics"]
@@ -73,14 +73,6 @@ _ORBIT = ("name", "signals", "references", "settle")
 _COILS = ("currents", "power", "both_on", "voltages")
 
 
-def _keys(table: Mapping[str, Any], allowed: tuple[str, ...], where: str) -> None:
-    for key in table:
-        if key not in allowed:
-            close = difflib.get_close_matches(key, allowed, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else f"; allowed: {', '.join(allowed)}"
-            raise ScenarioError(f"unknown key '{key}' in {where}{hint}")
-
-
 def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
     """Check the ``[metrics]`` table against the schema and the recorded columns.
 
@@ -91,35 +83,33 @@ def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
     """
     from .status import validate_status_spec
 
-    _keys(spec, _TOP, "[metrics]")
+    check_keys(spec, _TOP, "[metrics]")
     validate_status_spec(spec)
 
     def col(name: Any, where: str) -> None:
         if not isinstance(name, str) or name not in columns:
-            close = difflib.get_close_matches(str(name), columns, n=3)
-            hint = f"; did you mean {', '.join(close)}?" if close else ""
-            raise ScenarioError(f"{where}: '{name}' is not a recorded column{hint}")
+            raise ScenarioError(f"{where}: '{name}' is not a recorded column{close_matches(str(name), columns)}")
 
     for ph in spec.get("phases", []):
         if (not isinstance(ph, list) or len(ph) != 3 or not isinstance(ph[0], str)
                 or not all(isinstance(v, (int, float)) for v in ph[1:]) or ph[2] <= ph[1]):
             raise ScenarioError(f"[metrics] phases: {ph!r} must be [name, start, stop] with stop > start")
     for i, tr in enumerate(spec.get("tracking", [])):
-        _keys(tr, _TRACK, f"[metrics.tracking] #{i + 1}")
+        check_keys(tr, _TRACK, f"[metrics.tracking] #{i + 1}")
         col(tr.get("signal"), "[metrics.tracking] signal")
         col(tr.get("reference"), "[metrics.tracking] reference")
     for i, orb in enumerate(spec.get("orbit", [])):
-        _keys(orb, _ORBIT, f"[metrics.orbit] #{i + 1}")
+        check_keys(orb, _ORBIT, f"[metrics.orbit] #{i + 1}")
         for c in list(orb.get("signals", [])) + list(orb.get("references", [])):
             col(c, "[metrics.orbit]")
         if len(orb.get("signals", [])) != 2 or len(orb.get("references", [])) != 2:
             raise ScenarioError("[metrics.orbit] needs two signals and two references")
     for i, ex in enumerate(spec.get("excursion", [])):
-        _keys(ex, _EXCURSION, f"[metrics.excursion] #{i + 1}")
+        check_keys(ex, _EXCURSION, f"[metrics.excursion] #{i + 1}")
         col(ex.get("signal"), "[metrics.excursion] signal")
         col(ex.get("reference"), "[metrics.excursion] reference")
     for i, ji in enumerate(spec.get("jitter", [])):
-        _keys(ji, _JITTER, f"[metrics.jitter] #{i + 1}")
+        check_keys(ji, _JITTER, f"[metrics.jitter] #{i + 1}")
         for w in ji.get("windows", []):
             if (not isinstance(w, list) or len(w) != 2
                     or not all(isinstance(v, (int, float)) for v in w) or w[1] <= w[0]):
@@ -127,13 +117,13 @@ def validate_metrics_spec(spec: Mapping[str, Any], columns: list[str]) -> None:
         for c in ji.get("signals", []):
             col(c, "[metrics.jitter]")
     health = spec.get("health", {})
-    _keys(health, _HEALTH, "[metrics.health]")
+    check_keys(health, _HEALTH, "[metrics.health]")
     if "touchdown" in health:
         col(health["touchdown"], "[metrics.health] touchdown")
     for c in health.get("allow_nonfinite", []):
         col(c, "[metrics.health] allow_nonfinite")
     coils = spec.get("coils", {})
-    _keys(coils, _COILS, "[metrics.coils]")
+    check_keys(coils, _COILS, "[metrics.coils]")
     for c in list(coils.get("currents", [])) + list(coils.get("voltages", [])):
         col(c, "[metrics.coils]")
     for key in ("power", "both_on"):

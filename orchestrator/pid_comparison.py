@@ -141,9 +141,9 @@ def measure(variant: Variant, run: AnalysedRun) -> dict[str, Any]:
 
 def plot_comparison(runs: Mapping[str, AnalysedRun], path: Path) -> Path:
     """Side by side: Fig. 2 ``Y`` and Fig. 3 orbit error (top), ``P_loss`` (bottom), per controller."""
-    from .studies import _plt
+    from .plots import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex="col")
     styles = {_FLAT: ("tab:blue", "-"), _PID: ("tab:red", "-"), _PID_PLAIN: ("tab:orange", ":")}
     for v in COMPARISON_RUNS:

@@ -7,7 +7,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["PLOT_KINDS", "SWEEP_METRICS", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep",
+__all__ = ["PLOT_KINDS", "SWEEP_METRICS", "pyplot", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep",
            "plot_timeseries", "sweep_metric_columns", "validate_plot_spec"]
 
 Array = NDArray[np.float64]
@@ -15,7 +15,8 @@ Data = Mapping[str, Array]
 UM = 1e6
 
 
-def _plt():
+def pyplot():  # noqa: ANN201 - matplotlib.pyplot, imported on first use
+    """:mod:`matplotlib.pyplot` on the non-interactive Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -31,7 +32,7 @@ def _switch_lines(ax, events: Sequence[float]) -> None:
 
 def plot_fig2(data: Data, path: Path, title: str = "", events: Sequence[float] = ()) -> Path:
     """Fig. 2: ``Y_ref``, ``Y`` [um] and ``i_vy_p``, ``i_vy_n`` [A] over time [s]."""
-    plt = _plt()
+    plt = pyplot()
     t = data["time"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     a1.plot(t, data["controller.Y_ref"] * UM, "k--", lw=1.0, label=r"$Y_{ref}$", drawstyle="steps-post")
@@ -58,7 +59,7 @@ def plot_fig2(data: Data, path: Path, title: str = "", events: Sequence[float] =
 
 def plot_fig3(runs: Mapping[str, Data], path: Path, current_run: str | None = None) -> Path:
     """Fig. 3: orbits ``(Z_mv, Y_mv)`` vs ``(Z_ref, Y_ref)`` [um] per run, and the currents [A]."""
-    plt = _plt()
+    plt = pyplot()
     names = list(runs)
     current_run = current_run or names[0]
     fig = plt.figure(figsize=(4.2 * len(names), 8))
@@ -94,7 +95,7 @@ def plot_fig3(runs: Mapping[str, Data], path: Path, current_run: str | None = No
 
 def plot_fig4(data: Data, path: Path, title: str = "") -> Path:
     """Fig. 4: ``X_ref``, ``X`` [um]; ``i_x_p``, ``i_x_n`` [A]; ``u_x_p``, ``u_x_n`` [V]."""
-    plt = _plt()
+    plt = pyplot()
     t = data["time"]
     fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     a1.plot(t, data["controller.X_ref"] * UM, "k--", lw=1.0, label=r"$X_{ref}$", drawstyle="steps-post")
@@ -127,7 +128,7 @@ def plot_timeseries(data: Data, path: Path, title: str = "",
                     columns: Sequence[str] | None = None, events: Sequence[float] = ()) -> Path:
     """Generic plot: one panel per column (``columns``, else the first ``max_panels``
     recorded), units on the axes."""
-    plt = _plt()
+    plt = pyplot()
     cols = list(columns) if columns else [c for c in data if c != "time"][:max_panels]
     units = units or {}
     fig, axes = plt.subplots(len(cols), 1, figsize=(8, 1.8 * len(cols) + 1), sharex=True, squeeze=False)
@@ -185,17 +186,10 @@ def validate_plot_spec(spec: Mapping[str, object], columns: Sequence[str]) -> No
     ScenarioError
         Naming the unknown key or kind (with close matches) or the column that is not recorded.
     """
-    import difflib
-
     from .errors import ScenarioError
+    from .schema import check_keys, close_matches as close
 
-    def close(word: str, words: Sequence[str]) -> str:
-        found = difflib.get_close_matches(word, list(words), n=3)
-        return f"; did you mean {', '.join(found)}?" if found else ""
-
-    for key in spec:
-        if key not in PLOT_KEYS:
-            raise ScenarioError(f"unknown key '{key}' in [plot]{close(key, PLOT_KEYS) or '; allowed: ' + ', '.join(PLOT_KEYS)}")
+    check_keys(spec, PLOT_KEYS, "[plot]")
     kind = spec.get("kind", "timeseries")
     if not isinstance(kind, str) or kind not in PLOT_KINDS:
         raise ScenarioError(f"[plot] kind {kind!r} is not a plot kind"
@@ -268,7 +262,7 @@ def plot_sweep(rows: Sequence[Mapping[str, object]], variables: Sequence[str], p
     for i, r in enumerate(rows):
         groups.setdefault(tuple(r.get(o) for o in others), []).append(i)
     as_lines = len(groups) <= 8 and all(len(set(xs[idx])) == len(idx) for idx in groups.values())
-    plt = _plt()
+    plt = pyplot()
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.6 * len(metrics) + 0.6), sharex=True,
                              squeeze=False)
     ok = np.array([r.get("status") == "ok" for r in rows])

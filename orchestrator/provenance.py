@@ -33,15 +33,19 @@ import logging
 import math
 import platform
 import re
-import subprocess
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from .files import SCENARIO_DIR
+from .fmu_interface import FmuInterface
+from .grid import on_grid
+from .version import DISTRIBUTION, git_revision, project_version, version_text
+
 if TYPE_CHECKING:  # pragma: no cover
-    from .scenario import FmuInterface, Scenario
+    from .scenario import Scenario
 
 __all__ = ["DISTRIBUTION", "PROVENANCE_FORMAT", "RunFiles", "column_units", "find_run",
            "git_revision", "project_version", "read_units", "replot", "resolved_scenario", "toml_dumps",
@@ -49,58 +53,8 @@ __all__ = ["DISTRIBUTION", "PROVENANCE_FORMAT", "RunFiles", "column_units", "fin
 
 log = logging.getLogger(__name__)
 
-#: Name of the distribution (``pip``/``importlib.metadata``) of this project.
-DISTRIBUTION = "maglev-shaft-fmi"
 #: Value of ``"format"`` in ``<name>.provenance.json``.
 PROVENANCE_FORMAT = "maglev-shaft-fmi run provenance 1"
-
-
-# ----------------------------------------------------------------------------- version
-def project_version() -> str:
-    """The installed version of :data:`DISTRIBUTION` (``"unknown"`` if not installed)."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version(DISTRIBUTION)
-    except PackageNotFoundError:
-        return "unknown"
-
-
-@functools.lru_cache(maxsize=1)
-def git_revision() -> dict[str, Any] | None:
-    """``{"commit": sha, "dirty": bool}`` if this package runs from a git checkout, else None.
-
-    The package counts as running from a checkout only if git tracks its own
-    ``__init__.py`` (a copy installed into a virtual environment inside some repository
-    does not).  ``dirty``: tracked files differ from the commit.  Never raises: without git,
-    or on any git failure, the answer is None.
-    """
-    pkg = Path(__file__).resolve().parent
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(["git", "-C", str(pkg), *args], capture_output=True, text=True,
-                                  timeout=10, check=False)
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return done.stdout if done.returncode == 0 else None
-
-    if git("ls-files", "--error-unmatch", "--", "__init__.py") is None:
-        return None
-    commit = git("rev-parse", "HEAD")
-    if commit is None:
-        return None
-    status = git("status", "--porcelain", "--untracked-files=no")
-    return {"commit": commit.strip(), "dirty": None if status is None else bool(status.strip())}
-
-
-def version_text() -> str:
-    """One line for ``orchestrate --version``: version, and the git commit if any."""
-    text = f"orchestrate ({DISTRIBUTION}) {project_version()}"
-    rev = git_revision()
-    if rev is not None:
-        text += f", git {rev['commit'][:12]}{' with local changes' if rev['dirty'] else ''}"
-    return text
 
 
 def _library_versions() -> dict[str, str]:
@@ -443,10 +397,9 @@ def write_run_files(scenario: "Scenario", interfaces: Mapping[str, "FmuInterface
         writer.writerow(("column", "unit", "description"))
         writer.writerows(units)
 
-    from .scenario import BUILTIN_DIR
 
     source = Path(scenario.source).resolve() if scenario.source is not None else None
-    builtin = (source.stem if source is not None and source.parent == BUILTIN_DIR.resolve()
+    builtin = (source.stem if source is not None and source.parent == SCENARIO_DIR.resolve()
                else None)
     provenance = {
         "format": PROVENANCE_FORMAT,
@@ -527,7 +480,6 @@ def replot(folder: Path | str) -> Path:
     """
     from .plots import plot_run
     from .recorder import read_csv
-    from .scenario import on_grid
 
     files, provenance, resolved = find_run(folder)
     data = read_csv(files.csv)

@@ -51,204 +51,37 @@ instance and not connected; each pattern must match at least one input.
 """
 from __future__ import annotations
 
+import copy
 import difflib
+import fnmatch
 import math
-import re
-import tomllib
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, TypeAlias
+from typing import Any, Callable
 
 from .errors import ScenarioError
-from .mapping import (VariableMap, check_connection_units, check_mapped_causality, mapped_interface,
-                      parse_mapping, unit_table)
+from .files import SCENARIO_DIR, builtin_files, find_file, read_toml
+from .fmu_interface import FmuInterface, Value, VariableInfo, coerce_value, read_interface
+from .grid import GRID_RTOL, MAX_STEPS, on_grid
+from .mapping import (UnitDef, VariableMap, check_mapped_causality, mapped_interface, parse_mapping,
+                      unit_table)
+from .schema import FILE_NAME, IDENTIFIER, TableReader, close_matches, type_name
 
 __all__ = [
     "Value", "VariableInfo", "FmuInterface", "VariableRef", "InstanceSpec", "Connection",
     "Event", "Scenario", "BUILTIN_DIR", "builtin_scenarios", "scenario_path", "load_scenario",
-    "scenario_from_dict", "missing_fmus", "read_interface", "check_compatibility",
-    "on_grid", "GRID_RTOL",
+    "scenario_from_dict", "missing_fmus", "read_interface", "check_compatibility", "coerce_value",
+    "on_grid", "GRID_RTOL", "MAX_STEPS",
 ]
 
-#: A start or event value as it comes from TOML (after type coercion for the variable).
-Value: TypeAlias = float | int | bool | str
-
 #: Folder of the built-in scenario files.
-BUILTIN_DIR = Path(__file__).resolve().parent / "scenarios"
+BUILTIN_DIR = SCENARIO_DIR
 
-#: Relative tolerance of "is an integer multiple" checks (times on the grid, Ta / h, ...).
-GRID_RTOL = 1e-9
-
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+-]*$")
 _RESERVED_INSTANCES = frozenset({"scenario", "time"})
-
-_FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
-_INT_TYPES = frozenset({"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32",
-                        "UInt32", "Int64", "UInt64"})
-_BOOL_TYPES = frozenset({"Boolean"})
-_STRING_TYPES = frozenset({"String"})
-
-
-# ----------------------------------------------------------------------------- FMU interface
-@dataclass(frozen=True)
-class VariableInfo:
-    """One scalar variable of an FMU, as declared in its ``modelDescription.xml``.
-
-    Attributes
-    ----------
-    name : str
-    value_reference : int
-    type : str
-        FMI type name: ``Real``, ``Integer``, ``Boolean``, ``String``, ``Enumeration``
-        (FMI 2.0) or ``Float64``, ``Int32``, ... (FMI 3.0).
-    causality : str
-        ``parameter``, ``calculatedParameter``, ``input``, ``output``, ``local``,
-        ``independent`` (FMI 3.0 also ``structuralParameter``).
-    variability : str
-        ``constant``, ``fixed``, ``tunable``, ``discrete`` or ``continuous``.
-    start : str or None
-        The ``start`` attribute as written in the XML.
-    description : str
-    unit : str or None
-        The variable's unit (its own or its declared type's), if any.
-    items : tuple of (str, int)
-        An Enumeration's items (name, value) from its declared type; empty otherwise.
-    """
-
-    name: str
-    value_reference: int
-    type: str
-    causality: str
-    variability: str
-    start: str | None
-    description: str = ""
-    unit: str | None = None
-    items: tuple[tuple[str, int], ...] = ()
-
-    @property
-    def kind(self) -> str:
-        """``"float"``, ``"int"``, ``"bool"``, ``"string"`` or ``"other"``."""
-        if self.type in _FLOAT_TYPES:
-            return "float"
-        if self.type in _INT_TYPES:
-            return "int"
-        if self.type in _BOOL_TYPES:
-            return "bool"
-        if self.type in _STRING_TYPES:
-            return "string"
-        return "other"
-
-    @property
-    def numeric(self) -> bool:
-        """True for the kinds the master can connect and record (float, int, bool)."""
-        return self.kind in ("float", "int", "bool")
-
-    def start_value(self) -> Value | None:
-        """The start value parsed to the variable's Python type (``None`` if absent)."""
-        if self.start is None:
-            return None
-        try:
-            return coerce_value(self, self.start, "start")
-        except ScenarioError:
-            return None
-
-
-@dataclass(frozen=True)
-class FmuInterface:
-    """What the master and the validation need of an FMU's ``modelDescription.xml``.
-
-    Attributes
-    ----------
-    path : Path
-        The ``.fmu`` file.
-    fmi_version : str
-        ``"2.0"`` or ``"3.0"``.
-    model_name, model_identifier, guid, generation_tool : str
-    variables : Mapping[str, VariableInfo]
-        By name, in the order of the XML.
-    """
-
-    path: Path
-    fmi_version: str
-    model_name: str
-    model_identifier: str
-    guid: str
-    generation_tool: str
-    variables: Mapping[str, VariableInfo]
-
-    def by_causality(self, causality: str) -> list[VariableInfo]:
-        """Variables of one causality, in XML order."""
-        return [v for v in self.variables.values() if v.causality == causality]
-
-    @property
-    def outputs(self) -> list[VariableInfo]:
-        """Output variables in XML order."""
-        return self.by_causality("output")
-
-    @property
-    def inputs(self) -> list[VariableInfo]:
-        """Input variables in XML order."""
-        return self.by_causality("input")
-
-
-_INTERFACE_CACHE: dict[tuple[Path, int, int], FmuInterface] = {}
-
-
-def _unit_of(v: Any) -> str | None:
-    unit = getattr(v, "unit", None)
-    if not unit and getattr(v, "declaredType", None) is not None:
-        unit = getattr(v.declaredType, "unit", None)
-    return str(unit) if unit else None
-
-
-def read_interface(path: Path) -> FmuInterface:
-    """Read an FMU's model description (cached by path, size and modification time).
-
-    Raises
-    ------
-    ScenarioError
-        If the file is not a readable FMU, has no co-simulation interface or is neither
-        FMI 2.0 nor 3.0.
-    """
-    from fmpy import read_model_description
-
-    path = Path(path).resolve()
-    try:
-        st = path.stat()
-    except OSError as exc:
-        raise ScenarioError(f"cannot read FMU {path}: {exc}") from None
-    key = (path, st.st_size, st.st_mtime_ns)
-    cached = _INTERFACE_CACHE.get(key)
-    if cached is not None:
-        return cached
-    try:
-        md = read_model_description(str(path))
-    except Exception as exc:  # noqa: BLE001 - fmpy raises many kinds
-        raise ScenarioError(f"cannot read the modelDescription.xml of {path}: "
-                            f"{_one_line(str(exc))}") from None
-    if md.fmiVersion not in ("2.0", "3.0"):
-        raise ScenarioError(f"FMU {path} is FMI {md.fmiVersion}; only FMI 2.0 and 3.0 "
-                            "co-simulation FMUs are supported")
-    if md.coSimulation is None:
-        raise ScenarioError(f"FMU {path} has no co-simulation interface")
-    variables: dict[str, VariableInfo] = {}
-    for v in md.modelVariables:
-        if getattr(v, "dimensions", None):
-            continue  # FMI 3.0 arrays: not supported by this master, skipped
-        variables[v.name] = VariableInfo(
-            name=v.name, value_reference=int(v.valueReference), type=str(v.type),
-            causality=str(v.causality or "local"), variability=str(v.variability or "continuous"),
-            start=None if v.start is None else str(v.start), description=str(v.description or ""),
-            unit=_unit_of(v), items=_items_of(v))
-    iface = FmuInterface(path=path, fmi_version=md.fmiVersion, model_name=str(md.modelName),
-                         model_identifier=str(md.coSimulation.modelIdentifier), guid=str(md.guid),
-                         generation_tool=str(md.generationTool or ""),
-                         variables=MappingProxyType(variables))
-    _INTERFACE_CACHE[key] = iface
-    return iface
+#: Top-level tables of a scenario file.
+_TABLES = ("scenario", "fmus", "connections", "events", "record", "metrics", "plot")
 
 
 # ----------------------------------------------------------------------------- scenario types
@@ -395,175 +228,10 @@ class Scenario:
         return ["time"] + [str(r) for r in self.record]
 
 
-# ----------------------------------------------------------------------------- helpers
-def _one_line(text: str) -> str:
-    return " ".join(text.split())
-
-
-def _close(word: str, candidates: Iterable[str], n: int = 3) -> str:
-    """``"; close matches: a, b"`` (or an empty string)."""
-    matches = difflib.get_close_matches(word, list(candidates), n=n, cutoff=0.6)
-    return f"; close matches: {', '.join(matches)}" if matches else ""
-
-
-#: Upper bound on the number of communication steps of one run.
-MAX_STEPS = 100_000_000
-
-
-def on_grid(value: float, step: float, rtol: float = GRID_RTOL) -> int | None:
-    """``n`` if ``value == n * step`` within relative tolerance ``rtol`` on ``value/step``, else None."""
-    ratio = value / step
-    if not math.isfinite(ratio):
-        return None
-    n = round(ratio)
-    if abs(ratio - n) <= rtol * max(1.0, abs(ratio)):
-        return int(n)
-    return None
-
-
-def _type_name(value: object) -> str:
-    return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-
-
-class _Ctx:
-    """Where we are in the file, for messages."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-
-    def error(self, message: str) -> ScenarioError:
-        return ScenarioError(f"{self.label}: {message}")
-
-    def check_keys(self, table: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
-        for key in table:
-            if key not in allowed:
-                hint = _close(key, allowed) or f"; allowed keys: {', '.join(allowed)}"
-                raise self.error(f"unknown key '{key}' in {where}{hint}")
-
-    def table(self, parent: Mapping[str, Any], key: str, where: str, *,
-              required: bool = False) -> dict[str, Any]:
-        if key not in parent:
-            if required:
-                raise self.error(f"missing table {where}")
-            return {}
-        value = parent[key]
-        if not isinstance(value, dict):
-            raise self.error(f"{where} must be a table, not {_type_name(value)}")
-        return value
-
-    def number(self, table: Mapping[str, Any], key: str, where: str, *,
-               required: bool = True, default: float | None = None) -> float:
-        if key not in table:
-            if required:
-                raise self.error(f"missing required key '{key}' in {where}")
-            assert default is not None
-            return default
-        value = table[key]
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(f"{where} {key} must be a number, not {_type_name(value)} {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(f"{where} {key} = {value!r} must be finite")
-        return value
-
-    def string(self, table: Mapping[str, Any], key: str, where: str, *,
-               required: bool = True, default: str = "") -> str:
-        if key not in table:
-            if required:
-                raise self.error(f"missing required key '{key}' in {where}")
-            return default
-        value = table[key]
-        if not isinstance(value, str):
-            raise self.error(f"{where} {key} must be a string, not {_type_name(value)} {value!r}")
-        return value
-
-
-def _enumeration_value(var: VariableInfo, value: object, what: str, bad: ScenarioError) -> int:
-    """An Enumeration's value from an item name (``"quasi_continuous"``) or its number (1)."""
-    names = dict(var.items)
-    listing = ", ".join(f"{n} ({v})" for n, v in var.items)
-    if isinstance(value, str) and value.strip() in names:
-        return names[value.strip()]
-    number: float | None = None
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(value)
-        except ValueError:
-            raise ScenarioError(f"{what}: {value!r} is not an item of the Enumeration {var.name}"
-                                f"{_close(value.strip(), names)}; items: {listing}") from None
-    if number is None:
-        raise bad
-    if number.is_integer() and int(number) in names.values():
-        return int(number)
-    raise ScenarioError(f"{what}: {value!r} is not an item of the Enumeration {var.name}; items: {listing}")
-
-
-def _items_of(v: Any) -> tuple[tuple[str, int], ...]:
-    """``(name, value)`` of the items of an Enumeration variable's declared type (FMI 2.0/3.0)."""
-    if str(v.type) != "Enumeration":
-        return ()
-    declared = getattr(v, "declaredType", None)
-    return tuple((str(i.name), int(i.value)) for i in getattr(declared, "items", None) or ())
-
-
-def coerce_value(var: VariableInfo, value: object, what: str) -> Value:
-    """Convert a TOML/CLI value to the Python type of ``var`` (raises ScenarioError)."""
-    kind = var.kind
-    bad = ScenarioError(f"{what}: {var.type} variable {var.name} cannot take "
-                        f"{_type_name(value)} {value!r}")
-    if kind == "float":
-        if isinstance(value, bool):
-            raise bad
-        if isinstance(value, (int, float)):
-            return float(value)
-        if isinstance(value, str):
-            try:
-                return float(value)
-            except ValueError:
-                raise bad from None
-        raise bad
-    if kind == "int" and var.items:
-        return _enumeration_value(var, value, what, bad)
-    if kind == "int":
-        if isinstance(value, bool):
-            raise bad
-        if isinstance(value, int):
-            return value
-        if isinstance(value, float) and value.is_integer():
-            return int(value)
-        if isinstance(value, str):
-            try:
-                f = float(value)
-            except ValueError:
-                raise bad from None
-            if f.is_integer():
-                return int(f)
-        raise bad
-    if kind == "bool":
-        if isinstance(value, bool):
-            return value
-        if isinstance(value, (int, float)) and value in (0, 1):
-            return bool(value)
-        if isinstance(value, str) and value.strip().lower() in ("true", "false", "0", "1"):
-            return value.strip().lower() in ("true", "1")
-        raise bad
-    if kind == "string":
-        if isinstance(value, str):
-            return value
-        raise bad
-    raise ScenarioError(f"{what}: variable {var.name} has type {var.type}, which this master "
-                        "cannot set")
-
-
 # ----------------------------------------------------------------------------- file lookup
 def builtin_scenarios() -> dict[str, Path]:
     """Built-in scenario files ``{name (file stem): path}``, sorted by name."""
-    if not BUILTIN_DIR.is_dir():
-        return {}
-    return {p.stem: p for p in sorted(BUILTIN_DIR.glob("*.toml"))}
+    return builtin_files(SCENARIO_DIR)
 
 
 def scenario_path(path_or_name: str | Path) -> Path:
@@ -574,28 +242,7 @@ def scenario_path(path_or_name: str | Path) -> Path:
     ScenarioError
         For an unknown built-in or a missing file.
     """
-    text = str(path_or_name)
-    if isinstance(path_or_name, Path) or text.endswith(".toml") or "/" in text or "\\" in text:
-        path = Path(path_or_name)
-        if not path.is_file():
-            raise ScenarioError(f"scenario file {path} not found")
-        return path
-    builtins = builtin_scenarios()
-    if text not in builtins:
-        raise ScenarioError(f"unknown built-in scenario '{text}'{_close(text, builtins)}; "
-                            f"built-in scenarios: {', '.join(builtins) or '(none)'}; "
-                            "give a path ending in .toml for a scenario file")
-    return builtins[text]
-
-
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path.name}: invalid TOML: {_one_line(str(exc))}") from None
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc}") from None
+    return find_file(path_or_name, SCENARIO_DIR, "scenario")
 
 
 def _fmu_file(ref: str, base_dir: Path, fmu_dir: Path) -> tuple[Path, bool]:
@@ -618,7 +265,7 @@ _SCENARIO_KEYS = ("name", "description", "stop_time", "step_size")
 
 
 def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] | None,
-                     ctx: _Ctx) -> tuple[dict[tuple[str, str], str], dict[tuple[str, str], str]]:
+                     ctx: TableReader) -> tuple[dict[tuple[str, str], str], dict[tuple[str, str], str]]:
     """Apply ``--set`` overrides in place.
 
     Returns
@@ -650,7 +297,7 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
         if target == "scenario":
             if name not in _SCENARIO_KEYS:
                 raise ctx.error(f"{label}: [scenario] has no key '{name}'"
-                                f"{_close(name, _SCENARIO_KEYS)}; keys: {', '.join(_SCENARIO_KEYS)}")
+                                f"{close_matches(name, _SCENARIO_KEYS)}; keys: {', '.join(_SCENARIO_KEYS)}")
             labels[(target, name)] = label
             table = raw.setdefault("scenario", {})
             if not isinstance(table, dict):
@@ -659,7 +306,7 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
             table[name] = value if name in ("name", "description") and isinstance(value, str) else parsed
             continue
         if target not in fmus:
-            raise ctx.error(f"{label}: unknown instance '{target}'{_close(target, fmus)}; "
+            raise ctx.error(f"{label}: unknown instance '{target}'{close_matches(target, fmus)}; "
                             f"instances: {', '.join(fmus) or '(none)'}")
         inst = fmus[target]
         if not isinstance(inst, dict):
@@ -681,7 +328,7 @@ def missing_fmus(path_or_name: str | Path, fmu_dir: Path | str | None = None) ->
     Meant for the CLI, which builds missing FMUs before loading the scenario.
     """
     path = scenario_path(path_or_name)
-    raw = _read_toml(path)
+    raw = read_toml(path, "scenario")
     fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
     fmus = raw.get("fmus")
     out: list[str] = []
@@ -722,7 +369,7 @@ def load_scenario(path_or_name: str | Path, fmu_dir: Path | str | None = None,
         For any problem, with a one-line message naming the offending item.
     """
     path = scenario_path(path_or_name)
-    raw = _read_toml(path)
+    raw = read_toml(path, "scenario")
     return scenario_from_dict(raw, base_dir=path.parent, fmu_dir=fmu_dir, overrides=overrides,
                               label=path.name, source=path)
 
@@ -750,20 +397,59 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     ------
     ScenarioError
     """
-    import copy
-
-    ctx = _Ctx(label)
+    ctx = TableReader(label)
     if not isinstance(raw, Mapping):
         raise ctx.error("a scenario must be a table")
     data: dict[str, Any] = copy.deepcopy(dict(raw))
     override_texts, set_labels = _apply_overrides(data, overrides, ctx)
     fdir = Path(fmu_dir) if fmu_dir is not None else _default_fmu_dir()
-    base = Path(base_dir)
+    ctx.check_keys(data, _TABLES, "the file (top level)")
 
-    ctx.check_keys(data, ("scenario", "fmus", "connections", "events", "record", "metrics",
-                          "plot"), "the file (top level)")
+    head = _parse_scenario(ctx, data, set_labels)
+    instances, interfaces = _parse_fmus(ctx, data, Path(base_dir), fdir, head.step_size,
+                                        override_texts, set_labels)
 
-    # [scenario]
+    def lookup(text: object, where: str) -> tuple[VariableRef, VariableInfo]:
+        return _lookup(ctx, interfaces, text, where)
+
+    auto, explicit, connections = _parse_connections(ctx, data, instances, interfaces, lookup)
+    events = _parse_events(ctx, data, head, lookup, {c.target for c in connections})
+    _check_closed_loop(ctx, instances, interfaces, connections, events)
+    record = _parse_record(ctx, data, instances, interfaces, lookup)
+    metrics, plot = _parse_metrics_and_plot(ctx, data, record)
+
+    scenario = Scenario(
+        name=head.name, description=head.description, stop_time=head.stop_time,
+        step_size=head.step_size, n_steps=head.n_steps, instances=tuple(instances),
+        auto_connect=auto,
+        explicit_connections=tuple(explicit), connections=tuple(connections),
+        events=tuple(events), record=tuple(record), metrics=MappingProxyType(metrics),
+        plot=MappingProxyType(plot), source=source)
+    try:
+        check_compatibility(scenario, interfaces)
+    except ScenarioError as exc:
+        raise ctx.error(str(exc)) from None
+    return scenario
+
+
+@dataclass(frozen=True)
+class _Head:
+    """The ``[scenario]`` table, validated."""
+
+    name: str
+    description: str
+    stop_time: float
+    step_size: float
+    n_steps: int
+
+
+#: ``lookup(text, where)``: the reference and variable named by an ``"instance.variable"`` text.
+_Lookup = Callable[[object, str], "tuple[VariableRef, VariableInfo]"]
+
+
+def _parse_scenario(ctx: TableReader, data: Mapping[str, Any],
+                    set_labels: Mapping[tuple[str, str], str]) -> _Head:
+    """``[scenario]``: name, description, stop time and communication step (on one grid)."""
     sc = ctx.table(data, "scenario", "[scenario]", required=True)
     ctx.check_keys(sc, _SCENARIO_KEYS, "[scenario]")
 
@@ -773,7 +459,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         return f"{label}: [scenario]" if label else "[scenario]"
 
     name = ctx.string(sc, "name", sc_where("name"))
-    if not _NAME.match(name):
+    if not FILE_NAME.match(name):
         raise ctx.error(f"[scenario] name '{name}' must consist of letters, digits and _ . + - "
                         "(it names the result files)")
     description = ctx.string(sc, "description", "[scenario]", required=False)
@@ -790,8 +476,15 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     if n_steps > MAX_STEPS:
         raise ctx.error(f"{sc_where('stop_time')} stop_time / step_size = {n_steps} communication steps; more than "
                         f"{MAX_STEPS} is surely a unit mistake (step_size is in seconds)")
+    return _Head(name, description, stop_time, step_size, n_steps)
 
-    # [fmus.*]
+
+def _parse_fmus(ctx: TableReader, data: Mapping[str, Any], base: Path, fdir: Path, step_size: float,
+                override_texts: Mapping[tuple[str, str], str],
+                set_labels: Mapping[tuple[str, str], str]
+                ) -> tuple[list[InstanceSpec], dict[str, FmuInterface]]:
+    """``[fmus.*]``: the instances, their FMUs (read and mapped), start values and
+    ``unconnected`` lists; returns the instances and their (mapped) interfaces."""
     fmus = ctx.table(data, "fmus", "[fmus]", required=True)
     if not fmus:
         raise ctx.error("[fmus] declares no FMU instance")
@@ -799,11 +492,11 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     instances: list[InstanceSpec] = []
     for inst_name, inst in fmus.items():
         where = f"[fmus.{inst_name}]"
-        if not _IDENT.match(inst_name) or inst_name in _RESERVED_INSTANCES:
+        if not IDENTIFIER.match(inst_name) or inst_name in _RESERVED_INSTANCES:
             raise ctx.error(f"instance name '{inst_name}' must be a Python identifier other "
                             f"than {', '.join(sorted(_RESERVED_INSTANCES))}")
         if not isinstance(inst, dict):
-            raise ctx.error(f"{where} must be a table, not {_type_name(inst)}")
+            raise ctx.error(f"{where} must be a table, not {type_name(inst)}")
         ctx.check_keys(inst, ("fmu", "parameters", "map", "unconnected"), where)
         ref = ctx.string(inst, "fmu", where)
         fmu_path, is_name = _fmu_file(ref, base, fdir)
@@ -819,61 +512,78 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         except ScenarioError as exc:
             raise ctx.error(str(exc)) from None
         iface = interfaces[inst_name] = mapped_interface(iface, mapping)
-        params_raw = ctx.table(inst, "parameters", f"[fmus.{inst_name}.parameters]")
-        params: dict[str, Value] = {}
-        for pname, pvalue in params_raw.items():
-            pwhere = set_labels.get((inst_name, pname)) or f"[fmus.{inst_name}.parameters] {pname}"
-            var = iface.variables.get(pname)
-            if var is None:
-                settable = [v.name for v in iface.variables.values()
-                            if v.causality in ("parameter", "input", "structuralParameter")]
-                raise ctx.error(f"{pwhere}: {iface.model_name} has no variable '{pname}'"
-                                f"{_close(pname, settable)}")
-            if var.causality not in ("parameter", "input", "structuralParameter") \
-                    or var.variability == "constant":
-                raise ctx.error(f"{pwhere}: {inst_name}.{pname} is {_describe(var)}; only "
-                                "parameters and inputs can be given start values")
-            if isinstance(pvalue, float) and var.kind == "string" and (inst_name, pname) in override_texts:
-                pvalue = override_texts[(inst_name, pname)]
-            try:
-                params[pname] = coerce_value(var, pvalue, pwhere)
-            except ScenarioError as exc:
-                raise ctx.error(str(exc)) from None
-            problem = _sampling_period_problem(inst_name, var, params[pname], step_size)
-            if problem:
-                raise ctx.error(f"{pwhere}: {problem}")
+        params = _parse_parameters(ctx, inst, inst_name, iface, step_size, override_texts, set_labels)
         unconnected = _unconnected_list(ctx, inst.get("unconnected", []), iface, where)
         instances.append(InstanceSpec(inst_name, fmu_path.resolve(), MappingProxyType(params),
                                       MappingProxyType(mapping), unconnected))
-
     try:
         check_mapped_causality({i.name: i.mapping for i in instances if i.mapping}, interfaces)
     except ScenarioError as exc:
         raise ctx.error(str(exc)) from None
+    return instances, interfaces
 
-    def lookup(text: object, where: str) -> tuple[VariableRef, VariableInfo]:
-        if not isinstance(text, str):
-            raise ctx.error(f"{where}: expected 'instance.variable', not {_type_name(text)} {text!r}")
-        try:
-            ref = VariableRef.parse(text)
-        except ScenarioError as exc:
-            raise ctx.error(f"{where}: {exc}") from None
-        iface = interfaces.get(ref.instance)
-        if iface is None:
-            raise ctx.error(f"{where}: unknown instance '{ref.instance}' in '{text}'"
-                            f"{_close(ref.instance, interfaces)}; instances: {', '.join(interfaces)}")
-        var = iface.variables.get(ref.name)
+
+def _parse_parameters(ctx: TableReader, inst: Mapping[str, Any], inst_name: str, iface: FmuInterface,
+                      step_size: float, override_texts: Mapping[tuple[str, str], str],
+                      set_labels: Mapping[tuple[str, str], str]) -> dict[str, Value]:
+    """``[fmus.<name>.parameters]``: start values of parameters and inputs, coerced to their
+    variables' types; a sampling period ``Ta`` must be a multiple of the step."""
+    params_raw = ctx.table(inst, "parameters", f"[fmus.{inst_name}.parameters]")
+    params: dict[str, Value] = {}
+    for pname, pvalue in params_raw.items():
+        pwhere = set_labels.get((inst_name, pname)) or f"[fmus.{inst_name}.parameters] {pname}"
+        var = iface.variables.get(pname)
         if var is None:
-            raise ctx.error(f"{where}: instance {ref.instance} ({iface.model_name}) has no "
-                            f"variable '{ref.name}'{_close(ref.name, iface.variables)}")
-        return ref, var
+            settable = [v.name for v in iface.variables.values()
+                        if v.causality in ("parameter", "input", "structuralParameter")]
+            raise ctx.error(f"{pwhere}: {iface.model_name} has no variable '{pname}'"
+                            f"{close_matches(pname, settable)}")
+        if var.causality not in ("parameter", "input", "structuralParameter") \
+                or var.variability == "constant":
+            raise ctx.error(f"{pwhere}: {inst_name}.{pname} is {_describe(var)}; only "
+                            "parameters and inputs can be given start values")
+        if isinstance(pvalue, float) and var.kind == "string" and (inst_name, pname) in override_texts:
+            pvalue = override_texts[(inst_name, pname)]
+        try:
+            params[pname] = coerce_value(var, pvalue, pwhere)
+        except ScenarioError as exc:
+            raise ctx.error(str(exc)) from None
+        problem = _sampling_period_problem(inst_name, var, params[pname], step_size)
+        if problem:
+            raise ctx.error(f"{pwhere}: {problem}")
+    return params
 
-    # [connections]
+
+def _lookup(ctx: TableReader, interfaces: Mapping[str, FmuInterface], text: object,
+            where: str) -> tuple[VariableRef, VariableInfo]:
+    """The reference and variable of an ``"instance.variable"`` text (close matches if unknown)."""
+    if not isinstance(text, str):
+        raise ctx.error(f"{where}: expected 'instance.variable', not {type_name(text)} {text!r}")
+    try:
+        ref = VariableRef.parse(text)
+    except ScenarioError as exc:
+        raise ctx.error(f"{where}: {exc}") from None
+    iface = interfaces.get(ref.instance)
+    if iface is None:
+        raise ctx.error(f"{where}: unknown instance '{ref.instance}' in '{text}'"
+                        f"{close_matches(ref.instance, interfaces)}; instances: {', '.join(interfaces)}")
+    var = iface.variables.get(ref.name)
+    if var is None:
+        raise ctx.error(f"{where}: instance {ref.instance} ({iface.model_name}) has no "
+                        f"variable '{ref.name}'{close_matches(ref.name, iface.variables)}")
+    return ref, var
+
+
+def _parse_connections(ctx: TableReader, data: Mapping[str, Any], instances: Sequence[InstanceSpec],
+                       interfaces: Mapping[str, FmuInterface], lookup: _Lookup
+                       ) -> tuple[bool, list[Connection], list[Connection]]:
+    """``[connections]``: ``auto``, the explicit connections as written, and every connection (by name
+    if ``auto``, explicit ones replacing automatic ones to the same input)."""
     conn = ctx.table(data, "connections", "[connections]")
     ctx.check_keys(conn, ("auto", "explicit"), "[connections]")
     auto = conn.get("auto", True)
     if not isinstance(auto, bool):
-        raise ctx.error(f"[connections] auto must be true or false, not {_type_name(auto)} {auto!r}")
+        raise ctx.error(f"[connections] auto must be true or false, not {type_name(auto)} {auto!r}")
     explicit_raw = conn.get("explicit", [])
     if not isinstance(explicit_raw, list):
         raise ctx.error("[connections] explicit must be an array of [\"from\", \"to\"] pairs")
@@ -919,12 +629,17 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                                  interfaces[src.instance].variables[src.name], dst, var)
                     connections.append(Connection(src, dst))
     connections.extend(explicit)
-    connected = {c.target for c in connections}
+    return auto, explicit, connections
 
-    # [[events]]
+
+def _parse_events(ctx: TableReader, data: Mapping[str, Any], head: _Head, lookup: _Lookup,
+                  connected: set[VariableRef]) -> list[Event]:
+    """``[[events]]``: tunable parameters and unconnected inputs set at grid times, sorted by
+    step (file order within a step)."""
     events_raw = data.get("events", [])
     if not isinstance(events_raw, list):
         raise ctx.error("events must be an array of tables ([[events]])")
+    stop_time, step_size = head.stop_time, head.step_size
     events: list[Event] = []
     for i, ev in enumerate(events_raw):
         where = f"[[events]] #{i + 1}"
@@ -958,9 +673,13 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
             raise ctx.error(str(exc)) from None
         events.append(Event(time=step * step_size, step=step, variable=ref, value=value))
     events.sort(key=lambda e: e.step)
-    _check_closed_loop(ctx, instances, interfaces, connections, events)
+    return events
 
-    # [record]
+
+def _parse_record(ctx: TableReader, data: Mapping[str, Any], instances: Sequence[InstanceSpec],
+                  interfaces: Mapping[str, FmuInterface], lookup: _Lookup) -> list[VariableRef]:
+    """``[record]``: the recorded variables in order, duplicates removed (default: every
+    numeric output of every instance; ``instance.*``: every numeric output of one)."""
     rec = ctx.table(data, "record", "[record]")
     ctx.check_keys(rec, ("variables",), "[record]")
     record: list[VariableRef] = []
@@ -974,7 +693,7 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                 inst_name = text[:-2]
                 if inst_name not in interfaces:
                     raise ctx.error(f"{where}: unknown instance '{inst_name}'"
-                                    f"{_close(inst_name, interfaces)}")
+                                    f"{close_matches(inst_name, interfaces)}")
                 record.extend(VariableRef(inst_name, v.name)
                               for v in interfaces[inst_name].outputs if v.numeric)
                 continue
@@ -987,9 +706,13 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         for inst in instances:
             record.extend(VariableRef(inst.name, v.name)
                           for v in interfaces[inst.name].outputs if v.numeric)
-    record = list(dict.fromkeys(record))
+    return list(dict.fromkeys(record))
 
-    # [metrics], [plot]: checked here against the recorded columns, before any simulation
+
+def _parse_metrics_and_plot(ctx: TableReader, data: Mapping[str, Any], record: Sequence[VariableRef]
+                            ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``[metrics]`` and ``[plot]``, checked against their schemas and the recorded columns
+    before any simulation."""
     from .metrics import validate_metrics_spec
     from .plots import validate_plot_spec
 
@@ -1001,33 +724,20 @@ def scenario_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         validate_plot_spec(plot, columns)
     except ScenarioError as exc:
         raise ctx.error(str(exc)) from None
-
-    scenario = Scenario(
-        name=name, description=description, stop_time=stop_time, step_size=step_size,
-        n_steps=n_steps, instances=tuple(instances), auto_connect=auto,
-        explicit_connections=tuple(explicit), connections=tuple(connections),
-        events=tuple(events), record=tuple(record), metrics=MappingProxyType(metrics),
-        plot=MappingProxyType(plot), source=source)
-    try:
-        check_compatibility(scenario, interfaces)
-    except ScenarioError as exc:
-        raise ctx.error(str(exc)) from None
-    return scenario
+    return metrics, plot
 
 
 def _is_pattern(text: str) -> bool:
     return any(ch in text for ch in "*?[")
 
 
-def _unconnected_list(ctx: _Ctx, raw: object, iface: FmuInterface, where: str) -> tuple[str, ...]:
+def _unconnected_list(ctx: TableReader, raw: object, iface: FmuInterface, where: str) -> tuple[str, ...]:
     """Validate ``[fmus.<name>] unconnected``: input names or glob patterns matching inputs."""
-    import fnmatch
-
     if isinstance(raw, str):
         raw = [raw]
     if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
         raise ctx.error(f"{where} unconnected must be an array of input names (or glob patterns), "
-                        f"not {_type_name(raw)} {raw!r}")
+                        f"not {type_name(raw)} {raw!r}")
     inputs = [v.name for v in iface.inputs]
     for name in raw:
         if _is_pattern(name):
@@ -1038,12 +748,12 @@ def _unconnected_list(ctx: _Ctx, raw: object, iface: FmuInterface, where: str) -
         if name not in inputs:
             var = iface.variables.get(name)
             what = (f"'{name}' is {_describe(var)}, not an input" if var is not None
-                    else f"{iface.model_name} has no input '{name}'{_close(name, inputs)}")
+                    else f"{iface.model_name} has no input '{name}'{close_matches(name, inputs)}")
             raise ctx.error(f"{where} unconnected: {what}")
     return tuple(dict.fromkeys(raw))
 
 
-def _check_closed_loop(ctx: _Ctx, instances: Sequence[InstanceSpec],
+def _check_closed_loop(ctx: TableReader, instances: Sequence[InstanceSpec],
                        interfaces: Mapping[str, FmuInterface], connections: Sequence[Connection],
                        events: Sequence[Event]) -> None:
     """Refuse inputs that nothing sets: not connected, no start value, no event, not declared.
@@ -1054,8 +764,6 @@ def _check_closed_loop(ctx: _Ctx, instances: Sequence[InstanceSpec],
         Naming every such input (with a close match among the other instances' outputs), or
         an input declared ``unconnected`` that is connected.
     """
-    import fnmatch
-
     fed = {c.target: c for c in connections}
     by_event = {ev.variable for ev in events}
     open_inputs: list[VariableRef] = []
@@ -1099,7 +807,7 @@ def _describe(var: VariableInfo) -> str:
     return f"a {var.type} with causality {var.causality} and variability {var.variability}"
 
 
-def _check_kinds(ctx: _Ctx, where: str, src: VariableRef, svar: VariableInfo,
+def _check_kinds(ctx: TableReader, where: str, src: VariableRef, svar: VariableInfo,
                  dst: VariableRef, dvar: VariableInfo) -> None:
     if svar.kind != dvar.kind or not svar.numeric:
         raise ctx.error(f"{where}: cannot connect {src} ({svar.type}) to {dst} ({dvar.type}): "
@@ -1135,7 +843,7 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
     * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
       declare the same value (FMUs in one process share one Python interpreter, so their
       bundled model modules must be identical; docs/design.md section 10);
-    * units: connected variables have the same unit (:func:`orchestrator.mapping.check_connection_units`).
+    * units: connected variables have the same unit (a mapping converts between units, :mod:`orchestrator.mapping`).
 
     Raises
     ------
@@ -1167,4 +875,37 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
         raise ScenarioError(f"the FMUs bundle different models (model_sha256 differs: {listing}); "
                             "FMUs in one process share one Python interpreter, so they must be "
                             "built from one checkout (run `orchestrate build`)")
-    check_connection_units(scenario, interfaces)
+    _check_connection_units(scenario, interfaces)
+
+
+def _check_connection_units(scenario: Scenario, interfaces: Mapping[str, FmuInterface]) -> None:
+    """Refuse connections whose ends have different units (:mod:`orchestrator.mapping`).
+
+    ``interfaces`` are the interfaces as the scenario sees them (after mapping).  Connections
+    with a unit on one end only, or none, are accepted (many FMUs declare no units).
+
+    Raises
+    ------
+    ScenarioError
+    """
+    units: dict[str, UnitDef] | None = None
+    for c in scenario.connections:
+        su = interfaces[c.source.instance].variables[c.source.name].unit
+        du = interfaces[c.target.instance].variables[c.target.name].unit
+        if not su or not du or su == du:
+            continue
+        if units is None:
+            units = unit_table(inst.fmu for inst in scenario.instances)
+        a, b = units.get(su), units.get(du)
+        if a is None or b is None:
+            unknown = su if a is None else du
+            raise ScenarioError(f"connection {c}: units {su!r} and {du!r} differ and "
+                                f"{unknown!r} is not defined by any FMU")
+        if a.exponents != b.exponents:
+            raise ScenarioError(f"connection {c}: {c.source} is in {su} ({a.dimension()}), {c.target} "
+                                f"in {du} ({b.dimension()}): different quantities")
+        if (a.factor, a.offset) != (b.factor, b.offset):
+            raise ScenarioError(f"connection {c}: {c.source} is in {su}, {c.target} in {du} "
+                                f"(factor {a.factor / b.factor:g}); declare a mapping with "
+                                f"unit = {du!r} in [fmus.{c.source.instance}.map] or "
+                                f"unit = {su!r} in [fmus.{c.target.instance}.map]")

@@ -48,6 +48,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import ScenarioError
+from .schema import close_matches
 
 __all__ = ["STATUSES", "EXPECTABLE", "RunStatus", "classify_run", "failed_status", "expected_outcomes",
            "validate_status_spec", "count_statuses", "format_counts"]
@@ -118,8 +119,7 @@ def validate_status_spec(spec: Mapping[str, Any]) -> None:
     ScenarioError
         Naming the bad value (with close matches for a misspelt outcome).
     """
-    import difflib
-
+    
     if "expect" in spec:
         raw = spec["expect"]
         items = [raw] if isinstance(raw, str) else raw
@@ -128,10 +128,8 @@ def validate_status_spec(spec: Mapping[str, Any]) -> None:
                                 f"({', '.join(EXPECTABLE)}), not {raw!r}")
         for x in items:
             if x not in EXPECTABLE:
-                close = difflib.get_close_matches(x, EXPECTABLE, n=2)
-                hint = f"; did you mean {', '.join(close)}?" if close else ""
                 raise ScenarioError(f"[metrics] expect: '{x}' is not an outcome a scenario can "
-                                    f"expect ({', '.join(EXPECTABLE)}){hint}")
+                                    f"expect ({', '.join(EXPECTABLE)}){close_matches(x, EXPECTABLE, n=2)}")
     if "max_abs_error_m" in spec:
         v = spec["max_abs_error_m"]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from .plots import pyplot as _plt
 from .sweep import SweepResult, load_sweep, run_sweep
 
 __all__ = ["STUDY_SWEEPS", "StudyResults", "run_studies", "ta_section", "mismatch_section",
@@ -54,15 +55,6 @@ class StudyResults:
     sweeps: dict[str, SweepResult]
     figures: dict[str, Path]
     section: str
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _ok(row: Mapping[str, Any]) -> bool:

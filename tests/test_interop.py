@@ -398,7 +398,7 @@ def test_vendor_mapping_with_spin_and_libcosim_ssp(vendor_fmu: Path, fmu_dir: Pa
 
 @pytest.mark.parametrize("change, message", [
     ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "A"}}, r"Y_mv \[A\] has dimension A, the FMU variable \[um\] has dimension m"),
-    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sgn": -1}}, "unknown key 'sgn'; close matches: sign"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sgn": -1}}, r"unknown key 'sgn' in \[fmus.plant.map\] Y_mv; close matches: sign"),
     ({"Y_mv": {"variable": "gap_A_vert", "unit": "m"}}, "no variable 'gap_A_vert'; close matches: gap_A_vert_um"),
     ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sign": 2}}, "sign must be 1 or -1"),
     ({"Y_mh": {"variable": "gap_A_vert_um", "unit": "m"}}, "already mapped as Y_mv"),

@@ -126,7 +126,7 @@ def test_status_rules_and_counts() -> None:
     assert list(counts) == ["ok", "touchdown", "failed"]
     assert format_counts(counts) == "5 runs: 3 ok, 1 touchdown, 1 failed"
     # [metrics] expect / max_abs_error_m are validated with the other keys
-    with pytest.raises(ScenarioError, match=r"'touchdwn'.*did you mean touchdown"):
+    with pytest.raises(ScenarioError, match=r"'touchdwn'.*close matches: touchdown"):
         validate_metrics_spec({"expect": "touchdwn"}, ["time"])
     with pytest.raises(ScenarioError, match="max_abs_error_m"):
         validate_metrics_spec({"max_abs_error_m": -1.0}, ["time"])

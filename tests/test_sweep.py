@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 
 from orchestrator import cli, sweep
+from orchestrator.sweep import runners
+from orchestrator.sweep import spec as sweep_spec
 from orchestrator.errors import SweepError
 from orchestrator.sweep import load_sweep, read_table, run_sweep
 
@@ -283,9 +285,9 @@ def crash_on_index_1(job, point):
 
 
 def test_a_run_that_kills_its_worker_is_a_crashed_row(small):
-    job = sweep._Job(key="crash-test", base_raw={}, base_dir=".", label="x", fmus={}, summary={})
+    job = runners._Job(key="crash-test", base_raw={}, base_dir=".", label="x", fmus={}, summary={})
     rows: list[dict] = []
-    sweep._run_pool(job, list(small.points[:5]), 2, rows.append, None, runner=crash_on_index_1)
+    runners._run_pool(job, list(small.points[:5]), 2, rows.append, None, runner=crash_on_index_1)
     by_index = {r["index"]: r for r in rows}
     assert sorted(by_index) == [0, 1, 2, 3, 4] and len(rows) == 5
     assert by_index[1]["status"] == "crashed" and "worker process died" in by_index[1]["error"]
@@ -382,22 +384,22 @@ def test_shipped_fmus_go_to_a_private_folder_not_through_planted_symlinks(tmp_pa
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     data = b"PK fake fmu"
-    digest = sweep._sha256(data)
-    job = sweep._Job(key="0123456789abcdef", base_raw={}, base_dir=".", label="x.toml",
-                     fmus={"plant": sweep._FmuFile("/nowhere/Plant.fmu", digest, data)}, summary={})
+    digest = sweep_spec.sha256_hex(data)
+    job = runners._Job(key="0123456789abcdef", base_raw={}, base_dir=".", label="x.toml",
+                     fmus={"plant": runners._FmuFile("/nowhere/Plant.fmu", digest, data)}, summary={})
     planted = tmp_path / "maglev-sweep-0123456789abcdef"
     planted.mkdir()
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")
     (planted / f"{digest[:16]}-Plant.part").symlink_to(victim)
-    monkeypatch.setattr(sweep, "_JOBS", {})
-    ready = sweep._materialize(job)
+    monkeypatch.setattr(runners, "_JOBS", {})
+    ready = runners._materialize(job)
     local = Path(ready.local["plant"])
     assert victim.read_text() == "precious"
     assert local.parent != planted and local.read_bytes() == data
     assert stat.S_IMODE(local.parent.stat().st_mode) == 0o700
     with pytest.raises(FileExistsError):          # the writer never follows a symlink
-        sweep._write_private(planted / f"{digest[:16]}-Plant.part", b"x")
+        runners._write_private(planted / f"{digest[:16]}-Plant.part", b"x")
     assert victim.read_text() == "precious"
 
 
@@ -466,14 +468,14 @@ def test_plot_sweep_draws_each_metric_against_the_first_variable(tmp_path, monke
     assert plots.sweep_metric_columns(rows, ["saturated_samples"]) == [
         "tracking_Y.all.max_abs_error_m", "coils.all.peak_current_max_A", "saturated_samples"]
     drawn = []
-    real_subplots = plots._plt().subplots
+    real_subplots = plots.pyplot().subplots
 
     def spy(*args, **kw):
         fig, axes = real_subplots(*args, **kw)
         drawn.append(axes)
         return fig, axes
 
-    monkeypatch.setattr(plots._plt(), "subplots", spy)
+    monkeypatch.setattr(plots.pyplot(), "subplots", spy)
     path = plots.plot_sweep(rows, ["Ta", "controller.discretization"], tmp_path / "s.png",
                             summary=["saturated_samples"])
     assert path == tmp_path / "s.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
