@@ -44,8 +44,8 @@ from maglev_shaft.model import GAP_FLOOR
 from maglev_shaft.parameters import param
 from maglev_shaft.status import OK, raise_for_status
 
-from .current_law import current_law, current_sample, current_start
-from .estimation import LAW, OUT, STATE, SUB, predict_subsamples
+from .current_law import current_law, current_sample
+from .estimation import LAW, OUT, SAMPLES, STATE, SUB, predict_subsamples
 from .observer import SubsystemObserver, new_observer_row
 from .trajectory import Reference
 
@@ -63,8 +63,8 @@ NU_LAW = 1
 
 #: names of the sampled signals, in the order of the flags ``STATE["missing"]``
 _SIGNALS = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
-_ENABLED, _QUASI, _N_SAT, _N_BOTH, _N_MISSING = STATE.offsets("enabled", "quasi", "n_saturated", "n_both_on",
-                                                              "n_missing")
+_START, _ENABLED, _QUASI, _N_SAT, _N_BOTH, _N_MISSING = STATE.offsets(
+    "start", "enabled", "quasi", "n_saturated", "n_both_on", "n_missing")
 _MISSING = STATE.slice("missing")
 (_O_COIL, _O_REQ, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_WANTED) = (
     OUT.slice(n) for n in ("coil", "requested", "nu", "q_hat", "v_hat", "beta", "r0", "wanted"))
@@ -216,8 +216,7 @@ class DiscreteFlatnessController:
     settings : ControllerSettings
     """
 
-    #: the compiled start (law at t0) and sample of this controller
-    _start = staticmethod(current_start)
+    #: the compiled sample of this controller (initialize included)
     _sample = staticmethod(current_sample)
 
     def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings) -> None:
@@ -378,26 +377,15 @@ class DiscreteFlatnessController:
         return ControllerOutput(t, out[_O_COIL], float(out[_O_D]), out[_O_R0], out[_O_Q][:5], out[_O_V][:5],
                                 out[_O_BETA], out[_O_NU], bool(out[_O_SAT]), out[_O_REQ])
 
-    def _reset(self, t0: float) -> None:
-        r, rd, _ = self.reference.evaluate(t0)
-        self.obs_x.reset(r[0], rd[0])
-        self.obs_p.reset(complex(r[1], r[2]), complex(rd[1], rd[2]))
-        self.obs_chi.reset(complex(r[3], r[4]), complex(rd[3], rd[4]))
-        st = self.state
-        st[STATE.at("phi_hat")], st[STATE.at("omega_hat")] = float(r[5]), float(rd[5])
-        st[STATE.at("first")] = 1.0
-        for name in ("n_saturated", "n_both_on", "n_missing"):
-            st[STATE.at(name)] = 0.0
-
     def _start_args(self) -> tuple[object, ...]:
         return (self.packed, self.law, self.sub, self.state, self.obs)
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:
         """Initial estimate = reference at ``t0`` (at rest, no disturbance); returns ``U_0``."""
-        self._reset(t0)
         self._missing = ()
+        self.state[_START] = 1.0
         out = self._out = np.zeros(OUT.size)
-        raise_for_status(self._start(*self._start_args(), float(t0), out))
+        raise_for_status(self._sample(*self._start_args(), np.zeros(SAMPLES.size), float(t0), out))
         return self._output(t0, out)
 
     def _pack_measurement(self, y: Measurement) -> Array:

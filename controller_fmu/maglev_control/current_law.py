@@ -16,17 +16,17 @@ from maglev_shaft.magnetics import pair_forces_from_currents
 from maglev_shaft.rigid_body import bearing_accelerations, pair_forces_for_accelerations
 from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
-from .estimation import LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples
+from .estimation import LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples, start_estimate
 
-__all__ = ["commit", "current_law", "current_sample", "current_start"]
+__all__ = ["commit", "current_law", "current_sample"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
 
 _TA, _I_MAX, _BETA_FB, _FLOOR, _NU_LAW = LAW.offsets("Ta", "i_max", "beta_feedback", "floor", "nu_law")
 _WEIGHT = SUB.at("weight")
-_U, _D, _NU, _ENABLED, _QUASI, _N_SAT, _N_BOTH = STATE.offsets("U", "D", "nu", "enabled", "quasi", "n_saturated",
-                                                              "n_both_on")
+_START, _U, _D, _NU, _ENABLED, _QUASI, _N_SAT, _N_BOTH = STATE.offsets(
+    "start", "U", "D", "nu", "enabled", "quasi", "n_saturated", "n_both_on")
 (_O_COIL, _O_REQ, _O_D, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_SAT, _O_BOTH) = OUT.offsets(
     "coil", "requested", "D_phi", "nu", "q_hat", "v_hat", "beta", "r0", "saturated", "both_on")
 
@@ -138,18 +138,19 @@ def _law_at(m: Array, law: Array, sub: Array, state: Array, obs: CArray, t: floa
 
 
 @njit
-def current_start(m: Array, law: Array, sub: Array, state: Array, obs: CArray, t0: float, out: Array) -> int:
-    """``U_0`` from the initial estimate (the law at ``t0``), see :func:`current_sample`."""
-    return _law_at(m, law, sub, state, obs, t0, out)
-
-
-@njit
 def current_sample(m: Array, law: Array, sub: Array, state: Array, obs: CArray, y: Array, t_k: float,
                    out: Array) -> int:
     """One sample of the current controller at ``t_k``: the observer step
     (:func:`~maglev_control.estimation.observe`: first sample, failed sensors) driven by the
     ``nu`` of the input applied now, the law (:func:`current_law`) for ``t_k + Ta`` from the
-    new estimate (zero with levitation off), committed as the next input.  Returns the status
-    of the law (the state is then unchanged but for the observer step)."""
+    new estimate (zero with levitation off), committed as the next input.  With the flag
+    ``state[start]`` (set by ``initialize``) instead the initial estimate at ``t_k``
+    (:func:`~maglev_control.estimation.start_estimate`) and ``U_0``, the law at ``t_k``
+    (``y`` unused).  Returns the status of the law (the state is then unchanged but for the
+    observer step)."""
+    if state[_START] != 0.0:
+        start_estimate(law, state, obs, t_k)
+        state[_START] = 0.0
+        return _law_at(m, law, sub, state, obs, t_k, out)
     observe(m, law, state, obs, y, state[_NU:_NU + 5])
     return _law_at(m, law, sub, state, obs, t_k + law[_TA], out)

@@ -37,7 +37,7 @@ LAW = Layout("law", [("Ta", 1), ("k0", 1), ("k1", 1), ("i_max", 1), ("beta_feedb
 #: columns of the sub-sample table
 SUB = Layout("sub", [("tau", 1), ("weight", 1), ("E", 6)])
 #: the controller's state between samples (besides the observers)
-STATE = Layout("state", [("U", 10), ("D", 1), ("nu", 5), ("phi_hat", 1), ("omega_hat", 1), ("first", 1),
+STATE = Layout("state", [("start", 1), ("U", 10), ("D", 1), ("nu", 5), ("phi_hat", 1), ("omega_hat", 1), ("first", 1),
                          ("enabled", 1), ("quasi", 1), ("n_saturated", 1), ("n_both_on", 1), ("n_missing", 1),
                          ("missing", 7), ("psi_next", 10), ("grid_valid", 1)])
 #: the sampled inputs: position sensors, spin, coil currents (voltage control)
@@ -50,8 +50,8 @@ OUT = Layout("out", [("coil", 10), ("requested", 10), ("D_phi", 1), ("nu", 5), (
 _TA, _BETA_FB, _FLOOR = LAW.offsets("Ta", "beta_feedback", "floor")
 _REF = LAW.size
 _TAU, _WEIGHT, _E = SUB.offsets("tau", "weight", "E")
-(_PHI_HAT, _OMEGA_HAT, _FIRST, _N_MISSING, _MISSING, _D) = STATE.offsets(
-    "phi_hat", "omega_hat", "first", "n_missing", "missing", "D")
+(_PHI_HAT, _OMEGA_HAT, _FIRST, _N_MISSING, _MISSING, _D, _N_SAT, _N_BOTH) = STATE.offsets(
+    "phi_hat", "omega_hat", "first", "n_missing", "missing", "D", "n_saturated", "n_both_on")
 _OX = OBSERVER.at("x")
 _THETA1, _L_MV, _L_MH = MODEL.offsets("Theta1", "l_mv", "l_mh")
 _Q_HAT, _V_HAT, _BETA_OUT = OUT.offsets("q_hat", "v_hat", "beta")
@@ -121,6 +121,28 @@ def estimate(state: Array, obs: CArray, out: Array) -> None:
     out[_V_HAT + 3], out[_V_HAT + 4], out[_V_HAT + 5] = oc[_OX + 1].real, oc[_OX + 1].imag, state[_OMEGA_HAT]
     out[_BETA_OUT + 0], out[_BETA_OUT + 1], out[_BETA_OUT + 2] = ox[_OX + 2].real, op[_OX + 2].real, op[_OX + 2].imag
     out[_BETA_OUT + 3], out[_BETA_OUT + 4] = oc[_OX + 2].real, oc[_OX + 2].imag
+
+
+@njit
+def start_estimate(law: Array, state: Array, obs: CArray, t0: float) -> None:
+    """The initial estimate: the reference (9) at ``t0`` and its rate, no disturbance
+    (``beta = 0``); the spin from the reference; counters zero; the next sample is the first
+    (the observers then start from the measured positions)."""
+    r = np.empty(6)
+    rd = np.empty(6)
+    rdd = np.empty(6)
+    reference_at(reference_of(law), t0, r, rd, rdd)
+    obs[0, _OX], obs[0, _OX + 1], obs[0, _OX + 2] = complex(r[0]), complex(rd[0]), 0j
+    obs[1, _OX], obs[1, _OX + 1], obs[1, _OX + 2] = complex(r[1], r[2]), complex(rd[1], rd[2]), 0j
+    obs[2, _OX], obs[2, _OX + 1], obs[2, _OX + 2] = complex(r[3], r[4]), complex(rd[3], rd[4]), 0j
+    state[_PHI_HAT] = r[5]
+    state[_OMEGA_HAT] = rd[5]
+    state[_FIRST] = 1.0
+    state[_N_SAT] = 0.0
+    state[_N_BOTH] = 0.0
+    state[_N_MISSING] = 0.0
+    for j in range(7):
+        state[_MISSING + j] = 0.0
 
 
 @njit

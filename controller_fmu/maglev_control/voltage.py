@@ -41,10 +41,10 @@ from numpy.typing import NDArray
 from maglev_shaft import ParameterError, ShaftModel
 from maglev_shaft.parameters import param
 
-from .controller import ControllerOutput, ControllerSettings, DiscreteFlatnessController, Measurement
-from .estimation import OUT, SAMPLES, STATE
+from .controller import ControllerSettings, DiscreteFlatnessController, Measurement
+from .estimation import OUT, SAMPLES
 from .trajectory import Reference
-from .voltage_law import GRID, flux_map, voltage_sample, voltage_start
+from .voltage_law import GRID, flux_map, voltage_sample
 
 __all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
 
@@ -106,7 +106,6 @@ class VoltageFlatnessController(DiscreteFlatnessController):
     not used (the plant's currents follow from the voltages); ``discretization`` is ignored.
     """
 
-    _start = staticmethod(voltage_start)
     _sample = staticmethod(voltage_sample)
 
     def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings,
@@ -142,12 +141,6 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         grid[:, GRID.slice("q")] = q_grid
         flux_map(self.packed, self.law, self.sub, grid)
         return grid[:, GRID.slice("A")].copy(), grid[:, GRID.slice("B")].copy()
-
-    def initialize(self, t0: float = 0.0) -> ControllerOutput:
-        """Initial estimate = reference at ``t0``; initial flux linkages assumed zero."""
-        self.state[STATE.slice("psi_next")] = 0.0
-        self.state[STATE.at("grid_valid")] = 0.0
-        return super().initialize(t0)
 
     def _pack_measurement(self, y: Measurement) -> Array:
         if y.currents is None:

@@ -23,10 +23,9 @@ from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
 from .current_law import commit
 from .estimation import (LAW, OUT, STATE, SUB, estimate, law_accelerations, measured_position, observe,
-                         predict_subsamples, predicted_end_state)
+                         predict_subsamples, predicted_end_state, start_estimate)
 
-__all__ = ["GRID", "mean_flux_accelerations", "voltage_law", "voltage_measure", "voltage_sample",
-           "voltage_start"]
+__all__ = ["GRID", "flux_map", "mean_flux_accelerations", "voltage_law", "voltage_measure", "voltage_sample"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
@@ -38,7 +37,8 @@ _GQ, _GA, _GB = GRID.offsets("q", "A", "B")
 _TA, _K0, _K1, _BETA_FB, _U_MAX, _F0, _PAPER, _END_MODEL, _H, _FLOOR, _NU_LAW = LAW.offsets(
     "Ta", "k0", "k1", "beta_feedback", "u_max", "f0", "flux_paper", "end_by_model", "h", "floor", "nu_law")
 _TAU, _WEIGHT = SUB.offsets("tau", "weight")
-_U, _NU, _ENABLED, _PSI_NEXT, _GRID_VALID = STATE.offsets("U", "nu", "enabled", "psi_next", "grid_valid")
+_START, _U, _NU, _ENABLED, _PSI_NEXT, _GRID_VALID = STATE.offsets("start", "U", "nu", "enabled", "psi_next",
+                                                                 "grid_valid")
 _THETA1, _K, _R = MODEL.offsets("Theta1", "k", "R")
 (_O_COIL, _O_REQ, _O_D, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_SAT, _O_BOTH, _O_WANTED) = OUT.offsets(
     "coil", "requested", "D_phi", "nu", "q_hat", "v_hat", "beta", "r0", "saturated", "both_on", "wanted")
@@ -218,13 +218,6 @@ def _law_at(m: Array, law: Array, sub: Array, state: Array, obs: CArray, grid: A
 
 
 @njit
-def voltage_start(m: Array, law: Array, sub: Array, state: Array, obs: CArray, grid: Array, t0: float,
-                  out: Array) -> int:
-    """``V_0`` from the initial estimate (the law at ``t0``), see :func:`voltage_sample`."""
-    return _law_at(m, law, sub, state, obs, grid, t0, out)
-
-
-@njit
 def voltage_sample(m: Array, law: Array, sub: Array, state: Array, obs: CArray, grid: Array, y: Array,
                    t_k: float, out: Array) -> int:
     """One sample of the voltage controller at ``t_k`` (section 6): the flux at ``t_k`` from the
@@ -232,8 +225,16 @@ def voltage_sample(m: Array, law: Array, sub: Array, state: Array, obs: CArray, 
     (:func:`voltage_measure`, at the measured position, or the predicted one after a failed
     position sensor), whose mean accelerations drive the observer step
     (:func:`~maglev_control.estimation.observe`), then :func:`voltage_law` for ``t_k + Ta``
-    (zero voltages with levitation off), committed as the next input."""
+    (zero voltages with levitation off), committed as the next input.  With the flag
+    ``state[start]`` (set by ``initialize``) instead the initial estimate at ``t_k``, zero
+    initial flux linkages and ``V_0``, the law at ``t_k`` (``y`` unused)."""
     n = sub.shape[0]
+    if state[_START] != 0.0:
+        start_estimate(law, state, obs, t_k)
+        for c in range(10):
+            state[_PSI_NEXT + c] = 0.0
+        state[_START] = 0.0
+        return _law_at(m, law, sub, state, obs, grid, t_k, out)
     if state[_GRID_VALID] == 0.0:            # no law computed yet: the grid at the estimate
         estimate(state, obs, out)
         for i in range(n):

@@ -86,9 +86,10 @@ BACKUP_SPECS = parameter_specs(BackupBearings)
 
 
 @njit
-def contact_margins(m: Array, q: Array):  # type: ignore[no-untyped-def]
-    """Distances [m] to contact ``(axial, plane v, plane h)``; negative while in contact."""
-    s = bearing_displacements(q[0], q[1], q[2], q[3], q[4], m[_L_FV], m[_L_FH])
+def contact_margins(m: Array, s: Array):  # type: ignore[no-untyped-def]
+    """Distances [m] to contact ``(axial, plane v, plane h)`` for the displacements ``s`` of the
+    ``p`` coils (3) (:func:`~maglev_shaft.geometry.bearing_displacements`); negative while in
+    contact."""
     return (m[_CA] - abs(s[0]), m[_CR] - math.hypot(s[1], s[3]), m[_CR] - math.hypot(s[2], s[4]))
 
 

@@ -111,10 +111,9 @@ class ShaftModel:
     def displacements(self, q: Array) -> Array:
         """Displacements ``s_c`` of the ten coils, eq. (3); ``q`` shape (..., 6) -> (..., 10)."""
         q = np.asarray(q, dtype=float)
-        if q.ndim == 1:                          # one state (the plants' outputs): compiled
-            out = np.empty(N_COILS)
-            geometry.coil_displacements(self.packed, q, out)
-            return out
+        if q.ndim == 1:               # one state (the plants' outputs): the function on Python floats
+            sp = geometry.bearing_displacements.py_func(*q[:5].tolist(), self.params.l_fv, self.params.l_fh)
+            return np.array([v for x in sp for v in (x, -x)])
         sp = geometry.bearing_displacements.py_func(q[..., 0], q[..., 1], q[..., 2], q[..., 3], q[..., 4],
                                                     self.params.l_fv, self.params.l_fh)
         out = np.empty(q.shape[:-1] + (N_COILS,))

@@ -144,7 +144,8 @@ class ShaftSimulator:
             x[2 * N_Q:] = initial.psi
         if not np.all(np.isfinite(x)):
             raise ParameterError("initial state contains NaN or Inf")
-        ax, pv, ph = contact_margins(self.packed, x[:N_Q])
+        # at construction, as Python (no compiled code needs loading for this one check)
+        ax, pv, ph = contact_margins.py_func(self.packed, self.model.displacements(x[:N_Q])[0::2].tolist())
         if min(ax, pv, ph) < 0.0:
             raise ParameterError(
                 "initial state (X, Y, Z, psi, theta) = "
