@@ -7,7 +7,8 @@ A trajectory is given as a JSON object (the controller FMU's string parameter ``
       "Y":     {"initial": -1e-4, "moves": [{"start": 0.005, "duration": 0.005, "to": 1e-4}, ...]},
       "Z": {...}, "psi": {...}, "theta": {...},
       "ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0, "start": 0.0},
-      "spin":    {"omega0": 500.0, "phi0": 0.0}
+      "spin":    {"omega0": 500.0, "phi0": 0.0,
+                  "ramp": {"start": 0.05, "duration": 0.2, "to": 600.0}}
     }
 
 Every key is optional (``{}`` holds the centre without spin).  Units are SI (m, rad, s,
@@ -19,7 +20,10 @@ rad/s).
 * **Elliptic orbit** (9): ``Y_ref += r_y(t) cos(Omega t)``, ``Z_ref += r_z(t) sin(Omega t)``
   with the ramp-in ``r(t) = r* p((t - start)/t_star)`` (``r*`` after ``start + t_star``); the
   derivatives use the exact product rule.
-* **Spin** ``phi_ref = omega0 t + phi0`` (``omega_ref = omega0``).
+* **Spin** ``phi_ref = omega0 t + phi0`` (``omega_ref = omega0``); with ``ramp`` the speed
+  changes from ``omega0`` to ``to`` over ``[start, start + duration]`` with the polynomial ``p``:
+  ``omega_ref = omega0 + (to - omega0) p(tau)`` and its exact integral ``phi_ref``
+  (:func:`spin_terms`).
 
 The trajectory is packed into one float array (layout :data:`REFERENCE`, the moves after it)
 and evaluated at one time by the compiled :func:`reference_at`; :meth:`Reference.evaluate`
@@ -40,7 +44,7 @@ from maglev_shaft._jit import njit
 from maglev_shaft.layout import Layout
 
 __all__ = ["FLAT_OUTPUTS", "Move", "REFERENCE", "Reference", "TrajectoryError", "ellipse_terms",
-           "polynomial_p", "polynomial_p_clipped", "reference_at"]
+           "polynomial_p", "polynomial_p_clipped", "reference_at", "spin_terms"]
 
 Array = NDArray[np.float64]
 
@@ -49,10 +53,11 @@ FLAT_OUTPUTS: tuple[str, ...] = ("X", "Y", "Z", "psi", "theta", "phi")
 _MOVABLE = FLAT_OUTPUTS[:5]
 
 #: the packed trajectory: set points at the start, the ellipse ``(on, t_star, r_y, r_z, Omega,
-#: start)`` and the spin ``(omega0, phi0)``, the number of moves; then 5 values per move
+#: start)`` and the spin ``(omega0, phi0)`` with its ramp ``(start, duration, to - omega0)``
+#: (``(0, 1, 0)`` without), the number of moves; then 5 values per move
 #: ``(axis, start, duration, from, to)``, sorted by axis and start
-REFERENCE = Layout("reference", [("initial", 6), ("ellipse", 6), ("spin", 2), ("n_moves", 1)])
-_INITIAL, _ELLIPSE, _SPIN, _N_MOVES = REFERENCE.offsets("initial", "ellipse", "spin", "n_moves")
+REFERENCE = Layout("reference", [("initial", 6), ("ellipse", 6), ("spin", 2), ("spin_ramp", 3), ("n_moves", 1)])
+_INITIAL, _ELLIPSE, _SPIN, _RAMP, _N_MOVES = REFERENCE.offsets("initial", "ellipse", "spin", "spin_ramp", "n_moves")
 _MOVES = REFERENCE.size
 
 
@@ -91,6 +96,20 @@ def ellipse_terms(p, dp, ddp, c, s, r_y, r_z, Omega):  # type: ignore[no-untyped
 
 
 @njit
+def spin_terms(t, tau, p, dp, after, omega0, phi0, duration, delta):  # type: ignore[no-untyped-def]
+    """Spin reference ``(phi, omega, omega')`` with a speed ramp by ``delta`` (arrays or floats).
+
+    ``omega = omega0 + delta p(tau)`` with ``p, dp`` = :func:`polynomial_p` and its derivative at
+    ``tau = (t - start)/duration`` clipped to ``[0, 1]``;
+    ``phi = omega0 t + phi0 + delta (duration P(tau) + after)`` with
+    ``P(tau) = int_0^tau p = tau^4 (5/2 - 3 tau + tau^2)`` (``P(1) = 1/2``) and
+    ``after = max(t - start - duration, 0)``.  ``delta = 0`` gives ``omega0 t + phi0`` exactly.
+    """
+    P = tau * tau * tau * tau * (2.5 + tau * (-3.0 + tau))
+    return (omega0 * t + phi0 + delta * (duration * P + after), omega0 + delta * p, delta * dp / duration)
+
+
+@njit
 def reference_at(ref: Array, t: float, r: Array, rd: Array, rdd: Array) -> None:
     """The reference (9) of the flat output and its first two derivatives at the time ``t``
     (``ref``: the packed trajectory, :data:`REFERENCE`) into ``r, rd, rdd`` (6 values each)."""
@@ -121,8 +140,11 @@ def reference_at(ref: Array, t: float, r: Array, rd: Array, rdd: Array) -> None:
         r[2] += z
         rd[2] += zd
         rdd[2] += zdd
-    r[5] = ref[_SPIN] * t + ref[_SPIN + 1]
-    rd[5] = ref[_SPIN]
+    start, duration = ref[_RAMP], ref[_RAMP + 1]
+    tau = min(max((t - start) / duration, 0.0), 1.0)
+    p, dp, _ = polynomial_p_clipped(tau)
+    r[5], rd[5], rdd[5] = spin_terms(t, tau, p, dp, max(t - start - duration, 0.0), ref[_SPIN], ref[_SPIN + 1],
+                                     duration, ref[_RAMP + 2])
 
 
 @dataclass(frozen=True)
@@ -225,9 +247,19 @@ class Reference:
         s = spec.get("spin", {})
         if not isinstance(s, Mapping):
             raise TrajectoryError("trajectory: 'spin' must be an object")
-        _check_keys(s, ("omega0", "phi0"), "spin")
+        _check_keys(s, ("omega0", "phi0", "ramp"), "spin")
         self.omega0 = _number(s, "omega0", "spin", default=0.0)
         self.phi0 = _number(s, "phi0", "spin", default=0.0)
+        #: speed ramp (start, duration, to - omega0); (0, 1, 0) without a ramp
+        self.spin_ramp: tuple[float, float, float] = (0.0, 1.0, 0.0)
+        if "ramp" in s:
+            ramp = s["ramp"]
+            if not isinstance(ramp, Mapping):
+                raise TrajectoryError("trajectory: spin.ramp must be an object")
+            _check_keys(ramp, ("start", "duration", "to"), "spin.ramp")
+            self.spin_ramp = (_number(ramp, "start", "spin.ramp"),
+                              _number(ramp, "duration", "spin.ramp", positive=True),
+                              _number(ramp, "to", "spin.ramp") - self.omega0)
         self.initial[5] = self.phi0
         rows = []
         for axis, moves in self.moves.items():
@@ -237,7 +269,8 @@ class Reference:
                 level = mv.to
         head = REFERENCE.pack({"initial": self.initial,
                                "ellipse": (1.0,) + self.ellipse if self.ellipse is not None else (0.0,) * 6,
-                               "spin": (self.omega0, self.phi0), "n_moves": len(rows)})
+                               "spin": (self.omega0, self.phi0), "spin_ramp": self.spin_ramp,
+                               "n_moves": len(rows)})
         #: the packed trajectory (:data:`REFERENCE`, then the moves)
         self.packed = np.concatenate((head, np.array(rows, dtype=float).reshape(-1)))
 
