@@ -52,6 +52,10 @@ _PID_MEANING = {
     "nu_reading": "not used by the PID (it has no observer; accepted so that a scenario of "
                   "ShaftControllerCurrent runs unchanged)",
     "beta_feedback": "integral action of the PID loops (the PID's counterpart of the disturbance estimation)",
+    "harmonic": "not used by the PID (it has no observer to extend; accepted so that a scenario of "
+                "ShaftControllerCurrent runs unchanged)",
+    "s_harm": "not used by the PID (it has no observer)",
+    "harmonic_omega_min": "not used by the PID (it has no observer)",
 }
 KINDS = ("current", "voltage", "pid")
 

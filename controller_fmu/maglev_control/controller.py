@@ -46,6 +46,7 @@ from maglev_shaft.status import OK, raise_for_status
 
 from .current_law import current_law, current_sample
 from .estimation import LAW, OUT, SAMPLES, STATE, SUB, predict_subsamples
+from .harmonic import HARMONIC_OFF, check_harmonic_mode
 from .observer import SubsystemObserver, new_observer_row
 from .trajectory import Reference
 
@@ -66,8 +67,8 @@ _SIGNALS = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
 _START, _ENABLED, _QUASI, _N_SAT, _N_BOTH, _N_MISSING = STATE.offsets(
     "start", "enabled", "quasi", "n_saturated", "n_both_on", "n_missing")
 _MISSING = STATE.slice("missing")
-(_O_COIL, _O_REQ, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_WANTED) = (
-    OUT.slice(n) for n in ("coil", "requested", "nu", "q_hat", "v_hat", "beta", "r0", "wanted"))
+(_O_COIL, _O_REQ, _O_NU, _O_Q, _O_V, _O_BETA, _O_R0, _O_WANTED, _O_SYNC) = (
+    OUT.slice(n) for n in ("coil", "requested", "nu", "q_hat", "v_hat", "beta", "r0", "wanted", "sync"))
 _O_D, _O_SAT, _O_BOTH = OUT.offsets("D_phi", "saturated", "both_on")
 
 
@@ -98,6 +99,13 @@ class ControllerSettings:
         Current limit [A].
     beta_feedback : bool
         Feed the disturbance estimates back into the law.
+    harmonic : int
+        Synchronous disturbance estimation (docs/design.md section 4.7): 0 off, 1 compensation,
+        2 force-free rotation (tunable between samples).
+    s_harm : float
+        Pole ``exp(-s_harm Ta)`` of the synchronous state [rad/s].
+    harmonic_omega_min : float
+        Spin rate below which the synchronous estimation is inactive [rad/s].
     """
 
     Ta: float = param(1.0e-3, "s", "sampling period Ta; the communication step must be Ta/N")
@@ -117,10 +125,18 @@ class ControllerSettings:
     i_max: float = param(8.0, "A", "coil current limit; larger currents are clipped and counted")
     beta_feedback: bool = param(True, None, "feed the estimated constant disturbance accelerations beta "
                                 "back (section 5.2)")
+    harmonic: int = param(HARMONIC_OFF, None, "tunable: synchronous (unbalance) disturbance estimation with the "
+                          "measured phi and omega (docs/design.md section 4.7): 0 = off (the paper's observer), "
+                          "1 = compensation (the bearings supply the synchronous force), 2 = force-free rotation "
+                          "(the shaft turns about its inertia axis)", variability="tunable")
+    s_harm: float = param(1250.0, "rad/s", "pole z = exp(-s_harm Ta) of the synchronous state of the extended "
+                          "observers (the other three at exp(-s_obs Ta))")
+    harmonic_omega_min: float = param(100.0, "rad/s", "spin rate below which the synchronous estimation is "
+                                      "inactive (at omega = 0 it is not observable)")
 
     def validate(self) -> None:
         """Raise :class:`~maglev_shaft.ParameterError` for impossible settings."""
-        for name in ("Ta", "s0", "s_obs", "i_max"):
+        for name in ("Ta", "s0", "s_obs", "i_max", "s_harm", "harmonic_omega_min"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ParameterError(f"controller parameter {name} = {value!r} must be finite and > 0")
@@ -132,6 +148,7 @@ class ControllerSettings:
         if self.nu_reading not in (NU_APPLIED, NU_LAW):
             raise ParameterError(
                 f"nu_reading = {self.nu_reading!r} must be 0 (applied inputs) or 1 (the law's accelerations)")
+        check_harmonic_mode(self.harmonic)
 
 
 @dataclass
@@ -166,6 +183,8 @@ class ControllerOutput:
     nu: Array
     saturated: bool = False
     requested: Array = field(default_factory=lambda: np.zeros(N_COILS))
+    #: rotor-fixed synchronous amplitudes d on (Y, Z, psi, theta) (docs/design.md section 4.7)
+    sync_hat: Array = field(default_factory=lambda: np.zeros(4))
 
 
 class LawResult(NamedTuple):
@@ -244,11 +263,13 @@ class DiscreteFlatnessController:
         self.state = np.zeros(STATE.size)
         self.state[STATE.at("enabled")] = 1.0
         self.discretization = settings.discretization
+        self.harmonic = settings.harmonic
         #: the observers of X, p = Y + jZ and chi = psi + j theta (rows of OBSERVER)
         z = math.exp(-settings.s_obs * Ta)
         poles = (z, z, z)
         p = model.params
-        self.obs = np.array([new_observer_row(Ta, poles, ratio) for ratio in (0.0, 0.0, p.Theta1 / p.Theta2)])
+        zh = math.exp(-settings.s_harm * Ta)     # fourth pole of the extended p and chi (section 4.7)
+        self.obs = np.array([new_observer_row(Ta, poles, ratio, zh) for ratio in (0.0, 0.0, p.Theta1 / p.Theta2)])
         self._out = np.zeros(OUT.size)
         self._missing: tuple[str, ...] = ()
 
@@ -256,7 +277,7 @@ class DiscreteFlatnessController:
         st = self.settings
         return {"Ta": st.Ta, "k0": self.k0, "k1": self.k1, "i_max": st.i_max,
                 "beta_feedback": 1.0 if st.beta_feedback else 0.0, "floor": GAP_FLOOR,
-                "nu_law": 1.0 if st.nu_reading == NU_LAW else 0.0}
+                "nu_law": 1.0 if st.nu_reading == NU_LAW else 0.0, "omega_min": st.harmonic_omega_min}
 
     # ------------------------------------------------------------------ state as attributes
     @property
@@ -291,6 +312,18 @@ class DiscreteFlatnessController:
     @discretization.setter
     def discretization(self, value: int) -> None:
         self.state[_QUASI] = 0.0 if int(value) == MEAN_VALUE else 1.0
+
+    @property
+    def harmonic(self) -> int:
+        """Synchronous estimation (docs/design.md section 4.7): 0 off, 1 compensation, 2
+        force-free rotation; tunable between samples.  Between 1 and 2 the estimate is kept; 0
+        drops it at the next sample."""
+        return int(self.state[STATE.at("harmonic")])
+
+    @harmonic.setter
+    def harmonic(self, value: int) -> None:
+        check_harmonic_mode(int(value))
+        self.state[STATE.at("harmonic")] = float(int(value))
 
     @property
     def n_saturated(self) -> int:
@@ -360,7 +393,8 @@ class DiscreteFlatnessController:
         """
         mode = self.discretization if discretization is None else discretization
         out = np.zeros(OUT.size)
-        status = current_law(self.packed, self.law, self.sub, np.asarray(q_hat, float), np.asarray(v_hat, float),
+        status = current_law(self.packed, self.law, self.sub, self.state, self.obs, np.asarray(q_hat, float),
+                             np.asarray(v_hat, float),
                              np.asarray(beta_hat, float), float(t), mode != MEAN_VALUE, out)
         raise_for_status(status)
         return self._law_result(out)
@@ -375,7 +409,7 @@ class DiscreteFlatnessController:
     def _output(t: float, out: Array) -> ControllerOutput:
         """The results of a sample as views of its own ``out`` buffer."""
         return ControllerOutput(t, out[_O_COIL], float(out[_O_D]), out[_O_R0], out[_O_Q][:5], out[_O_V][:5],
-                                out[_O_BETA], out[_O_NU], bool(out[_O_SAT]), out[_O_REQ])
+                                out[_O_BETA], out[_O_NU], bool(out[_O_SAT]), out[_O_REQ], out[_O_SYNC])
 
     def _start_args(self) -> tuple[object, ...]:
         return (self.packed, self.law, self.sub, self.state, self.obs)

@@ -16,7 +16,8 @@ from maglev_shaft.magnetics import pair_forces_from_currents
 from maglev_shaft.rigid_body import bearing_accelerations, pair_forces_for_accelerations
 from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
-from .estimation import LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples, start_estimate
+from .estimation import (LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples,
+                         start_estimate, sync_law_state, sync_mode, sync_subsamples)
 
 __all__ = ["commit", "current_law", "current_sample"]
 
@@ -32,8 +33,8 @@ _START, _U, _D, _NU, _ENABLED, _QUASI, _N_SAT, _N_BOTH = STATE.offsets(
 
 
 @njit
-def current_law(m: Array, law: Array, sub: Array, q_hat: Array, v_hat: Array, beta: Array, t: float,
-                quasi: bool, out: Array) -> int:
+def current_law(m: Array, law: Array, sub: Array, state: Array, obs: CArray, q_hat: Array, v_hat: Array,
+                beta: Array, t: float, quasi: bool, out: Array) -> int:
     """Constant coil currents of the period starting at ``t`` from the estimate at ``t``.
 
     Mean-value (10)-(12): the state predicted on the sub-samples by (12)
@@ -43,7 +44,9 @@ def current_law(m: Array, law: Array, sub: Array, q_hat: Array, v_hat: Array, be
     (11).  Quasi-continuous: the same at ``tau_0 = 0`` only.  Currents above ``i_max`` are
     clipped; ``nu`` (30) is the mean of the accelerations the applied currents produce at the
     predicted positions (``nu_reading = 1``: the law's own accelerations,
-    :func:`~maglev_control.estimation.law_accelerations`).  Writes ``coil, requested, D_phi, nu, r0, saturated, both_on`` of
+    :func:`~maglev_control.estimation.law_accelerations`).  With the synchronous estimation
+    (``state``, ``obs``; docs/design.md section 4.7) the law acts on the inertia axis (force-free
+    rotation) or subtracts the rotating disturbance (compensation) on the sub-samples.  Writes ``coil, requested, D_phi, nu, r0, saturated, both_on`` of
     ``out``; returns :data:`~maglev_shaft.status.OK` or ``NONFINITE_PREDICTION``.
     """
     n = sub.shape[0]
@@ -51,7 +54,14 @@ def current_law(m: Array, law: Array, sub: Array, q_hat: Array, v_hat: Array, be
     v = np.empty((n, 6))
     a = np.empty((n, 6))
     refs = np.empty((4, 6))
-    predict_subsamples(law, sub, t, q_hat, v_hat, q, v, a, refs)
+    mode = sync_mode(state, obs)
+    if mode != 0:
+        q0, v0, acc = np.empty(6), np.empty(6), np.empty(4)
+        sync_law_state(m, state, obs, mode, 0.0, q_hat, v_hat, q0, v0, acc)
+        predict_subsamples(law, sub, t, q0, v0, q, v, a, refs)
+        sync_subsamples(m, state, obs, mode, sub, q, a)
+    else:
+        predict_subsamples(law, sub, t, q_hat, v_hat, q, v, a, refs)
     gaps = np.empty((n, 10))
     for i in range(n):
         if not bounded_air_gaps(m, q[i], law[_FLOOR], gaps[i]):
@@ -127,8 +137,8 @@ def commit(state: Array, out: Array) -> None:
 @njit
 def _law_at(m: Array, law: Array, sub: Array, state: Array, obs: CArray, t: float, out: Array) -> int:
     estimate(state, obs, out)
-    status = current_law(m, law, sub, out[_O_Q:_O_Q + 6], out[_O_V:_O_V + 6], out[_O_BETA:_O_BETA + 5], t,
-                         state[_QUASI] != 0.0, out)
+    status = current_law(m, law, sub, state, obs, out[_O_Q:_O_Q + 6], out[_O_V:_O_V + 6], out[_O_BETA:_O_BETA + 5],
+                         t, state[_QUASI] != 0.0, out)
     if status != OK:
         return status
     if state[_ENABLED] == 0.0:

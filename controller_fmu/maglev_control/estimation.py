@@ -23,38 +23,43 @@ from maglev_shaft._jit import njit
 from maglev_shaft.geometry import sensor_coordinates
 from maglev_shaft.layout import MODEL, Layout
 
-from .observer import OBSERVER, observer_correct, observer_discretize, observer_predict
+from .harmonic import law_terms, rotate
+from .observer import OBSERVER, observer_advance_sync, observer_correct, observer_discretize, observer_predict
 from .trajectory import reference_at
 
-__all__ = ["LAW", "OUT", "SAMPLES", "STATE", "SUB", "estimate", "observe", "predict_subsamples"]
+__all__ = ["LAW", "OUT", "SAMPLES", "STATE", "SUB", "estimate", "observe", "predict_subsamples", "sync_law_state",
+           "sync_mode", "sync_subsamples"]
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
 
 #: settings of a discrete law; the packed reference follows (at ``LAW.size``)
 LAW = Layout("law", [("Ta", 1), ("k0", 1), ("k1", 1), ("i_max", 1), ("beta_feedback", 1), ("u_max", 1),
-                     ("f0", 5), ("flux_paper", 1), ("end_by_model", 1), ("h", 1), ("floor", 1), ("nu_law", 1)])
+                     ("f0", 5), ("flux_paper", 1), ("end_by_model", 1), ("h", 1), ("floor", 1), ("nu_law", 1),
+                     ("omega_min", 1)])
 #: columns of the sub-sample table
 SUB = Layout("sub", [("tau", 1), ("weight", 1), ("E", 6)])
 #: the controller's state between samples (besides the observers)
 STATE = Layout("state", [("start", 1), ("U", 10), ("D", 1), ("nu", 5), ("phi_hat", 1), ("omega_hat", 1), ("first", 1),
                          ("enabled", 1), ("quasi", 1), ("n_saturated", 1), ("n_both_on", 1), ("n_missing", 1),
-                         ("missing", 7), ("psi_next", 10), ("grid_valid", 1)])
+                         ("missing", 7), ("psi_next", 10), ("grid_valid", 1), ("harmonic", 1)])
 #: the sampled inputs: position sensors, spin, coil currents (voltage control)
 SAMPLES = Layout("samples", [("X", 1), ("Y_mv", 1), ("Y_mh", 1), ("Z_mv", 1), ("Z_mh", 1), ("omega", 1),
                              ("phi", 1), ("currents", 10)])
 #: the results of one sample (the input for the coming period and the estimate)
 OUT = Layout("out", [("coil", 10), ("requested", 10), ("D_phi", 1), ("nu", 5), ("q_hat", 6), ("v_hat", 6),
-                     ("beta", 5), ("r0", 6), ("saturated", 1), ("both_on", 1), ("wanted", 10)])
+                     ("beta", 5), ("r0", 6), ("saturated", 1), ("both_on", 1), ("wanted", 10), ("sync", 4)])
 
 _TA, _BETA_FB, _FLOOR = LAW.offsets("Ta", "beta_feedback", "floor")
 _REF = LAW.size
 _TAU, _WEIGHT, _E = SUB.offsets("tau", "weight", "E")
 (_PHI_HAT, _OMEGA_HAT, _FIRST, _N_MISSING, _MISSING, _D, _N_SAT, _N_BOTH) = STATE.offsets(
     "phi_hat", "omega_hat", "first", "n_missing", "missing", "D", "n_saturated", "n_both_on")
-_OX = OBSERVER.at("x")
-_THETA1, _L_MV, _L_MH = MODEL.offsets("Theta1", "l_mv", "l_mh")
-_Q_HAT, _V_HAT, _BETA_OUT = OUT.offsets("q_hat", "v_hat", "beta")
+_OX, _OW, _OSYNC = OBSERVER.offsets("x", "w", "sync")
+_THETA1, _THETA2, _L_MV, _L_MH = MODEL.offsets("Theta1", "Theta2", "l_mv", "l_mh")
+_Q_HAT, _V_HAT, _BETA_OUT, _SYNC_OUT = OUT.offsets("q_hat", "v_hat", "beta", "sync")
+_HARMONIC, = STATE.offsets("harmonic")
+_OMEGA_MIN, = LAW.offsets("omega_min")
 
 
 @njit
@@ -121,12 +126,15 @@ def estimate(state: Array, obs: CArray, out: Array) -> None:
     out[_V_HAT + 3], out[_V_HAT + 4], out[_V_HAT + 5] = oc[_OX + 1].real, oc[_OX + 1].imag, state[_OMEGA_HAT]
     out[_BETA_OUT + 0], out[_BETA_OUT + 1], out[_BETA_OUT + 2] = ox[_OX + 2].real, op[_OX + 2].real, op[_OX + 2].imag
     out[_BETA_OUT + 3], out[_BETA_OUT + 4] = oc[_OX + 2].real, oc[_OX + 2].imag
+    # the rotor-fixed synchronous amplitudes d = w e^{-j phi_hat} (docs/design.md section 4.7)
+    d_p, d_c = rotate(op[_OW], 1.0, -state[_PHI_HAT]), rotate(oc[_OW], 1.0, -state[_PHI_HAT])
+    out[_SYNC_OUT + 0], out[_SYNC_OUT + 1], out[_SYNC_OUT + 2], out[_SYNC_OUT + 3] = d_p.real, d_p.imag, d_c.real, d_c.imag
 
 
 @njit
 def start_estimate(law: Array, state: Array, obs: CArray, t0: float) -> None:
     """The initial estimate: the reference (9) at ``t0`` and its rate, no disturbance
-    (``beta = 0``); the spin from the reference; counters zero; the next sample is the first
+    (``beta = 0``, ``w = 0``); the spin from the reference; counters zero; the next sample is the first
     (the observers then start from the measured positions)."""
     r = np.empty(6)
     rd = np.empty(6)
@@ -135,6 +143,7 @@ def start_estimate(law: Array, state: Array, obs: CArray, t0: float) -> None:
     obs[0, _OX], obs[0, _OX + 1], obs[0, _OX + 2] = complex(r[0]), complex(rd[0]), 0j
     obs[1, _OX], obs[1, _OX + 1], obs[1, _OX + 2] = complex(r[1], r[2]), complex(rd[1], rd[2]), 0j
     obs[2, _OX], obs[2, _OX + 1], obs[2, _OX + 2] = complex(r[3], r[4]), complex(rd[3], rd[4]), 0j
+    obs[1, _OW], obs[2, _OW] = 0j, 0j          # no synchronous disturbance (docs/design.md section 4.7)
     state[_PHI_HAT] = r[5]
     state[_OMEGA_HAT] = rd[5]
     state[_FIRST] = 1.0
@@ -199,15 +208,27 @@ def observe(m: Array, law: Array, state: Array, obs: CArray, y: Array, nu: Array
     else:
         observer_predict(ox, complex(nu[0]), tmp)
         ox[_OX:_OX + 3] = tmp
-    observer_discretize(oc, omega)
+    # the synchronous extension of p and chi (docs/design.md section 4.7), above omega_min
+    harmonic = state[_HARMONIC] != 0.0
+    sync = harmonic and math.isfinite(omega) and abs(omega) >= law[_OMEGA_MIN]
+    if harmonic or op[_OSYNC].real != 0.0:
+        observer_discretize(op, omega, sync)
+    observer_discretize(oc, omega, sync)
+    if sync and w_ok:
+        # w = d e^{j phi}: from the angle predicted for this sample to the measured one
+        dphi = y[6] - state[_PHI_HAT]
+        op[_OW] = rotate(op[_OW], 1.0, dphi)
+        oc[_OW] = rotate(oc[_OW], 1.0, dphi)
     if r_ok:
         observer_correct(op, p_meas, complex(nu[1], nu[2]))
         observer_correct(oc, chi_meas, complex(nu[3], nu[4]))
     else:
         observer_predict(op, complex(nu[1], nu[2]), tmp)
         op[_OX:_OX + 3] = tmp
+        observer_advance_sync(op, 0j)
         observer_predict(oc, complex(nu[3], nu[4]), tmp)
         oc[_OX:_OX + 3] = tmp
+        observer_advance_sync(oc, 0j)
     Ta = law[_TA]
     alpha = state[_D] / m[_THETA1]
     phi0 = y[6] if w_ok else state[_PHI_HAT]
@@ -231,3 +252,55 @@ def predicted_end_state(m: Array, law: Array, state: Array, obs: CArray, nu: Arr
     q2[5] = state[_PHI_HAT] + state[_OMEGA_HAT] * Ta + 0.5 * alpha * Ta * Ta
     v2[0], v2[1], v2[2], v2[3], v2[4] = tmp[1].real, tp[1].real, tp[1].imag, tc[1].real, tc[1].imag
     v2[5] = state[_OMEGA_HAT] + alpha * Ta
+
+
+@njit
+def sync_mode(state: Array, obs: CArray) -> int:
+    """The ``harmonic`` mode in effect for the law: the set one while the observers carry the
+    synchronous state (above ``omega_min``), else 0 (docs/design.md section 4.7)."""
+    if state[_HARMONIC] != 0.0 and obs[1][_OSYNC].real != 0.0:
+        return int(state[_HARMONIC])
+    return 0
+
+
+@njit
+def sync_law_state(m: Array, state: Array, obs: CArray, mode: int, tau: float, q: Array, v: Array,
+                   q_law: Array, v_law: Array, acc: Array) -> None:
+    """The state the law acts on ``tau`` after the start of its period, from the (model) state
+    ``q, v`` there (docs/design.md section 4.7, :func:`~maglev_control.harmonic.law_terms`):
+    force-free rotation, the inertia axis ``x - x_s e^{j omega tau}`` and its rate; ``acc``
+    (on ``Y, Z, psi, theta``) the synchronous accelerations to subtract (compensation)."""
+    ap, ac, sp, sc = law_terms(mode, obs[1][_OW], obs[2][_OW], state[_OMEGA_HAT], m[_THETA1] / m[_THETA2], tau)
+    jw = 1j * state[_OMEGA_HAT]
+    vp, vc = jw * sp, jw * sc
+    for j in range(6):
+        q_law[j] = q[j]
+        v_law[j] = v[j]
+    q_law[1] -= sp.real
+    q_law[2] -= sp.imag
+    q_law[3] -= sc.real
+    q_law[4] -= sc.imag
+    v_law[1] -= vp.real
+    v_law[2] -= vp.imag
+    v_law[3] -= vc.real
+    v_law[4] -= vc.imag
+    acc[0], acc[1], acc[2], acc[3] = ap.real, ap.imag, ac.real, ac.imag
+
+
+@njit
+def sync_subsamples(m: Array, state: Array, obs: CArray, mode: int, sub: Array, q: Array, a: Array) -> None:
+    """The synchronous terms on the sub-samples (rows of ``q, a`` from
+    :func:`predict_subsamples`): compensation subtracts ``w e^{j omega tau_i}`` from the demanded
+    accelerations; force-free rotation adds ``x_s e^{j omega tau_i}`` to the positions, which
+    are then those of the geometric centre, for the air gaps (docs/design.md section 4.7)."""
+    ratio = m[_THETA1] / m[_THETA2]
+    for i in range(sub.shape[0]):
+        ap, ac, sp, sc = law_terms(mode, obs[1][_OW], obs[2][_OW], state[_OMEGA_HAT], ratio, sub[i, _TAU])
+        a[i, 1] -= ap.real
+        a[i, 2] -= ap.imag
+        a[i, 3] -= ac.real
+        a[i, 4] -= ac.imag
+        q[i, 1] += sp.real
+        q[i, 2] += sp.imag
+        q[i, 3] += sc.real
+        q[i, 4] += sc.imag

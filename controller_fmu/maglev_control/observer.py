@@ -47,7 +47,10 @@ __all__ = [
     "continuous_observer_gains",
     "discrete_matrices",
     "g1_g2",
+    "harmonic_gain",
+    "harmonic_matrices",
     "new_observer_row",
+    "observer_advance_sync",
     "observer_correct",
     "observer_discretize",
     "observer_gain",
@@ -112,6 +115,86 @@ def observer_gain(e: complex, g1: complex, g2: complex, a2: complex, a1: complex
     return l0, (c1 - g2 * l2) / g1, l2
 
 
+@njit
+def _divided_g(a: complex, b: complex, T: float) -> tuple[complex, complex]:
+    """Divided differences ``(e^{aT} - e^{bT})/(a - b)`` and ``(G(a) - G(b))/(a - b)``,
+    ``G(z) = (e^{zT} - 1)/z``; power series when ``|a - b| T`` is small (no cancellation)."""
+    c = a - b
+    if abs(c) * T >= 0.5:
+        eb, g1b, _ = g1_g2(b * T, T)
+        ea, g1a, _ = g1_g2(a * T, T)
+        return (ea - eb) / c, (g1a - g1b) / c
+    # e^{zT} = sum (zT)^n/n!: the divided difference of z^n is h_{n-1}(a, b) = sum a^i b^{n-1-i}
+    d1, d0 = 0j, 0j
+    h = 1.0 + 0j            # h_0
+    apow = 1.0 + 0j         # a^m for the recursion h_m = a^m + b h_{m-1}
+    Tn = T                  # T^n
+    fact = 1.0              # n!
+    for n in range(1, 40):
+        fact *= n
+        d1 += Tn * h / fact                     # from e^{zT}: T^n h_{n-1}/n!
+        d0 += Tn * T * h / (fact * (n + 1))     # from G: T^{n+1} h_{n-1}/(n+1)!
+        apow *= a
+        h = apow + b * h
+        Tn *= T
+        if abs(Tn * h) / fact < 1e-18 * abs(d1):
+            break
+    return d1, d0
+
+
+@njit
+def harmonic_matrices(varphi: complex, omega: float, Ta: float
+                      ) -> tuple[complex, complex, complex, complex, complex, complex]:
+    """Entries of ``Phi = exp(A Ta)`` of the synchronous-extended subsystem (module docstring).
+
+    Parameters
+    ----------
+    varphi : complex
+        ``0`` for ``p``; ``j omega Theta1/Theta2`` for ``chi`` (22).
+    omega : float
+        Spin rate [rad/s], frozen over the period (``!= 0``).
+    Ta : float
+        Sampling period [s].
+
+    Returns
+    -------
+    e, g1, g2, h0, h1, r : complex
+        ``Phi = [[1, g1, g2, h0], [0, e, g1, h1], [0, 0, 1, 0], [0, 0, 0, r]]``; ``b_d`` is
+        ``(g2, g1, 0, 0)`` as in section 5.3.
+    """
+    e, g1, g2 = g1_g2(varphi * Ta, Ta)
+    h1, h0 = _divided_g(1j * omega, varphi, Ta)
+    return e, g1, g2, h0, h1, cmath.exp(1j * omega * Ta)
+
+
+@njit
+def harmonic_gain(e: complex, g1: complex, g2: complex, h0: complex, h1: complex, r: complex,
+                  a3: complex, a2: complex, a1: complex, a0: complex
+                  ) -> tuple[complex, complex, complex, complex]:
+    """Gain ``l`` with ``det(z I - (Phi - l C)) = z^4 + a3 z^3 + a2 z^2 + a1 z + a0``, closed form.
+
+    With ``D0 = z - 1``, ``D1 = z - e``, ``D3 = z - r`` the characteristic polynomial of
+    ``Phi - l C`` (``C = (1, 0, 0, 0)``) is ``D3 q(z) + l3 (h0 D1 + g1 h1) D0``, ``q`` the cubic
+    of the 3 x 3 subsystem with the gains ``l0, l1, l2`` (:func:`observer_gain`).  At
+    ``z = r`` the first term vanishes: ``l3 = alpha(r) / ((h0 (r - e) + g1 h1)(r - 1))``; then
+    ``q = (alpha - l3 (h0 D1 + g1 h1) D0)/D3`` (exact division) gives ``l0, l1, l2``.
+
+    ``r = 1`` (``omega Ta`` a multiple of ``2 pi``) divides by zero: ``w`` is not observable.
+    """
+    alpha_r = (((r + a3) * r + a2) * r + a1) * r + a0
+    k1 = g1 * h1 - h0 * e                  # h0 D1 + g1 h1 = h0 z + k1
+    l3 = alpha_r / ((h0 * r + k1) * (r - 1.0))
+    # alpha - l3 (h0 z + k1)(z - 1) = z^4 + a3 z^3 + c2 z^2 + c1 z + c0
+    c2 = a2 - l3 * h0
+    c1 = a1 - l3 * (k1 - h0)
+    # synthetic division by (z - r): quotient z^3 + b2 z^2 + b1 z + b0
+    b2 = a3 + r
+    b1 = c2 + r * b2
+    b0 = c1 + r * b1
+    l0, l1, l2 = observer_gain(e, g1, g2, b2, b1, b0)
+    return l0, l1, l2, l3
+
+
 def ackermann_observer_gain(Phi: CArray, poles: Sequence[complex]) -> CArray:
     """Observer gain ``l`` with ``eig(Phi - l C) = poles`` for ``C = (1, 0, 0)`` (Ackermann).
 
@@ -171,62 +254,95 @@ N_STATES = len(OBSERVER_STATES)
 #: one subsystem observer as a complex row: the estimate ``x``, ``Phi`` (row-major), ``b_d``,
 #: the gain ``l_d``, the ``omega`` the matrices belong to, the ratio ``Theta1/Theta2`` of
 #: ``phi = j omega ratio`` (0: time-invariant), ``Ta`` and the designed characteristic
-#: polynomial ``(a2, a1, a0)`` of ``Phi - l_d C``.  An extended state (e.g. harmonic
-#: disturbances) adds its entries here and its closed form to :func:`observer_discretize`.
+#: polynomial ``(a2, a1, a0)`` of ``Phi - l_d C``.  Then the synchronous extension
+#: (docs/design.md section 4.7): its state ``w``, the entries ``Phi[0:2, 3] = (h0, h1)`` and
+#: ``Phi[3, 3] = r``, its gain ``lw``, the flag ``sync`` (1 while ``Phi``, ``l`` and ``lw`` are
+#: those of the extended state ``(x, x', beta, w)``; 0: ``w = 0``, the observer of section 5.3)
+#: and the designed polynomial ``(a3, a2, a1, a0)`` of the extended ``Phi - l C``.
 OBSERVER = Layout("observer", [("x", N_STATES), ("Phi", N_STATES * N_STATES), ("bd", N_STATES),
-                               ("l", N_STATES), ("omega", 1), ("ratio", 1), ("Ta", 1), ("coeffs", N_STATES)])
+                               ("l", N_STATES), ("omega", 1), ("ratio", 1), ("Ta", 1), ("coeffs", N_STATES),
+                               ("w", 1), ("h", 2), ("r", 1), ("lw", 1), ("sync", 1), ("coeffs4", 4)])
 _X, _PHI, _BD, _L, _OMEGA, _RATIO, _TA, _COEFFS = OBSERVER.offsets("x", "Phi", "bd", "l", "omega", "ratio",
                                                                    "Ta", "coeffs")
+_W, _H, _R, _LW, _SYNC, _COEFFS4 = OBSERVER.offsets("w", "h", "r", "lw", "sync", "coeffs4")
 
 
 @njit
-def observer_discretize(o: CArray, omega: float) -> None:
+def observer_discretize(o: CArray, omega: float, sync: bool) -> None:
     """``Phi = exp(A(phi) Ta)``, ``b_d`` (:func:`g1_g2`) and the gain ``l_d``
     (:func:`observer_gain`) of the row ``o`` at ``phi = j omega ratio``, (22) and section 5.3;
-    nothing to do when ``omega`` is the row's already."""
-    if o[_OMEGA].real == omega:
+    with ``sync`` those of the state extended by the synchronous disturbance ``w``
+    (:func:`harmonic_matrices`, :func:`harmonic_gain`; docs/design.md section 4.7).  Nothing to
+    do when ``omega`` and ``sync`` are the row's already; switching ``sync`` off drops ``w``."""
+    if o[_OMEGA].real == omega and (o[_SYNC].real != 0.0) == sync:
         return
     Ta = o[_TA].real
-    e, g1, g2 = g1_g2(1j * omega * o[_RATIO].real * Ta, Ta)
+    varphi = 1j * omega * o[_RATIO].real
+    if sync:
+        e, g1, g2, h0, h1, r = harmonic_matrices(varphi, omega, Ta)
+        l0, l1, l2, lw = harmonic_gain(e, g1, g2, h0, h1, r, o[_COEFFS4], o[_COEFFS4 + 1], o[_COEFFS4 + 2],
+                                       o[_COEFFS4 + 3])
+    else:
+        e, g1, g2 = g1_g2(varphi * Ta, Ta)
+        l0, l1, l2 = observer_gain(e, g1, g2, o[_COEFFS], o[_COEFFS + 1], o[_COEFFS + 2])
+        h0, h1, r, lw = 0j, 0j, 0j, 0j
+        o[_W] = 0.0
     for j in range(N_STATES * N_STATES):
         o[_PHI + j] = 0.0
     o[_PHI + 0], o[_PHI + 1], o[_PHI + 2] = 1.0, g1, g2
     o[_PHI + 4], o[_PHI + 5] = e, g1
     o[_PHI + 8] = 1.0
     o[_BD + 0], o[_BD + 1], o[_BD + 2] = g2, g1, 0.0
-    l0, l1, l2 = observer_gain(e, g1, g2, o[_COEFFS], o[_COEFFS + 1], o[_COEFFS + 2])
     o[_L + 0], o[_L + 1], o[_L + 2] = l0, l1, l2
+    o[_H], o[_H + 1], o[_R], o[_LW] = h0, h1, r, lw
+    o[_SYNC] = 1.0 if sync else 0.0
     o[_OMEGA] = omega
 
 
 @njit
 def observer_predict(o: CArray, nu: complex, out: CArray) -> None:
-    """Model prediction one period ahead, ``Phi x + b_d nu`` (section 5.3), into ``out``."""
+    """Model prediction one period ahead, ``Phi x + b_d nu`` (section 5.3), into ``out``
+    (``(x, x', beta)``; with the synchronous state its column ``(h0, h1)`` times ``w``)."""
     for r in range(N_STATES):
         acc = o[_PHI + N_STATES * r] * o[_X]
         for c in range(1, N_STATES):
             acc += o[_PHI + N_STATES * r + c] * o[_X + c]
         out[r] = acc + o[_BD + r] * nu
+    if o[_SYNC].real != 0.0:
+        out[0] += o[_H] * o[_W]
+        out[1] += o[_H + 1] * o[_W]
+
+
+@njit
+def observer_advance_sync(o: CArray, innov: complex) -> None:
+    """The synchronous state one period ahead, ``w_{k+1} = r w_k + lw innov`` (``innov = 0``:
+    the model alone); nothing without it."""
+    if o[_SYNC].real != 0.0:
+        o[_W] = o[_R] * o[_W] + o[_LW] * innov
 
 
 @njit
 def observer_correct(o: CArray, y: complex, nu: complex) -> None:
     """Observer step of section 5.3 in place, ``x_{k+1} = Phi x_k + b_d nu_k + l_d (y_k - x_k[0])``,
-    driven by the mean accelerations ``nu`` (30) and the measured position ``y``."""
+    driven by the mean accelerations ``nu`` (30) and the measured position ``y`` (with the
+    synchronous state: :func:`observer_advance_sync`)."""
     innov = y - o[_X]
     new = np.empty(N_STATES, dtype=np.complex128)
     observer_predict(o, nu, new)
     for r in range(N_STATES):
         o[_X + r] = new[r] + o[_L + r] * innov
+    observer_advance_sync(o, innov)
 
 
-def new_observer_row(Ta: float, poles: Sequence[complex], ratio: float) -> CArray:
-    """A row of :data:`OBSERVER` at ``omega = 0`` with zero estimate."""
+def new_observer_row(Ta: float, poles: Sequence[complex], ratio: float, sync_pole: complex = 0.0) -> CArray:
+    """A row of :data:`OBSERVER` at ``omega = 0`` with zero estimate; ``sync_pole`` is the fourth
+    eigenvalue of the extended observer (docs/design.md section 4.7), with ``poles``."""
     o = np.zeros(OBSERVER.size, dtype=complex)
     _, a2, a1, a0 = (complex(c) for c in np.poly(np.asarray(poles, dtype=complex)))
     o[OBSERVER.slice("coeffs")] = (a2, a1, a0)
+    o[OBSERVER.slice("coeffs4")] = np.poly(np.asarray(tuple(poles) + (sync_pole,), dtype=complex))[1:]
     o[_RATIO], o[_TA], o[_OMEGA] = ratio, Ta, math.nan
-    observer_discretize(o, 0.0)
+    observer_discretize(o, 0.0, False)
     return o
 
 
@@ -273,7 +389,7 @@ class SubsystemObserver:
     def set_omega(self, omega: float) -> None:
         """Recompute ``Phi(omega)``, ``b_d`` and ``l_d`` if ``omega`` changed (tilt subsystem)."""
         if self.ratio:
-            observer_discretize(self.packed, float(omega))
+            observer_discretize(self.packed, float(omega), bool(self.packed[_SYNC].real))
 
     @property
     def Phi(self) -> CArray:
@@ -290,9 +406,28 @@ class SubsystemObserver:
         """Observer gain ``l_d`` at the current ``omega``."""
         return self.packed[OBSERVER.slice("l")].copy()
 
+    @property
+    def w(self) -> complex:
+        """The synchronous state ``w`` (0 unless extended, docs/design.md section 4.7)."""
+        return complex(self.packed[_W])
+
+    @property
+    def Phi4(self) -> CArray:
+        """``Phi`` of the extended state ``(x, x', beta, w)`` at the current ``omega``."""
+        P = np.zeros((4, 4), dtype=complex)
+        P[:3, :3] = self.Phi
+        P[0, 3], P[1, 3], P[3, 3] = self.packed[_H], self.packed[_H + 1], self.packed[_R]
+        return P
+
+    @property
+    def L4(self) -> CArray:
+        """Gain of the extended state ``(x, x', beta, w)``."""
+        return np.append(self.L, self.packed[_LW])
+
     def reset(self, position: complex, velocity: complex = 0j, beta: complex = 0j) -> None:
-        """Set the estimate ``(x, x', beta)``."""
+        """Set the estimate ``(x, x', beta)``; the synchronous state to 0."""
         self.x = (complex(position), complex(velocity), complex(beta))
+        self.packed[_W] = 0.0
 
     def update(self, y: complex, nu: complex, omega: float = 0.0) -> list[complex]:
         """One observer step (:func:`observer_correct`); returns the prediction for ``t_{k+1}``."""

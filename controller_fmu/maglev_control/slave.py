@@ -75,11 +75,17 @@ class ControllerSlaveBase(ModelSlave):
                      "measurement, bridged by the observer's prediction", 0.0)
         self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
                      "(0 for the allocation (8) without bias currents)", 0.0)
+        for ax, part, sub in (("Y", "real", "p"), ("Z", "imaginary", "p"), ("psi", "real", "chi"),
+                              ("theta", "imaginary", "chi")):
+            self.declare(f"sync_{ax}_hat", "output", _ACC_UNITS[_AXIS_UNITS[ax]],
+                         f"{part} part of the estimated rotor-fixed amplitude d of the synchronous disturbance "
+                         f"acceleration on {sub} (docs/design.md section 4.7; 0 while harmonic = 0)", 0.0)
         #: the outputs _show writes, in its order
         self._shown_names = (self._coil_outputs + ["D_phi"] + [f"{ax}_ref" for ax in _AXES + ("phi",)]
                              + [f"{ax}_hat" for ax in _AXES] + [f"{ax}_dot_hat" for ax in _AXES]
                              + [f"beta_{ax}_hat" for ax in _AXES] + [f"nu_{ax}" for ax in _AXES]
-                             + ["n_saturated", "n_both_on", "n_missing"])
+                             + ["n_saturated", "n_both_on", "n_missing"]
+                             + [f"sync_{ax}_hat" for ax in ("Y", "Z", "psi", "theta")])
         self._declare_extra_outputs()
         self.declare_fingerprint(MODEL_SHA256)
 
@@ -112,6 +118,7 @@ class ControllerSlaveBase(ModelSlave):
         k = round(rel)
         ctl.discretization = int(self.discretization)
         ctl.enabled = bool(self.levitation)
+        ctl.harmonic = int(self.harmonic)
         if abs(rel - k) < 1e-6:
             before = ctl.missing
             self._pending = ctl.step(self._start_time + k * Ta, self._measurement())
@@ -147,7 +154,8 @@ class ControllerSlaveBase(ModelSlave):
         assert self.ctl is not None
         values = (out.coil.tolist() + [out.D_phi] + out.ref.tolist() + out.q_hat.tolist()
                   + out.v_hat.tolist() + out.beta_hat.tolist() + out.nu.tolist()
-                  + [float(self.ctl.n_saturated), float(self.ctl.n_both_on), float(self.ctl.n_missing)])
+                  + [float(self.ctl.n_saturated), float(self.ctl.n_both_on), float(self.ctl.n_missing)]
+                  + out.sync_hat.tolist())
         self.__dict__.update(zip(self._shown_names, values))
 
     def _show_reference(self, t: float) -> None:

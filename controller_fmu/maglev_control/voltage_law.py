@@ -23,7 +23,8 @@ from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
 from .current_law import commit
 from .estimation import (LAW, OUT, STATE, SUB, estimate, law_accelerations, measured_position, observe,
-                         predict_subsamples, predicted_end_state, start_estimate)
+                         predict_subsamples, predicted_end_state, start_estimate, sync_law_state, sync_mode,
+                         sync_subsamples)
 
 __all__ = ["GRID", "flux_map", "mean_flux_accelerations", "voltage_law", "voltage_measure", "voltage_sample"]
 
@@ -143,6 +144,9 @@ def voltage_law(m: Array, law: Array, sub: Array, state: Array, obs: CArray, gri
     the period or, with ``nu_reading = 1``, the law's own
     (:func:`~maglev_control.estimation.law_accelerations` over all sub-samples).  Returns OK or
     ``NONFINITE_PREDICTION``.
+    The synchronous terms (docs/design.md section 4.7) enter on the sub-samples as in the
+    current law and at the period's end in the second pass (the model-predicted state includes
+    ``w``).
     """
     n = sub.shape[0]
     q_hat, v_hat, beta = out[_O_Q:_O_Q + 6], out[_O_V:_O_V + 6], out[_O_BETA:_O_BETA + 5]
@@ -150,7 +154,16 @@ def voltage_law(m: Array, law: Array, sub: Array, state: Array, obs: CArray, gri
     v = np.empty((n, 6))
     a = np.empty((n, 6))
     refs = np.empty((4, 6))
-    predict_subsamples(law, sub, t, q_hat, v_hat, q, v, a, refs)
+    mode = sync_mode(state, obs)
+    q_law = np.empty(6)
+    v_law = np.empty(6)
+    acc = np.zeros(4)
+    if mode != 0:
+        sync_law_state(m, state, obs, mode, 0.0, q_hat, v_hat, q_law, v_law, acc)
+        predict_subsamples(law, sub, t, q_law, v_law, q, v, a, refs)
+        sync_subsamples(m, state, obs, mode, sub, q, a)
+    else:
+        predict_subsamples(law, sub, t, q_hat, v_hat, q, v, a, refs)
     for i in range(n):
         for j in range(6):
             grid[i, _GQ + j] = q[i, j]
@@ -174,14 +187,21 @@ def voltage_law(m: Array, law: Array, sub: Array, state: Array, obs: CArray, gri
         q2 = np.empty(6)
         v2 = np.empty(6)
         predicted_end_state(m, law, state, obs, out[_O_NU:_O_NU + 5], q2, v2)
+        if mode != 0:     # the law on the inertia axis / less the disturbance at the period's end
+            sync_law_state(m, state, obs, mode, sub[n - 1, _TAU], q2, v2, q_law, v_law, acc)
+        else:
+            q_law, v_law = q2, v2
         a2 = np.empty(6)
         k0, k1 = law[_K0], law[_K1]
         for j in range(6):
-            a2[j] = refs[3, j] - k1 * (v2[j] - refs[2, j]) - k0 * (q2[j] - refs[1, j])          # (6)
+            a2[j] = refs[3, j] - k1 * (v_law[j] - refs[2, j]) - k0 * (q_law[j] - refs[1, j])   # (6)
+        if mode != 0:
+            for j in range(4):
+                a2[j + 1] -= acc[j]
         if use_beta:
             for j in range(5):
                 a2[j] -= beta[j]
-        pair_forces_for_accelerations(m, a2, q2[0], v2[5], v2[3], v2[4], F)
+        pair_forces_for_accelerations(m, a2, q2[0], v_law[5], v_law[3], v_law[4], F)
         ok = _voltage_for_end_state(m, law, sub, state, grid, q2, F, out)
     if law[_NU_LAW] != 0.0:
         for j in range(5):
