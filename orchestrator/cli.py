@@ -219,6 +219,10 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         from .pid_comparison import run_pid_comparison
 
         extra.append(run_pid_comparison(out, fmu_dir).section)
+    if not args.no_unbalance:
+        from .unbalance import unbalance_section
+
+        extra.append(unbalance_section(out, fmu_dir))
     report = write_paper_report(runs, out, extra_sections=extra)
     print(report)
     return 0
@@ -371,6 +375,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-pid-comparison", action="store_true",
                    help="skip the comparison with the PID baseline ShaftControllerPID (Figs. 2 and 3 "
                         "and hover at rest with both controllers, orchestrator/pid_comparison.py)")
+    p.add_argument("--no-unbalance", action="store_true",
+                   help="skip the unbalance study (synchronous disturbance estimation: 18 runs in "
+                        "<out>/unbalance)")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser(

@@ -301,7 +301,8 @@ def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) 
     paper`` in ``out_dir`` (:func:`load_saved_run`; runs not found are left out of the report).
     The studies section is rebuilt from the tables in ``<out>/studies`` when they exist (a
     complete table runs nothing), the PID comparison from its saved runs in
-    ``<out>/pid-comparison`` (:func:`orchestrator.pid_comparison.pid_comparison_from_saved`).
+    ``<out>/pid-comparison`` (:func:`orchestrator.pid_comparison.pid_comparison_from_saved`), the
+    unbalance study from ``<out>/unbalance`` (:func:`orchestrator.unbalance.unbalance_from_saved`).
 
     Raises
     ------
@@ -325,6 +326,10 @@ def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) 
         from .pid_comparison import pid_comparison_from_saved
 
         extra.append(pid_comparison_from_saved(out_dir, fmu_dir).section)
+    if (out_dir / "unbalance").is_dir():
+        from .unbalance import unbalance_from_saved
+
+        extra.append(unbalance_from_saved(out_dir, fmu_dir))
     return write_paper_report(runs, out_dir, extra_sections=extra)
 
 
@@ -597,7 +602,8 @@ def robustness_section(runs: Mapping[str, AnalysedRun], out_dir: Path) -> str:
             o = m["orbit_v-plane"]
             base = f" (balanced: {_um(ref3.metrics['orbit_v-plane']['steady_max_error_m'])} um)" if ref3 else ""
             result = (f"steady orbit error {_um(o['steady_max_error_m'])} um{base}; the constant-disturbance "
-                      "observer does not cancel the rotating force (harmonic estimation, the paper's ref. [6], is not implemented)")
+                      "observer does not cancel the rotating force (with the synchronous estimation, parameter `harmonic`, "
+                      "see the unbalance section)")
         elif name == "noise":
             j = m["jitter_currents"]["max_rms_step_change"]
             base = ""
