@@ -326,6 +326,9 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
          "abs(dF_sync) [N] | m e omega^2 [N] | status |",
          "|---|---|---|---|---|---|---|---|---|"]
     checks: list[str] = []
+    bounds = [f"| scenario | compensated orbit error / balanced (bound of issue 19: <= {RATIO_BOUND}) | unbalanced / balanced | "
+              "peak current compensated / uncompensated [A] (bound of issue 19: not above) | balanced [A] | "
+              "abs(F_sync) compensated / balanced / uncompensated [N] |", "|---|---|---|---|---|---|"]
     figures: list[str] = []
     for g in groups:
         runs = results[g.scenario]
@@ -347,13 +350,16 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
             p_c = comp.run.metrics["coils"]["all"]["peak_current_max_A"]
             p_u = unb.run.metrics["coils"]["all"]["peak_current_max_A"]
             p_b = bal.run.metrics["coils"]["all"]["peak_current_max_A"]
-            checks.append(f"* {g.scenario}: compensated orbit error {ratio:.2f}x balanced "
-                          f"({'**met**' if ratio <= RATIO_BOUND else '**NOT met**'}, bound {RATIO_BOUND}x; "
-                          f"unbalanced {_orbit_metrics(unb.run)['steady_max_error_m'] / e_bal:.2f}x); peak current "
-                          f"{p_c:.3f} A against {p_u:.3f} A uncompensated "
-                          f"({'**met**' if p_c <= p_u else '**NOT met**'}) and {p_b:.3f} A balanced; synchronous "
-                          f"bearing force {abs(comp.sync):.1f} N compensated, {abs(bal.sync):.1f} N balanced, "
-                          f"{abs(unb.sync):.1f} N uncompensated.")
+            bounds.append(f"| {g.scenario} | {ratio:.2f}: {'**met**' if ratio <= RATIO_BOUND else '**NOT met**'} | "
+                          f"{_orbit_metrics(unb.run)['steady_max_error_m'] / e_bal:.2f} | "
+                          f"{p_c:.3f} / {p_u:.3f}: {'**met**' if p_c <= p_u else '**NOT met**'} | {p_b:.3f} | "
+                          f"{abs(comp.sync):.1f} / {abs(bal.sync):.1f} / {abs(unb.sync):.1f} |")
+            if p_c > p_u:
+                checks.append(f"* {g.scenario}: the compensated run's peak current is above the uncompensated one's; "
+                              f"its synchronous bearing force is {abs(comp.sync):.1f} N against {abs(bal.sync):.1f} N "
+                              f"for the balanced orbit, the uncompensated run's {abs(unb.sync):.1f} N is below even the "
+                              f"balanced orbit's at {_orbit_metrics(unb.run)['steady_max_error_m'] / e_bal:.2f}x its "
+                              "orbit error: tracking the orbit needs the orbit's force plus the unbalance's.")
         ff = by.get("force-free")
         if g.measure == "force" and ff and bal and unb:
             checks.append(f"* {g.scenario}: synchronous bearing force due to the unbalance "
@@ -365,7 +371,8 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
                           f"(eccentricity {float(ff.run.scenario.instance('plant').parameters.get('unbalance_e', 0)) * 1e6:.2f} um).")
         fig = _plot_group(g, runs, out_dir / "unbalance" / f"{g.scenario}.png")
         figures.append(f"**{g.scenario}** ({g.title}): ![{g.scenario}]({fig.relative_to(out_dir)})")
-    L += ["", *checks, ""]
+    L += ["", "The bounds of issue 19 (ours, not the paper's), on the steady part of each orbit scenario:", "",
+          *bounds, "", *checks, ""]
     for f in figures:
         L += [f, ""]
     return "\n".join(L).rstrip() + "\n"

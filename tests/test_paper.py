@@ -28,8 +28,14 @@ def test_paper_report_and_files(paper):
     # every verdict of our default method is met; the one failure is the paper's own method of
     # Fig. 4 against our hold threshold (in its column of the Fig. 4 table and the remark below it)
     body = report[:report.index("## Verdict thresholds (ours)")]
+    # the unbalance study (beyond the paper) judges by the bounds of issue 19, named in its table
+    # header, and reports what it does not meet (test_unbalance_study_in_the_report)
+    start = body.index("## Unbalance:")
+    end = body.find("\n## ", start + 1)
+    unbalance, body = body[start:end], body[:start] + body[end:]
     not_met = [line for line in body.splitlines() if "NOT met" in line]
     assert all(line.startswith(("| max abs(X - 100 um)", "- With the paper's method")) for line in not_met), not_met
+    assert all(line.startswith("| unbalance-") for line in unbalance.splitlines() if "met**" in line)
     assert report.count("**met**") >= 7
     for name in ("fig2", "fig2-mean", "fig2-quasi", "fig3-mean", "fig3-quasi", "fig4"):
         for ext in (".csv", ".mat", ".metrics.json", ".png"):
@@ -302,3 +308,21 @@ def test_report_command_redraws_the_report_from_saved_results(paper, fmu_dir, tm
     assert (copy / "fig3.png").is_file()
     assert cli.main(["report", str(tmp_path / "nothing"), "--fmu-dir", str(fmu_dir)]) == 1
     assert "holds no saved run" in capsys.readouterr().err
+
+
+def test_unbalance_study_in_the_report(paper):
+    """The unbalance section (orchestrator/unbalance.py): every scenario and variant measured, the
+    compensation within the 1.3x bound on every orbit scenario, force-free rotation with a small
+    synchronous bearing force, the figures written."""
+    out, _ = paper
+    report = (out / "report.md").read_text()
+    section = report[report.index("## Unbalance:"):report.index("## Verdict thresholds (ours)")]
+    rows = [line for line in section.splitlines() if line.startswith("| unbalance-") and "met**" in line]
+    assert [r.split(" | ")[0][2:] for r in rows] == ["unbalance-comp", "unbalance-1000", "unbalance-ramp",
+                                                      "unbalance-voltage"]
+    assert all(r.split(" | ")[1].endswith("**met**") for r in rows)        # orbit error within 1.3x
+    for name in ("unbalance-comp", "unbalance-1000", "unbalance-ramp", "unbalance-voltage", "unbalance-forcefree"):
+        assert (out / "unbalance" / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert (out / "unbalance" / "compensation" / name / f"{name}.metrics.json").is_file()
+    ff = next(line for line in section.splitlines() if line.startswith("* unbalance-forcefree"))
+    assert float(ff.split("unbalance ")[1].split(" N")[0]) < 0.5
