@@ -101,7 +101,7 @@ def default_build_dir() -> Path:
     root = checkout_root()
     if root is not None:
         return root / "build" / "fmu"
-    from .provenance import project_version
+    from .version import project_version
 
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return cache / "maglev-shaft-fmi" / "fmu" / project_version()

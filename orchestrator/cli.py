@@ -112,20 +112,20 @@ def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
 
 
 def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):  # noqa: ANN202
-    """Load (every section and --set checked), run and analyse into ``<out>/<name>/``; a run
-    that fails or is interrupted keeps its rows in ``<out>/<name>.incomplete/``
-    (:func:`orchestrator.report.run_into`)."""
-    from .report import VARIANT_RUNS, run_into, variant_overrides
-    from .scenario import load_scenario
+    """:func:`orchestrator.report.run_and_analyse` with a progress bar on stderr."""
+    from .report import run_and_analyse
 
-    if name in VARIANT_RUNS and not overrides:      # a run of the paper report beyond the built-ins
-        name, overrides = variant_overrides(name)
-    scenario = load_scenario(name, fmu_dir, overrides)
-    progress = _Progress(scenario.name)
+    bars: list[_Progress] = []
+
+    def progress_for(label: str) -> _Progress:
+        bars.append(_Progress(label))
+        return bars[-1]
+
     try:
-        return run_into(scenario, out, progress=progress)
+        return run_and_analyse(name, out, fmu_dir, overrides, progress_for=progress_for)
     finally:
-        progress.close()
+        for bar in bars:
+            bar.close()
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -194,17 +194,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, VARIANT_RUNS, variant_overrides, write_paper_report
+    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, VARIANT_RUNS, load_run, write_paper_report
     from .results import check_writable_dir
-
-    from .scenario import load_scenario
 
     out = check_writable_dir(Path(args.out))
     fmu_dir = _ensure_fmus(args.fmu_dir)
     names = PAPER_SCENARIOS + tuple(VARIANT_RUNS) + (() if args.no_robustness else FAULT_SCENARIOS)
     for name in names:  # every scenario checked before the first runs
-        base, overrides = variant_overrides(name) if name in VARIANT_RUNS else (name, {})
-        load_scenario(base, fmu_dir, overrides)
+        load_run(name, fmu_dir)
     runs = {}
     for name in names:
         log.info("running %s", name)

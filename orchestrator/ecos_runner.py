@@ -24,8 +24,9 @@ import numpy as np
 
 from .errors import MasterError, ScenarioError
 from .mapping import connection_transform
-from .master import RunResult
-from .scenario import Scenario, read_interface
+from .run_result import RunResult
+from .fmu_interface import read_interface
+from .scenario import Scenario
 from .ssp import export_ssp, parameter_set_name
 
 __all__ = ["run_ecos"]

@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .master import RunResult
+    from .run_result import RunResult
 
 __all__ = ["ScenarioError", "SweepError", "MasterError", "FmuCallError", "Interrupted"]
 

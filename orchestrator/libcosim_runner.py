@@ -23,8 +23,9 @@ import numpy as np
 
 from .errors import MasterError, ScenarioError
 from .mapping import connection_transform
-from .master import RunResult
-from .scenario import Scenario, read_interface
+from .run_result import RunResult
+from .fmu_interface import read_interface
+from .scenario import Scenario
 from .ssp import export_ssp
 
 __all__ = ["step_size_ns", "run_libcosim"]

@@ -20,11 +20,8 @@ warning and returns ``None``; the build then keeps PythonFMU's binary (see
 :func:`orchestrator.embedding.prepare_for_hosts`).  Set ``MAGLEV_NATIVE_WRAPPER=0`` to force
 that fallback.
 
-Per-call cost (``tests/c_host/percall.py``: ctypes like FMPy, ShaftPlantCurrent, both binaries
-in one process; full table and method in ``docs/native_wrapper.md``), PythonFMU 0.7 -> ours:
-``fmi2GetReal`` of 0 variables 1.6-1.9 -> 1.2 us, of 7 variables 2.1-2.3 -> 1.5-1.6 us,
-``fmi2SetReal`` of 14 variables 2.8-3.0 -> 1.9-2.1 us, ``fmi2DoStep`` of the plant
-12.6-12.9 -> 12.0-12.4 us (dominated by the model); a ctypes call itself costs 0.11 us.
+Its per-call cost against PythonFMU's binary is measured by ``tests/c_host/percall.py``
+(table and method in ``docs/native_wrapper.md``).
 """
 from __future__ import annotations
 
@@ -37,10 +34,8 @@ import sys
 import sysconfig
 import tempfile
 from pathlib import Path
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .embedding import HostSupport
+from .host_support import HostSupport
 
 __all__ = ["NATIVE_SOURCE_DIR", "bridge_file_name", "find_compiler", "build_native_binaries"]
 
@@ -80,7 +75,7 @@ def _compile(cc: str, folder: Path, source: str, output: str, flags: list[str]) 
         raise RuntimeError(f"compiling {source} failed ({' '.join(cmd)}):\n{done.stderr.strip()}")
 
 
-def build_native_binaries(model_identifier: str, support: "HostSupport", *,
+def build_native_binaries(model_identifier: str, support: HostSupport, *,
                           libpython_soname: str | None = None,
                           recorded_libpython: str | None = None) -> dict[str, bytes] | None:
     """Compile loader and bridge for one FMU.
@@ -90,7 +85,7 @@ def build_native_binaries(model_identifier: str, support: "HostSupport", *,
     model_identifier : str
         The FMU's ``modelIdentifier`` (also the slave class's name).
     support : HostSupport
-        What :func:`orchestrator.embedding.detect_host_support` found: the Python version and
+        What :func:`orchestrator.host_support.detect_host_support` found: the Python version and
         the building interpreter's ``libpython`` (recorded as the last fallback path).
     libpython_soname, recorded_libpython : str, optional
         Override the soname the loader searches for and the recorded absolute path (``""``:

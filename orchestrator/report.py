@@ -9,15 +9,16 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from .errors import Interrupted, MasterError
-from .master import RunResult, run_scenario
+from .master import run_scenario
 from .metrics import compute_metrics, validate_metrics_spec, write_metrics
 from .plots import plot_fig3, plot_run
-from .results import ResultStage
+from .results import ResultStage, failure_reason
+from .run_result import RunResult
 from .scenario import Scenario, load_scenario
 from .status import RunStatus, classify_run
 
 __all__ = ["AnalysedRun", "FAULT_SCENARIOS", "PAPER_SCENARIOS", "THRESHOLDS", "Threshold", "VARIANT_RUNS",
-           "analyse_run", "load_saved_run", "redraw_paper_report", "result_summary", "robustness_section",
+           "analyse_run", "load_run", "load_saved_run", "redraw_paper_report", "result_summary", "robustness_section",
            "run_and_analyse", "run_into", "variant_overrides", "write_paper_report"]
 
 log = logging.getLogger(__name__)
@@ -131,7 +132,7 @@ class AnalysedRun:
 
 def _units(scenario: Scenario) -> dict[str, str]:
     """``{"instance.variable": unit}`` from the FMUs' model descriptions."""
-    from .scenario import read_interface
+    from .fmu_interface import read_interface
 
     units: dict[str, str] = {}
     for inst in scenario.instances:
@@ -187,8 +188,6 @@ def run_into(scenario: Scenario, out_dir: Path,
     results as they were, and its own, if it recorded a row, in ``<out_dir>/<name>.incomplete/``
     with ``INCOMPLETE.txt`` (``MasterError.result`` then names those files).
     """
-    from .master import failure_reason
-
     stage = ResultStage(Path(out_dir) / scenario.name, f"{scenario.name}.csv")
     result: RunResult | None = None
     try:
@@ -250,11 +249,29 @@ def variant_overrides(name: str) -> tuple[str, dict[str, str]]:
                   **{f"controller.{k}": v for k, v in params.items()}}
 
 
+def load_run(name: str, fmu_dir: Path | None = None,
+             overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """The scenario of a run by name: a built-in scenario, a scenario file or, without
+    ``overrides``, one of :data:`VARIANT_RUNS` (:func:`~orchestrator.scenario.load_scenario`)."""
+    if name in VARIANT_RUNS and not overrides:
+        name, overrides = variant_overrides(name)
+    return load_scenario(name, fmu_dir, dict(overrides or {}))
+
+
 def run_and_analyse(name: str, out_dir: Path, fmu_dir: Path | None = None,
                     overrides: Mapping[str, Any] | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> AnalysedRun:
-    """Load, run and analyse one scenario (:func:`run_into`)."""
-    scenario = load_scenario(name, fmu_dir, dict(overrides or {}))
+                    progress: Callable[[int, int], None] | None = None, *,
+                    progress_for: Callable[[str], Callable[[int, int], None]] | None = None
+                    ) -> AnalysedRun:
+    """Load (:func:`load_run`), run and analyse one scenario into ``<out_dir>/<name>/``
+    (:func:`run_into`): ``orchestrate run`` and every run of ``orchestrate paper``.
+
+    ``progress_for(scenario name)``, if given, makes the run's progress callback once the
+    scenario is loaded (instead of ``progress``).
+    """
+    scenario = load_run(name, fmu_dir, overrides)
+    if progress_for is not None:
+        progress = progress_for(scenario.name)
     return run_into(scenario, out_dir, progress=progress)
 
 

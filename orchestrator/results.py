@@ -27,10 +27,13 @@ import errno
 import logging
 import os
 import shutil
+import signal
 import tempfile
 from pathlib import Path
 
-__all__ = ["INCOMPLETE_MARKER", "ResultStage", "check_writable_dir", "check_writable_file"]
+from .errors import Interrupted
+
+__all__ = ["INCOMPLETE_MARKER", "ResultStage", "check_writable_dir", "check_writable_file", "failure_reason"]
 
 log = logging.getLogger(__name__)
 
@@ -223,3 +226,14 @@ class ResultStage:
         log.info("results up to t = %g s kept in %s (marked incomplete: %s)", t, self.incomplete,
                  INCOMPLETE_MARKER)
         return self.incomplete
+
+
+def failure_reason(exc: BaseException) -> str:
+    """One line on why a run ended early, for ``INCOMPLETE.txt``."""
+    if isinstance(exc, Interrupted) and exc.signum != signal.SIGINT:
+        return f"interrupted ({signal.Signals(exc.signum).name})"
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted (Ctrl-C)"
+    if not isinstance(exc, Exception):  # SystemExit, GeneratorExit, ...
+        return f"interrupted ({type(exc).__name__})"
+    return f"failed: {' '.join(str(exc).split()) or type(exc).__name__}"

@@ -59,7 +59,8 @@ from xml.etree import ElementTree as ET
 
 from .errors import ScenarioError
 from .mapping import VariableMap, connection_transform, unit_table
-from .scenario import FmuInterface, Scenario, Value, VariableInfo, read_interface
+from .fmu_interface import FmuInterface, Value, VariableInfo, read_interface
+from .scenario import Scenario
 
 __all__ = ["SSD_NAMESPACES", "parameter_set_name", "system_structure", "export_ssp"]
 

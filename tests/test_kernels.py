@@ -243,28 +243,6 @@ def test_closed_form_observer_gain_equals_ackermann(omega: float) -> None:
     assert np.allclose(np.poly(obs.error_matrix()), np.poly(np.array(poles)), atol=1e-12)
 
 
-@pytest.mark.parametrize("identical", [True, False])
-def test_master_shares_installed_package_only_when_identical(tmp_path: Path, monkeypatch, identical: bool) -> None:
-    """Bundled packages equal to installed ones are imported from the installation (numba cache)."""
-    from orchestrator.master import _share_installed_packages
-
-    name = f"maglev_sharetest_{'same' if identical else 'diff'}"
-    site, resources = tmp_path / "site", tmp_path / "resources"
-    for root, text in ((site, "X = 1\n"), (resources, "X = 1\n" if identical else "X = 2\n")):
-        (root / name).mkdir(parents=True)
-        (root / name / "__init__.py").write_text(text)
-    monkeypatch.syspath_prepend(str(site))
-    monkeypatch.delitem(sys.modules, name, raising=False)
-    try:
-        _share_installed_packages(resources)
-        if identical:
-            assert Path(sys.modules[name].__file__).parent == site / name
-        else:
-            assert name not in sys.modules
-    finally:
-        sys.modules.pop(name, None)
-
-
 def test_planned_bulk_access_equals_pythonfmu() -> None:
     """The slaves' planned get_real/set_real give PythonFMU's results, and type errors (raised
     with ``fmi_error_status``, see maglev_fmi; tests/test_fmi_conformance.py has the rest)."""

@@ -539,7 +539,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     if len(points) < n_all:
         log.warning("sweep %s: %d of %d points repeat an earlier point's settings and are run once",
                     name, n_all - len(points), n_all)
-    # every point's scenario checked now (about 2 ms each), not found as a failed row after
+    # every point's scenario checked now, not found as a failed row after
     # the runs before it
     for p in points:
         try:
