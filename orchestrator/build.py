@@ -38,7 +38,7 @@ from typing import Iterable, Mapping, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-from .embedding import RUNTIME_PACKAGES, host_files, prepare_for_hosts
+from .embedding import RUNTIME_PACKAGES, bundle_hashes, host_files, prepare_for_hosts
 
 __all__ = ["FmuSpec", "FMU_SPECS", "BuildError", "build_fmus", "build_fmu", "default_build_dir",
            "portable_entries", "stale_fmus"]
@@ -117,9 +117,17 @@ def _slave_class(spec: FmuSpec) -> type:
     return getattr(module, spec.model_name)
 
 
-def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> bytes:
-    """Add units and unit definitions, set a content-derived GUID, drop the time stamp, and
-    declare ``needsExecutionTool="false"``.
+def _bundled_modules(spec: FmuSpec) -> tuple[str, ...]:
+    """The top-level Python modules the FMU bundles: its packages and its slave script."""
+    return spec.bundled + (Path(spec.script).stem,)
+
+
+def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str,
+                   bundle: Mapping[str, str] | None = None) -> bytes:
+    """Add units and unit definitions, set a content-derived GUID, drop the time stamp,
+    declare ``needsExecutionTool="false"`` and write the start value of ``bundle_sha256``
+    (:func:`maglev_fmi.bundle_listing` of ``bundle``; the slave reads the same from
+    ``resources/bundle.json`` at run time).
 
     ``needsExecutionTool`` (FMI 2.0, section 4.3.1, and ``fmi2ModelDescription.xsd``): "If
     true, a tool is needed to execute the model and the FMU just contains the communication to
@@ -132,7 +140,7 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
     that carries its own dependencies.  So the flag is ``false`` (PyFMI refuses to load FMUs
     that declare ``true``).
     """
-    from maglev_fmi import UNIT_DEFINITIONS
+    from maglev_fmi import UNIT_DEFINITIONS, bundle_listing
 
     slave = _slave_class(spec)(instance_name="build")
     units = {name: info.unit for name, info in slave.variable_info.items()}
@@ -150,6 +158,8 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str) -> byte
     for sv in root.iter("ScalarVariable"):
         name = sv.get("name", "")
         unit = units.get(name)
+        if name == "bundle_sha256" and bundle and sv.find("String") is not None:
+            sv.find("String").set("start", bundle_listing(dict(bundle)))  # type: ignore[union-attr]
         if name in enumerations:          # PythonFMU wrote an Integer: make it the Enumeration
             type_name, items = enumerations[name]
             if types.setdefault(type_name, items) != items:
@@ -198,9 +208,11 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
              build_site_packages: bool = False, extra: Mapping[str, bytes] | None = None) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {i.filename: zin.read(i) for i in zin.infolist() if not i.is_dir()}
+    # fingerprints of the bundled modules, checked by the entry module in the host process
+    bundle = bundle_hashes(entries, _bundled_modules(spec))
     # loadable outside Python too: libpython entry, entry module (orchestrator.embedding)
     entries = prepare_for_hosts(entries, spec.model_name, Path(spec.script).stem, spec.model_name,
-                                build_site_packages=build_site_packages)
+                                build_site_packages=build_site_packages, bundle=bundle)
     if portable:
         entries.update(portable_entries())
     entries.update(extra or {})          # the compiled kernels (orchestrator.jitcache)
@@ -210,7 +222,7 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
         digest.update(name.encode())
         digest.update(entries[name])
     digest.update(md.split(b"guid=")[0])
-    entries["modelDescription.xml"] = _units_and_xml(spec, md, digest.hexdigest())
+    entries["modelDescription.xml"] = _units_and_xml(spec, md, digest.hexdigest(), bundle)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
@@ -376,7 +388,9 @@ def _is_current(spec: FmuSpec, path: Path) -> bool:
                 return False
             if not all(arc in names and z.read(arc) == src.read_bytes() for arc, src in expected.items()):
                 return False
-            host = host_files(spec.model_name, Path(spec.script).stem, spec.model_name)
+            sources = {arc: src.read_bytes() for arc, src in expected.items()}
+            host = host_files(spec.model_name, Path(spec.script).stem, spec.model_name,
+                              bundle=bundle_hashes(sources, _bundled_modules(spec)))
             if not all(arc in names and z.read(arc) == data for arc, data in host.items()):
                 return False
             # parts an older build lacks: our native wrapper (where this machine can compile

@@ -31,6 +31,16 @@ called by :mod:`orchestrator.build`) fixes both without a compiler:
      collecting those objects then crashed the host (a segmentation fault in about half of
      the runs of a C host, also with ``LD_PRELOAD``);
 
+   * checks the modules it bundles against the process (:func:`boot_source`): one Python
+     process holds one module per name, so where another FMU (or the host itself) has
+     already imported ``maglev_control`` etc., this FMU would run that copy's code.  The
+     build records the SHA-256 of each bundled module's sources in ``resources/bundle.json``
+     (:func:`bundle_hashes`, :func:`tree_sha256`); an equal module already loaded is shared
+     (as before), a different one makes the FMU refuse to start (the stand-in slave below,
+     naming the module, both fingerprints and origins, and what to do).  The boot module's
+     own name carries a fingerprint of the bundle (:func:`boot_module_name`), so that two
+     builds of the same model in one process each run their own boot module;
+
    and then imports the slave class, which PythonFMU finds as before.  If that import fails
    (a missing package, another Python version), a stand-in slave of the same name reports
    what is missing and what to install, with status error at instantiation and at every
@@ -48,22 +58,129 @@ kernels) in that interpreter's own ``site-packages``, unless the FMU is a portab
 """
 from __future__ import annotations
 
+import hashlib
+import inspect
+import json
 import logging
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Iterable, Mapping, Sequence
 
 from .host_support import RUNTIME_PACKAGES, HostSupport, detect_host_support
 
 __all__ = ["HostSupport", "detect_host_support", "boot_module_name", "boot_source",
-           "prepare_for_hosts", "host_files", "RUNTIME_PACKAGES"]
+           "prepare_for_hosts", "host_files", "RUNTIME_PACKAGES", "source_files", "tree_sha256",
+           "bundle_hashes", "bundle_mismatch"]
 
 log = logging.getLogger(__name__)
 
 
-def boot_module_name(script_stem: str) -> str:
-    """Name of the generated entry module of the FMU whose slave script is ``script_stem``."""
-    return f"fmuboot_{script_stem}"
+def source_files(root: str) -> list[tuple[str, bytes]]:
+    """``(relative POSIX path, content)`` of the Python sources of a package folder (every
+    ``*.py`` below it, ``__pycache__`` left out) or of one module file (its file name);
+    ``[]`` where nothing is readable.
+
+    Standard library only: the FMU's boot module runs this very function (its source is
+    written into the boot module).
+    """
+    import os
+
+    if os.path.isfile(root):
+        try:
+            with open(root, "rb") as f:
+                return [(os.path.basename(root), f.read())]
+        except OSError:
+            return []
+    out = []
+    for folder, dirs, names in os.walk(root):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(names):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                try:
+                    with open(path, "rb") as f:
+                        out.append((os.path.relpath(path, root).replace(os.sep, "/"), f.read()))
+                except OSError:
+                    pass
+    return out
+
+
+def tree_sha256(files: Iterable[tuple[str, bytes]]) -> str:
+    """SHA-256 of a module's sources: over the ``(relative path, content)`` pairs sorted by
+    path, each as ``len:path``, ``len:content`` (Windows line ends read as ``\\n``).
+
+    Standard library only (run by the FMU's boot module, see :func:`source_files`).
+    """
+    import hashlib
+
+    digest = hashlib.sha256()
+    for rel, data in sorted(files):
+        name = rel.encode()
+        data = data.replace(b"\r\n", b"\n")
+        digest.update(b"%d:%s%d:" % (len(name), name, len(data)))
+        digest.update(data)
+    return digest.hexdigest()
+
+
+def bundle_hashes(entries: Mapping[str, bytes], modules: Sequence[str]) -> dict[str, str]:
+    """``{name: sha256}`` (:func:`tree_sha256`) of the bundled modules named, from the FMU's
+    archive entries: the package ``resources/<name>/`` or the module ``resources/<name>.py``.
+
+    Raises
+    ------
+    ValueError
+        If a module is not in ``entries``.
+    """
+    out: dict[str, str] = {}
+    for name in modules:
+        single = f"resources/{name}.py"
+        prefix = f"resources/{name}/"
+        files = [(arc[len(prefix):], data) for arc, data in entries.items()
+                 if arc.startswith(prefix) and arc.endswith(".py") and "/__pycache__/" not in arc]
+        if single in entries:
+            files.append((f"{name}.py", entries[single]))
+        if not files:
+            raise ValueError(f"module {name} is not bundled (no resources/{name}/ or resources/{name}.py)")
+        out[name] = tree_sha256(files)
+    return dict(sorted(out.items()))
+
+
+def boot_module_name(script_stem: str, bundle: Mapping[str, str] | None = None) -> str:
+    """Name of the generated entry module of the FMU whose slave script is ``script_stem``.
+
+    With the FMU's ``bundle`` (:func:`bundle_hashes`) the name ends in 12 hex digits of its
+    fingerprint: hosts import the entry module by name, so two builds of one model in one
+    process would otherwise share the first one's entry module and classes unchecked.
+    """
+    if not bundle:
+        return f"fmuboot_{script_stem}"
+    tag = hashlib.sha256(";".join(f"{k}={v}" for k, v in sorted(bundle.items())).encode()).hexdigest()
+    return f"fmuboot_{script_stem}_{tag[:12]}"
+
+
+def bundle_mismatch(bundles: Mapping[str, tuple[str, Mapping[str, str]]]) -> str | None:
+    """The one-line reason why FMUs cannot share one process, or ``None``.
+
+    Parameters
+    ----------
+    bundles : mapping
+        Instance name -> (FMU file name, ``{module: sha256}`` of its ``bundle_sha256``).
+
+    A module bundled by two FMUs with different contents is a mismatch: one Python process
+    imports it once, so one of the FMUs would run the other's code.
+    """
+    seen: dict[str, tuple[str, str, str]] = {}
+    for inst, (file, modules) in bundles.items():
+        for name, sha in sorted(modules.items()):
+            first = seen.setdefault(name, (inst, file, sha))
+            if first[2] != sha:
+                return (f"the FMUs bundle different versions of the Python module {name}: "
+                        f"{first[0]} ({first[1]}) has {first[2][:16]}, {inst} ({file}) has {sha[:16]}; "
+                        "FMUs in one process share one Python interpreter, which imports a module "
+                        "once, so build them from one checkout (`orchestrate build`) or run them "
+                        "in separate processes")
+    return None
 
 
 _BOOT_TEMPLATE = """\
@@ -75,17 +192,89 @@ global symbol scope), sets the import path (this FMU's resources/ first; its bun
 site-packages/ of a portable build before the interpreter's own packages; folders recorded
 at build time only if the build asked for them, only where they exist and are safe, and
 always after the interpreter's own entries) and compensates PythonFMU 0.7's stray release of
-this namespace.  If the slave class cannot be imported (a missing package, another Python
-version), a stand-in slave of the same name reports why, at instantiation and at every
-call, with status error and on standard error.  PythonFMU executes this file a second time
-to find the class: every step is idempotent.
+this namespace.  It then checks the Python modules this FMU bundles (resources/bundle.json)
+against those the process has already imported under the same names: an equal one is
+shared, a different one (another build's) makes the FMU refuse to start.  If the slave class
+cannot be imported (a missing package, another Python version) or a bundled module collides,
+a stand-in slave of the same name reports why, at instantiation and at every call, with
+status error and on standard error.  PythonFMU executes this file a second time to find the
+class: every step is idempotent.
 \"\"\"
+from __future__ import annotations
+
 import os as _os
 import sys as _sys
 
 _MODEL = {model!r}
 _BUILD_PYTHON = {python_version!r}
 _SITE_DIRS = {site_dirs!r}
+BUNDLE_FILE = {bundle_file!r}
+#: attribute of a module imported by one of our FMUs: {{"sha256": ..., "origin": ...}}
+_TAG = "__maglev_bundle__"
+
+
+{helpers}
+
+
+def _loaded_fingerprint(module):
+    \"\"\"(sha256 or None, origin) of a module the process has already imported.\"\"\"
+    tag = getattr(module, _TAG, None)
+    if isinstance(tag, dict) and tag.get("sha256"):
+        return tag["sha256"], str(tag.get("origin"))   # recorded at its import: files may be gone
+    paths = list(getattr(module, "__path__", None) or ())
+    root = paths[0] if paths else getattr(module, "__file__", None)
+    if not root:
+        return None, "%r, which has no source files" % (module,)
+    files = source_files(root)
+    if not files:
+        return None, "%s, whose files no longer exist" % root
+    return tree_sha256(files), root
+
+
+def _bundle_problem(here):
+    \"\"\"Why this FMU must not start in this process (a bundled module collides), or None.\"\"\"
+    bundle = read_bundle(here)
+
+    def check(name):
+        module = _sys.modules.get(name)
+        if module is None:
+            return None
+        loaded, origin = _loaded_fingerprint(module)
+        if origin == here or origin.startswith(here + _os.sep):
+            origin = "FMU %s (%s)" % (_MODEL, here)
+        if loaded == bundle[name]:
+            if getattr(module, _TAG, None) is None:
+                try:
+                    setattr(module, _TAG, {{"sha256": loaded, "origin": origin}})
+                except (AttributeError, TypeError):
+                    pass
+            return None
+        theirs = ("sha256 %s, from %s" % (loaded[:16], origin) if loaded
+                  else "from %s: its content cannot be checked" % origin)
+        return ("FMU %s cannot start in this process: its bundled Python module %s (sha256 %s, "
+                "in %s) differs from the %s this process has already imported (%s). A Python "
+                "process holds one module per name, so this FMU would run the other copy's "
+                "code. Use FMUs built from one checkout together (orchestrate build), or run "
+                "FMUs of different builds in separate processes." % (
+                    _MODEL, name, bundle[name][:16], here, name, theirs))
+
+    names = sorted(bundle)
+    for name in names:                  # what others imported before this FMU: nothing run yet
+        problem = check(name)
+        if problem:
+            return problem
+    import importlib
+
+    for name in names:                  # ours, imported from here (first on sys.path) and tagged
+        if name not in _sys.modules:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 - the slave's import below reports it
+                continue
+        problem = check(name)
+        if problem:
+            return problem
+    return None
 
 
 def _embedded():
@@ -136,8 +325,9 @@ def _safe_folder(path):
 
 def _set_path():
     here = _os.path.dirname(_os.path.abspath(__file__))
-    if here not in _sys.path:
-        _sys.path.insert(0, here)
+    while here in _sys.path:        # first, also where another FMU's folder went before it
+        _sys.path.remove(here)
+    _sys.path.insert(0, here)
     bundled = _os.path.join(here, "site-packages")      # orchestrate build --portable
     if _os.path.isdir(bundled) and bundled not in _sys.path:
         at = next((i for i, p in enumerate(_sys.path)
@@ -251,20 +441,46 @@ if _embedded():
     _promote_libpython()
 _set_path()
 _pin_namespace()
-try:
-    from {slave_module} import {slave_class}  # noqa: E402 - the slave class PythonFMU looks for
-except Exception as _exc:  # noqa: BLE001 - any failure must reach the user
-    {slave_class} = _stand_in({slave_class!r}, _why_not(_exc))
-    del _exc
+_HERE = _os.path.dirname(_os.path.abspath(__file__))
+_COLLISION = _bundle_problem(_HERE)
+if _COLLISION:
+    {slave_class} = _stand_in({slave_class!r}, _COLLISION)
+    while _HERE in _sys.path:        # our copies must not shadow a later FMU's
+        _sys.path.remove(_HERE)
+else:
+    try:
+        from {slave_module} import {slave_class}  # noqa: E402 - the slave class PythonFMU looks for
+    except Exception as _exc:  # noqa: BLE001 - any failure must reach the user
+        {slave_class} = _stand_in({slave_class!r}, _why_not(_exc))
+        del _exc
 #: The slave class (read by the project's native FMI wrapper).
 FMU_SLAVE_CLASS = {slave_class}
 _install_exit_guard()
 """
 
 
+def _boot_helpers() -> str:
+    """Source of the functions the boot module shares with the build and the slaves."""
+    from maglev_fmi import read_bundle
+
+    return "\n\n".join(inspect.getsource(f).strip() for f in (source_files, tree_sha256, read_bundle))
+
+
 def boot_source(model_name: str, slave_module: str, slave_class: str,
                 support: HostSupport | None = None, *, build_site_packages: bool = False) -> bytes:
     """Source of the FMU's entry module (see the module docstring).
+
+    Bundled modules: the boot module reads ``resources/bundle.json`` (``{name: sha256}``,
+    written by :func:`prepare_for_hosts`).  For each name the process has already imported
+    it compares that module's fingerprint with the bundled one: the one its importing FMU
+    recorded on the module (``__maglev_bundle__``, so it holds also after that FMU's
+    extraction folder was deleted), else :func:`tree_sha256` of the files at its
+    ``__path__`` (a checkout the host process imported).  Then it imports the bundled
+    modules not yet loaded from its own ``resources/`` (first on ``sys.path``), checks them
+    the same way, and records its fingerprint on each.  Any difference, or a loaded module
+    whose content cannot be read, gives the stand-in slave with a message naming the module,
+    both fingerprints and origins, and what to do.  Without ``bundle.json`` nothing is
+    checked.
 
     Parameters
     ----------
@@ -283,18 +499,28 @@ def boot_source(model_name: str, slave_module: str, slave_class: str,
         interpreter's own entries.
     """
     support = support or detect_host_support()
+    from maglev_fmi import BUNDLE_FILE
+
     return _BOOT_TEMPLATE.format(model=model_name, python_version=support.python_version,
                                  site_dirs=support.site_dirs if build_site_packages else (),
+                                 bundle_file=BUNDLE_FILE, helpers=_boot_helpers(),
                                  slave_module=slave_module, slave_class=slave_class).encode()
 
 
 def host_files(model_name: str, slave_module: str, slave_class: str,
-               support: HostSupport | None = None, *, build_site_packages: bool = False) -> dict[str, bytes]:
-    """The ``resources/`` entries :func:`prepare_for_hosts` adds or replaces."""
-    boot = boot_module_name(slave_module)
+               support: HostSupport | None = None, *, build_site_packages: bool = False,
+               bundle: Mapping[str, str] | None = None) -> dict[str, bytes]:
+    """The ``resources/`` entries :func:`prepare_for_hosts` adds or replaces (``bundle``: see
+    :func:`prepare_for_hosts`)."""
+    boot = boot_module_name(slave_module, bundle)
     source = boot_source(model_name, slave_module, slave_class, support,
                          build_site_packages=build_site_packages)
-    return {f"resources/{boot}.py": source, "resources/slavemodule.txt": boot.encode()}
+    out = {f"resources/{boot}.py": source, "resources/slavemodule.txt": boot.encode()}
+    if bundle:
+        from maglev_fmi import BUNDLE_FILE
+
+        out[f"resources/{BUNDLE_FILE}"] = (json.dumps(dict(sorted(bundle.items())), indent=1) + "\n").encode()
+    return out
 
 
 def _patch_binary(data: bytes, support: HostSupport) -> bytes:
@@ -313,7 +539,8 @@ def _patch_binary(data: bytes, support: HostSupport) -> bytes:
 def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: str,
                       slave_class: str, support: HostSupport | None = None, *,
                       build_site_packages: bool = False,
-                      native_wrapper: bool = True) -> dict[str, bytes]:
+                      native_wrapper: bool = True,
+                      bundle: Mapping[str, str] | None = None) -> dict[str, bytes]:
     """Return the FMU's archive entries made loadable outside Python (module docstring).
 
     Parameters
@@ -331,6 +558,10 @@ def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: 
         (:func:`orchestrator.native_build.build_native_binaries`; default).  Where that is
         not possible (no C compiler), or with ``False``, PythonFMU's binary is kept and
         patched as above.
+    bundle : mapping, optional
+        ``{module name: sha256}`` of the Python modules the FMU bundles (:func:`bundle_hashes`):
+        written to ``resources/bundle.json`` and checked by the boot module against the
+        process (:func:`boot_source`); also fingerprinted in the boot module's name.
 
     Raises
     ------
@@ -340,7 +571,7 @@ def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: 
     support = support or detect_host_support()
     out = dict(entries)
     out.update(host_files(model_name, slave_module, slave_class, support,
-                          build_site_packages=build_site_packages))
+                          build_site_packages=build_site_packages, bundle=bundle))
     # our own FMI wrapper (orchestrator.native_build) replaces PythonFMU's Linux binary where
     # a C compiler exists; it needs no patchelf.  Otherwise PythonFMU's binary is patched.
     from .native_build import build_native_binaries

@@ -86,7 +86,7 @@ from pythonfmu.enums import Fmi2Status
 
 __all__ = ["ModelSlave", "VariableInfo", "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
            "FmiStateError", "VariableAccessError", "VariableTypeError", "StepSizeError",
-           "InitializationError"]
+           "InitializationError", "BUNDLE_FILE", "read_bundle", "bundle_listing", "parse_bundle_listing"]
 
 
 def pin_slave_module(module_name: str) -> None:
@@ -99,6 +99,44 @@ def pin_slave_module(module_name: str) -> None:
     module = sys.modules.get(module_name)
     if module is not None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
+
+#: The file in ``resources/`` where the build records the SHA-256 of every Python module the FMU
+#: bundles (``{name: sha256}``, see :func:`orchestrator.embedding.tree_sha256`).  The FMU's boot
+#: module compares it with what the process has already imported under those names.
+BUNDLE_FILE = "bundle.json"
+
+
+def read_bundle(resources: str | None) -> dict[str, str]:
+    """``{module name: sha256}`` of the modules bundled in the FMU whose ``resources/`` folder
+    is ``resources`` (:data:`BUNDLE_FILE`); ``{}`` without a folder or a readable record.
+
+    Standard library only: the FMU's boot module runs this very function (its source is
+    written into the boot module) before it imports any bundled package.
+    """
+    import json
+    import os
+
+    if not resources:
+        return {}
+    try:
+        with open(os.path.join(resources, BUNDLE_FILE), encoding="utf-8") as f:
+            data = json.load(f)
+    except (OSError, ValueError):
+        return {}
+    return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+
+def bundle_listing(bundle: dict[str, str]) -> str:
+    """The value of the String constant ``bundle_sha256``: ``name=sha256`` per bundled module,
+    sorted by name, joined by ``;`` (inverse: :func:`parse_bundle_listing`)."""
+    return ";".join(f"{name}={sha}" for name, sha in sorted(bundle.items()))
+
+
+def parse_bundle_listing(text: str) -> dict[str, str]:
+    """``{name: sha256}`` from a ``bundle_sha256`` value (:func:`bundle_listing`); items
+    without ``=`` are ignored."""
+    return {name: sha for name, _, sha in (item.partition("=") for item in text.split(";")) if name and sha}
+
 
 #: SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) and factor of every unit we use,
 #: written to ``<UnitDefinitions>`` of ``modelDescription.xml`` by the build.
@@ -310,10 +348,20 @@ class ModelSlave(Fmi2Slave):
             self._input_names.append(name)
 
     def declare_fingerprint(self, sha256: str) -> None:
-        """Declare ``model_sha256``: String, local, constant; the master refuses to couple FMUs
-        whose bundled models differ (docs/design.md section 10)."""
+        """Declare the fingerprints, String local constants; the master refuses to couple FMUs
+        whose bundled code differs (docs/design.md section 10).
+
+        * ``model_sha256``: ``sha256``, the shaft model's sources (:data:`maglev_shaft.MODEL_SHA256`);
+        * ``bundle_sha256``: every bundled Python module, ``name=sha256;...``
+          (:func:`bundle_listing` of the FMU's :data:`BUNDLE_FILE`; ``""`` outside an FMU, e.g.
+          when the build instantiates the class: the build writes the value into
+          ``modelDescription.xml``).
+        """
         self.declare("model_sha256", "local", None, "SHA-256 of the bundled shaft model sources",
                      sha256, kind="String", variability="constant")
+        self.declare("bundle_sha256", "local", None,
+                     "SHA-256 of the sources of each bundled Python module (name=sha256;...)",
+                     bundle_listing(read_bundle(self.resources)), kind="String", variability="constant")
 
     # ------------------------------------------------------------------ hooks
     def _initialize(self) -> None:
