@@ -15,8 +15,9 @@ Next to ``<name>.csv`` and ``<name>.mat`` the master writes (:func:`write_run_fi
 ``<name>.provenance.json``
     Project name, version (package metadata) and git commit (if the package runs from a
     git checkout), Python and library versions, the scenario's source and the settings that
-    differ from it (``overrides``), each FMU's file name, path, SHA-256, GUID and
-    ``model_sha256``, the columns with their units, and the names of the other files.
+    differ from it (``overrides``), each FMU's file name, path, SHA-256, GUID,
+    ``model_sha256`` and ``bundle_sha256`` (``{module: sha256}`` of its bundled Python
+    modules), the columns with their units, and the names of the other files.
     ``<name>.metrics.json`` refers to it (``run.provenance``).
 
 :func:`find_run` reads a result folder back (``orchestrate plot RUN_DIR``).
@@ -325,9 +326,15 @@ def _fmu_entry(iface: "FmuInterface") -> dict[str, Any]:
     st = path.stat()
     var = iface.variables.get("model_sha256")
     model_hash = var.start if var is not None and var.kind == "string" else None
+    bundle = iface.variables.get("bundle_sha256")
+    from maglev_fmi import parse_bundle_listing
+
+    bundled = (parse_bundle_listing(bundle.start) if bundle is not None and bundle.kind == "string"
+               and bundle.start else None)
     return {"file": path.name, "path": str(path), "file_sha256": _file_sha256(path, st.st_size,
                                                                                 st.st_mtime_ns),
-            "guid": iface.guid, "model_sha256": model_hash, "model_name": iface.model_name,
+            "guid": iface.guid, "model_sha256": model_hash, "bundle_sha256": bundled,
+            "model_name": iface.model_name,
             "fmi_version": iface.fmi_version, "generation_tool": iface.generation_tool}
 
 

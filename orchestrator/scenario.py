@@ -842,7 +842,9 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
       value) needs ``Ta / step_size`` to be an integer (relative tolerance :data:`GRID_RTOL`);
     * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
       declare the same value (FMUs in one process share one Python interpreter, so their
-      bundled model modules must be identical; docs/design.md section 10);
+      bundled model modules must be identical; docs/design.md section 10), and a Python
+      module bundled by several FMUs (their ``bundle_sha256``) must have the same SHA-256 in
+      each (:func:`orchestrator.embedding.bundle_mismatch`);
     * units: connected variables have the same unit (a mapping converts between units, :mod:`orchestrator.mapping`).
 
     Raises
@@ -875,6 +877,17 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
         raise ScenarioError(f"the FMUs bundle different models (model_sha256 differs: {listing}); "
                             "FMUs in one process share one Python interpreter, so they must be "
                             "built from one checkout (run `orchestrate build`)")
+    from maglev_fmi import parse_bundle_listing
+
+    from .embedding import bundle_mismatch
+
+    bundles = {inst.name: (interfaces[inst.name].path.name, parse_bundle_listing(var.start))
+               for inst in scenario.instances
+               if (var := interfaces[inst.name].variables.get("bundle_sha256")) is not None
+               and var.kind == "string" and var.variability == "constant" and var.start}
+    mismatch = bundle_mismatch(bundles)
+    if mismatch:
+        raise ScenarioError(mismatch)
     _check_connection_units(scenario, interfaces)
 
 
