@@ -66,6 +66,9 @@ def test_set_value_is_in_resolved_scenario_and_provenance(run: RunFiles, fmu_dir
         assert entry["file"] == inst.fmu.name
         assert entry["guid"] == iface.guid
         assert entry["model_sha256"] == iface.variables["model_sha256"].start
+        listing = iface.variables["bundle_sha256"].start
+        assert ";".join(f"{k}={v}" for k, v in entry["bundle_sha256"].items()) == listing
+        assert {"maglev_shaft", "maglev_fmi"} <= set(entry["bundle_sha256"])
         assert len(entry["file_sha256"]) == 64
     # metrics.json points at the provenance
     metrics = json.loads((run.folder / f"{NAME}.metrics.json").read_text(encoding="utf-8"))
