@@ -248,6 +248,15 @@ def _bundle_problem(here):
                     setattr(module, _TAG, {{"sha256": loaded, "origin": origin}})
                 except (AttributeError, TypeError):
                     pass
+            # shared: submodules not imported yet are found in our (identical) copy too, e.g.
+            # after simulate_fmu deleted the first FMU's folder
+            paths = getattr(module, "__path__", None)
+            mine = _os.path.join(here, name)
+            if paths is not None and mine not in paths and _os.path.isdir(mine):
+                try:
+                    paths.append(mine)
+                except (AttributeError, TypeError):
+                    pass
             return None
         theirs = ("sha256 %s, from %s" % (loaded[:16], origin) if loaded
                   else "from %s: its content cannot be checked" % origin)
@@ -477,10 +486,13 @@ def boot_source(model_name: str, slave_module: str, slave_class: str,
     extraction folder was deleted), else :func:`tree_sha256` of the files at its
     ``__path__`` (a checkout the host process imported).  Then it imports the bundled
     modules not yet loaded from its own ``resources/`` (first on ``sys.path``), checks them
-    the same way, and records its fingerprint on each.  Any difference, or a loaded module
-    whose content cannot be read, gives the stand-in slave with a message naming the module,
-    both fingerprints and origins, and what to do.  Without ``bundle.json`` nothing is
-    checked.
+    the same way, and records its fingerprint on each.  A shared package gets this FMU's copy
+    at the end of its ``__path__``: its submodules not imported yet (the plant's
+    ``maglev_shaft.dynamics`` after a controller imported ``maglev_shaft``) are then found
+    also after the first FMU's extraction folder was deleted, and they are the same bytes.
+    Any difference, or a loaded module whose content cannot be read, gives the stand-in slave
+    with a message naming the module, both fingerprints and origins, and what to do.  Without
+    ``bundle.json`` nothing is checked.
 
     Parameters
     ----------

@@ -53,6 +53,14 @@ for item in json.loads(sys.argv[1]):
     if "import" in item:              # the host itself imports a package first
         out.append({"imported": __import__(item["import"]).__file__})
         continue
+    if "module_file" in item:
+        out.append({"file": sys.modules[item["module_file"]].__file__})
+        continue
+    if item.get("no_checkout"):       # as a user's environment: no editable install of ours
+        sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in str(getattr(f, "__module__", ""))
+                            and "__editable__" not in type(f).__module__]
+        out.append({"meta_path": [repr(f) for f in sys.meta_path]})
+        continue
     if item.get("simulate"):          # simulate_fmu extracts and deletes its folder
         res = fmpy.simulate_fmu(item["fmu"], stop_time=0.003, step_size=1e-3)
         out.append({"fmu": item["fmu"], "ok": True, "rows": len(res)})
@@ -264,6 +272,23 @@ def test_the_recorded_hash_holds_after_the_folder_is_deleted(fmu_dir: Path, othe
     text = [m for status, m in refused["log"] if status == 3][-1]
     assert _bundle(fmu_dir / "ShaftControllerCurrent.fmu")["maglev_control"][:16] in text
     assert "FMU ShaftControllerCurrent (" in text
+
+
+def test_a_shared_package_finds_its_submodules_after_the_folder_is_deleted(fmu_dir: Path,
+                                                                         tmp_path: Path) -> None:
+    """The controller imports maglev_shaft, simulate_fmu deletes its folder; the plant needs
+    maglev_shaft.dynamics, which the controller never imported: it comes from the plant's own
+    (identical) copy, not from a checkout (no editable install in this process)."""
+    res = _host([{"no_checkout": True},
+                 {"fmu": str(fmu_dir / "ShaftControllerCurrent.fmu"), "simulate": True},
+                 {"fmu": str(fmu_dir / "ShaftPlantCurrent.fmu"), "simulate": True},
+                 {"module_file": "maglev_shaft.dynamics"}, {"module_file": "maglev_shaft"}], tmp_path)
+    assert not any("editable" in f.lower() for f in res["steps"][0]["meta_path"])
+    assert res["steps"][1]["ok"] and res["steps"][2]["ok"], res["steps"]
+    dynamics, package = res["steps"][3]["file"], res["steps"][4]["file"]
+    assert "/resources/maglev_shaft/dynamics.py" in dynamics and not dynamics.startswith(str(Path(maglev_control.__file__).resolve().parents[2]))
+    assert Path(dynamics).parent != Path(package).parent      # the plant's copy, the controller's package
+    assert res["tags"]["maglev_shaft"]["origin"].startswith("FMU ShaftControllerCurrent (")
 
 
 def test_a_package_the_host_imported_itself(fmu_dir: Path, patched_src: Path, tmp_path: Path) -> None:
