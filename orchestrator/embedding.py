@@ -487,9 +487,9 @@ def boot_source(model_name: str, slave_module: str, slave_class: str,
     ``__path__`` (a checkout the host process imported).  Then it imports the bundled
     modules not yet loaded from its own ``resources/`` (first on ``sys.path``), checks them
     the same way, and records its fingerprint on each.  A shared package gets this FMU's copy
-    at the end of its ``__path__``: its submodules not imported yet (the plant's
-    ``maglev_shaft.dynamics`` after a controller imported ``maglev_shaft``) are then found
-    also after the first FMU's extraction folder was deleted, and they are the same bytes.
+    at the end of its ``__path__``: its submodules imported later are then found also after
+    the first FMU's extraction folder was deleted (``simulate_fmu`` deletes it), and they are
+    the same bytes.
     Any difference, or a loaded module whose content cannot be read, gives the stand-in slave
     with a message naming the module, both fingerprints and origins, and what to do.  Without
     ``bundle.json`` nothing is checked.

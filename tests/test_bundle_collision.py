@@ -53,8 +53,8 @@ for item in json.loads(sys.argv[1]):
     if "import" in item:              # the host itself imports a package first
         out.append({"imported": __import__(item["import"]).__file__})
         continue
-    if "module_file" in item:
-        out.append({"file": sys.modules[item["module_file"]].__file__})
+    if "module_file" in item:         # imported now if not yet
+        out.append({"file": __import__(item["module_file"], fromlist=["_"]).__file__})
         continue
     if item.get("no_checkout"):       # as a user's environment: no editable install of ours
         sys.meta_path[:] = [f for f in sys.meta_path if "__editable__" not in str(getattr(f, "__module__", ""))
@@ -276,19 +276,21 @@ def test_the_recorded_hash_holds_after_the_folder_is_deleted(fmu_dir: Path, othe
 
 def test_a_shared_package_finds_its_submodules_after_the_folder_is_deleted(fmu_dir: Path,
                                                                          tmp_path: Path) -> None:
-    """The controller imports maglev_shaft, simulate_fmu deletes its folder; the plant needs
-    maglev_shaft.dynamics, which the controller never imported: it comes from the plant's own
-    (identical) copy, not from a checkout (no editable install in this process)."""
+    """ShaftControllerCurrent imports maglev_control, simulate_fmu deletes its folder; the PID
+    FMU shares the package. A submodule imported only now (maglev_control.shaft_controller_pid,
+    which no slave imports) comes from the PID FMU's own identical copy, not from a checkout
+    (no editable install in this process)."""
     res = _host([{"no_checkout": True},
                  {"fmu": str(fmu_dir / "ShaftControllerCurrent.fmu"), "simulate": True},
-                 {"fmu": str(fmu_dir / "ShaftPlantCurrent.fmu"), "simulate": True},
-                 {"module_file": "maglev_shaft.dynamics"}, {"module_file": "maglev_shaft"}], tmp_path)
+                 {"fmu": str(fmu_dir / "ShaftControllerPID.fmu"), "steps": 1},
+                 {"module_file": "maglev_control.shaft_controller_pid"}, {"module_file": "maglev_control"}],
+                tmp_path)
     assert not any("editable" in f.lower() for f in res["steps"][0]["meta_path"])
     assert res["steps"][1]["ok"] and res["steps"][2]["ok"], res["steps"]
-    dynamics, package = res["steps"][3]["file"], res["steps"][4]["file"]
-    assert "/resources/maglev_shaft/dynamics.py" in dynamics and not dynamics.startswith(str(Path(maglev_control.__file__).resolve().parents[2]))
-    assert Path(dynamics).parent != Path(package).parent      # the plant's copy, the controller's package
-    assert res["tags"]["maglev_shaft"]["origin"].startswith("FMU ShaftControllerCurrent (")
+    late, package = res["steps"][3]["file"], res["steps"][4]["file"]
+    assert late == f"{res['steps'][2]['unzipdir']}/resources/maglev_control/shaft_controller_pid.py"
+    assert not Path(package).exists()                     # the first FMU's package, folder deleted
+    assert res["tags"]["maglev_control"]["origin"].startswith("FMU ShaftControllerCurrent (")
 
 
 def test_a_package_the_host_imported_itself(fmu_dir: Path, patched_src: Path, tmp_path: Path) -> None:
