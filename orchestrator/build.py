@@ -368,10 +368,18 @@ def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None, 
     from .jitcache import kernel_cache
 
     # numba's cache of every kernel signature, compiled once for a portable CPU target
-    cache = kernel_cache([_package_dir(p) for p in sorted({p for s in FMU_SPECS for p in s.bundled})])
+    cache = kernel_cache([_package_dir(p) for p in sorted({p for s in FMU_SPECS for p in s.bundled})],
+                         _build_without_kernels)
     return [build_fmu(s, out_dir, portable=portable, build_site_packages=build_site_packages,
                       kernel_cache=cache)
             for s in specs]
+
+
+def _build_without_kernels(out_dir: Path) -> None:
+    """Every FMU without compiled kernels into ``out_dir``: what the kernel cache is compiled
+    from (:func:`orchestrator.jitcache.kernel_cache`)."""
+    for spec in FMU_SPECS:
+        build_fmu(spec, out_dir, kernel_cache=None)
 
 
 def _is_current(spec: FmuSpec, path: Path) -> bool:

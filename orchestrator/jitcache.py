@@ -1,25 +1,26 @@
 """The compiled kernels every FMU ships: numba's cache built at FMU build time.
 
-``orchestrate build`` (:func:`orchestrator.build.build_fmus`) calls :func:`kernel_cache` once:
-it builds the four FMUs without a cache into a temporary folder and runs
+``orchestrate build`` (:func:`orchestrator.build.build_fmus`) calls :func:`kernel_cache` once,
+with a function that builds the FMUs without a cache into a folder (this module does not
+build FMUs itself).  :func:`kernel_cache` has the FMUs built into a temporary folder and runs
 :data:`EXERCISE_SCENARIOS` (current and voltage control, mean-value and quasi-continuous,
 with and without the disturbance feedback, touchdown on the backup bearings, sensor
 drop-outs, ...) through the master in a fresh Python process with ``NUMBA_CPU_NAME=generic``
 (a portable x86-64 target: ``magic_tuple`` is ``(triple, 'generic', '')``) and
 ``PYTHONHASHSEED=0``, compiling every kernel signature the FMUs use into an empty per-user
 cache root (:data:`maglev_shaft._jit.CACHE_DIR_ENV`).  Then each group of
-:data:`EXERCISE_GROUPS` (the current pair, the voltage pair) runs again in a process that loads
-everything from that cache; only the files loaded are kept (the kernels called from Python,
-not their inlined callees: 14 of 66 files).  :func:`entries_for` selects, per FMU, the files
-its group loaded from the modules of the packages it bundles, as
+:data:`EXERCISE_GROUPS` (the current pair, the voltage pair, the PID controller) runs again in
+a process that loads everything from that cache; only the files loaded are kept (the kernels
+called from Python, not their inlined callees).  :func:`entries_for` selects, per FMU, the
+files its group loaded from the modules of the packages it bundles, as
 ``resources/maglev_numba_cache/<content key>/<module>/...`` (read at run time by
 :mod:`maglev_shaft._jit`).
 
-Determinism: the files are byte-identical from run to run and from folder to folder once (a)
-the hash seed is fixed (numba's type codes in the pickled signatures follow set iteration
-order), (b) the type-annotation text, which holds memory addresses and the source path, is
-not cached (:mod:`maglev_shaft._jit`), and (c) no kernel contains a numpy array expression
-(numba names those functions after their memory address).  The result is kept below
+The files are byte-identical from run to run and from folder to folder because (a) the hash
+seed is fixed (numba's type codes in the pickled signatures follow set iteration order), (b)
+the type-annotation text, which holds memory addresses and the source path, is not cached
+(:mod:`maglev_shaft._jit`), and (c) no kernel contains a numpy array expression (numba names
+those functions after their memory address).  The result is kept below
 ``user_cache_root()/build/<key>`` (key: the sources of all bundled packages, this module,
 the versions of Python, numba and llvmlite), so that building again compiles nothing.
 """
@@ -34,7 +35,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 __all__ = ["EXERCISE_GROUPS", "EXERCISE_SCENARIOS", "FMU_GROUPS", "entries_for", "generate", "kernel_cache"]
 
@@ -135,10 +136,22 @@ def generate(fmu_dir: Path, cache_root: Path) -> dict[str, int]:
             "kept_files": len(keep), "dropped_files": dropped}
 
 
-def kernel_cache(packages: Sequence[Path]) -> Path | None:
+def kernel_cache(packages: Sequence[Path], build_uncached: Callable[[Path], object]) -> Path | None:
     """Folder of the generated cache (``<content key>/<module>/<numba files>``) for the sources
-    of ``packages`` (the folders of every bundled package); built on first use, then reused.
-    ``None`` (with a warning) where the kernels are not compiled (``MAGLEV_JIT=0``, no numba).
+    of ``packages``; built on first use, then reused.
+
+    Parameters
+    ----------
+    packages : sequence of Path
+        The folders of every bundled package (their sources make the cache's key).
+    build_uncached : callable
+        ``build_uncached(folder)`` writes every FMU, without compiled kernels, into ``folder``
+        (:func:`orchestrator.build.build_fmus` passes one); :func:`generate` runs them.
+
+    Returns
+    -------
+    Path or None
+        ``None`` (with a warning) where the kernels are not compiled (``MAGLEV_JIT=0``, no numba).
     """
     from maglev_shaft._jit import JIT_ENABLED, user_cache_root
 
@@ -146,8 +159,6 @@ def kernel_cache(packages: Sequence[Path]) -> Path | None:
         log.warning("FMUs are built without compiled kernels (MAGLEV_JIT=0 or no numba): they "
                     "will compile at the target")
         return None
-    from .build import FMU_SPECS, build_fmu
-
     key = _sources_key(packages)
     final = user_cache_root() / "build" / key
     if (final / "complete.json").is_file():
@@ -156,8 +167,7 @@ def kernel_cache(packages: Sequence[Path]) -> Path | None:
     with tempfile.TemporaryDirectory(prefix=f"{key}.", dir=final.parent) as tmp:
         work = Path(tmp)
         fmus = work / "fmu"
-        for spec in FMU_SPECS:
-            build_fmu(spec, fmus, kernel_cache=None)
+        build_uncached(fmus)
         log.info("compiling the kernels for the FMUs' cache (NUMBA_CPU_NAME=generic)")
         stats = generate(fmus, work / "cache")
         shutil.rmtree(fmus)
