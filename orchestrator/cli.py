@@ -112,8 +112,8 @@ def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
 
 
 def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):  # noqa: ANN202
-    """:func:`orchestrator.report.run_and_analyse` with a progress bar on stderr."""
-    from .report import run_and_analyse
+    """:func:`orchestrator.analysis.run_and_analyse` with a progress bar on stderr."""
+    from .analysis import run_and_analyse
 
     bars: list[_Progress] = []
 
@@ -194,7 +194,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, VARIANT_RUNS, load_run, write_paper_report
+    from .analysis import VARIANT_RUNS, load_run
+    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
     from .results import check_writable_dir
 
     out = check_writable_dir(Path(args.out))

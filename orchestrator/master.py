@@ -82,7 +82,7 @@ class Master:
         CSV flush interval in rows (default 1: every row).
     folder : Path or str, optional
         Write the files into this existing folder as they are (the caller stages them, e.g.
-        :func:`orchestrator.report.run_into`); instead of ``out_dir``.
+        :func:`orchestrator.analysis.run_into`); instead of ``out_dir``.
 
     With ``out_dir`` the files are written into a temporary folder next to
     ``<out_dir>/<name>`` and moved there when the run is complete

@@ -28,7 +28,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .report import AnalysedRun, run_and_analyse
+from .analysis import AnalysedRun, load_saved_run, run_and_analyse
 
 __all__ = ["COMPARISON_RUNS", "ComparisonResult", "Variant", "measure", "phase_windows",
            "plot_comparison", "pid_comparison_from_saved", "run_pid_comparison"]
@@ -260,15 +260,13 @@ def run_pid_comparison(out_dir: Path | str, fmu_dir: Path | str | None = None,
 def pid_comparison_from_saved(out_dir: Path | str, fmu_dir: Path | str | None = None,
                               variants: tuple[Variant, ...] = COMPARISON_RUNS) -> ComparisonResult:
     """:func:`run_pid_comparison` from the runs it saved in ``<out>/pid-comparison/<key>/``
-    (``orchestrate report``; nothing simulated, :func:`orchestrator.report.load_saved_run`).
+    (``orchestrate report``; nothing simulated, :func:`orchestrator.analysis.load_saved_run`).
 
     Raises
     ------
     ValueError
         If a variant's saved run is missing.
     """
-    from .report import load_saved_run
-
     out_dir = Path(out_dir)
     runs: dict[str, AnalysedRun] = {}
     for v in variants:

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .report import AnalysedRun, run_and_analyse
+from .analysis import AnalysedRun, load_saved_run, run_and_analyse
 
 __all__ = ["UNBALANCE_GROUPS", "UnbalanceGroup", "bearing_force", "force_spectrum", "run_unbalance_study",
            "unbalance_from_saved",
@@ -44,7 +44,8 @@ log = logging.getLogger(__name__)
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
 
-#: the bound of issue 19: compensated steady orbit error within this factor of the balanced run
+#: the bound checked on every orbit scenario (ours): compensated steady orbit error within this
+#: factor of the balanced run's
 RATIO_BOUND = 1.3
 
 _VARIANTS: dict[str, dict[str, str]] = {
@@ -204,15 +205,13 @@ def run_unbalance_study(out_dir: Path, fmu_dir: Path | None = None,
 def unbalance_from_saved(out_dir: Path | str, fmu_dir: Path | str | None = None,
                          groups: Sequence[UnbalanceGroup] = UNBALANCE_GROUPS) -> str:
     """:func:`unbalance_section` from the runs saved in ``<out>/unbalance/<variant>/<scenario>/``
-    (``orchestrate report``; nothing simulated, :func:`orchestrator.report.load_saved_run`).
+    (``orchestrate report``; nothing simulated, :func:`orchestrator.analysis.load_saved_run`).
 
     Raises
     ------
     ValueError
         If a run of the study is missing.
     """
-    from .report import load_saved_run
-
     out_dir = Path(out_dir)
     results = {g.scenario: [_measured(v, load_saved_run(out_dir / "unbalance" / v / g.scenario, fmu_dir))
                             for v in g.variants] for g in groups}

@@ -15,7 +15,8 @@ from orchestrator import cli
 from orchestrator.errors import ScenarioError
 from orchestrator.master import run_scenario
 from orchestrator.metrics import validate_metrics_spec
-from orchestrator.report import analyse_run, write_paper_report
+from orchestrator.analysis import analyse_run
+from orchestrator.report import write_paper_report
 from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
 from orchestrator.status import classify_run, count_statuses, format_counts
 from orchestrator.sweep import load_sweep, read_table, run_sweep

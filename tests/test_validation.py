@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import cli, report
+from orchestrator import analysis, cli
 from orchestrator.errors import ScenarioError, SweepError
 from orchestrator.results import INCOMPLETE_MARKER, ResultStage
 from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
@@ -165,7 +165,7 @@ def test_a_failed_run_keeps_the_previous_results_and_marks_its_own_incomplete(tm
 
 def test_a_failing_plot_leaves_the_previous_results_whole(tmp_path, fmu_dir, monkeypatch):
     sc = load_scenario("fig2-mean", fmu_dir, SHORT)
-    first = report.run_into(sc, tmp_path)
+    first = analysis.run_into(sc, tmp_path)
     folder = first.result.csv_path.parent
     assert folder == tmp_path / "fig2-mean" and first.plot_path == folder / "fig2-mean.png"
     assert first.metrics_path.is_file() and first.result.provenance_path.is_file()
@@ -174,10 +174,10 @@ def test_a_failing_plot_leaves_the_previous_results_whole(tmp_path, fmu_dir, mon
     def broken(*args, **kwargs):
         raise RuntimeError("the plot failed")
 
-    monkeypatch.setattr(report, "plot_run", broken)
+    monkeypatch.setattr(analysis, "plot_run", broken)
     sc2 = load_scenario("fig2-mean", fmu_dir, {**SHORT, "plant.Y_0": "-5e-5"})
     with pytest.raises(RuntimeError, match="the plot failed"):
-        report.run_into(sc2, tmp_path)
+        analysis.run_into(sc2, tmp_path)
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before  # no new CSV beside the old PNG
     kept = tmp_path / "fig2-mean.incomplete"
     assert (kept / "fig2-mean.csv").read_bytes() != before["fig2-mean.csv"]
