@@ -123,7 +123,8 @@ def result_summary(run: AnalysedRun) -> str:
 
 def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) -> Path:
     """``orchestrate report``: ``<out>/report.md`` again from the saved runs of ``orchestrate
-    paper`` in ``out_dir`` (:func:`orchestrator.analysis.load_saved_run`; runs not found are left out of the report).
+    paper`` in ``out_dir`` (:func:`orchestrator.analysis.load_saved_run`; runs not found are left
+    out of the report).
     The studies section is rebuilt from the tables in ``<out>/studies`` when they exist (a
     complete table runs nothing), the PID comparison from its saved runs in
     ``<out>/pid-comparison`` (:func:`orchestrator.pid_comparison.pid_comparison_from_saved`), the
