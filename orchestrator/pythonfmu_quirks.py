@@ -2,7 +2,7 @@
 
 PythonFMU runs an FMU's Python slave inside the host's process.  In a Python host (this
 master) the FMUs share the host's interpreter, which exposes defects that a C host never
-sees.  Each function here names the symptom it prevents; ``tests/test_pythonfmu_quirks.py``
+sees.  Each function here names the symptom it prevents; ``tests/orchestrator/test_pythonfmu_quirks.py``
 checks each one.
 
 * :func:`add_slave_module_reference`: the second instance of an FMU in one process finds a

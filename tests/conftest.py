@@ -1,4 +1,14 @@
-"""Shared fixtures: FMUs built once per test session into a temporary folder."""
+"""Shared fixtures (FMUs built once per test session into a temporary folder) and the markers.
+
+The tests are grouped by unit: ``tests/model``, ``tests/plant``, ``tests/controller`` (no FMU),
+``tests/fmu`` (the built FMUs), ``tests/orchestrator`` and ``tests/interop`` (other FMI hosts).
+Markers (registered in ``pyproject.toml``) are set here, so no test can miss them:
+
+* ``fmu``: the test needs built FMUs (it uses one of the FMU fixtures below, or lives in
+  ``tests/fmu`` or ``tests/interop``, whose tests build and load FMUs themselves);
+* ``interop``: the test runs a foreign FMI host or tool (``tests/interop``);
+* ``slow``: set by hand on the tests that take longest (``@pytest.mark.slow``).
+"""
 from __future__ import annotations
 
 import shutil
@@ -6,6 +16,26 @@ import subprocess
 from pathlib import Path
 
 import pytest
+
+_TESTS = Path(__file__).resolve().parent
+#: fixtures that build the project's FMUs
+_FMU_FIXTURES = {"fmu_dir", "fmu_paths", "portable_fmu_dir"}
+#: folders whose every test needs FMUs, and those whose tests run foreign hosts
+_FMU_FOLDERS = {"fmu", "interop"}
+_INTEROP_FOLDERS = {"interop"}
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Mark each test ``fmu`` and ``interop`` by the fixtures it uses and the folder it lives in."""
+    for item in items:
+        try:
+            folder = item.path.resolve().relative_to(_TESTS).parts[0]
+        except ValueError:
+            folder = ""
+        if folder in _FMU_FOLDERS or _FMU_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.fmu)
+        if folder in _INTEROP_FOLDERS:
+            item.add_marker(pytest.mark.interop)
 
 
 @pytest.fixture(scope="session")

@@ -39,7 +39,7 @@ def _repository_files() -> list[Path]:
                  if p.is_file() and not _SKIP_DIRS.intersection(p.relative_to(ROOT).parts)
                  and not any(part.endswith(".egg-info") for part in p.relative_to(ROOT).parts)]
     # also the new, not yet tracked files of the docs and tests
-    files += [p for p in (ROOT / "docs").glob("*.md")] + [p for p in (ROOT / "tests").glob("*.py")]
+    files += [p for p in (ROOT / "docs").glob("*.md")] + [p for p in (ROOT / "tests").rglob("*.py")]
     return sorted({p for p in files if p.is_file() and p.suffix in _TEXT_SUFFIXES})
 
 

@@ -36,7 +36,7 @@ is accelerated along the pair's axis (the inverse (5): ``m`` for ``x``, ``m l_fh
 and ``vz``, ``m l_fv/L`` for ``hy`` and ``hz``, ``L = l_fv + l_fh``), the static load share of
 Schweitzer & Maslen's decentralized design.  The negative stiffness acts at both planes alike,
 so translation and tilt stay coupled (``l_fv != l_fh``) and the rigid-body modes of the whole
-shaft do not have exactly the placed poles; ``tests/test_pid.py`` checks that the sampled
+shaft do not have exactly the placed poles; ``tests/controller/test_pid.py`` checks that the sampled
 two-plane loop is stable and how fast its slowest mode is.  The gyroscopic coupling of
 (1d)/(1e) is ignored (decentralized control cannot use it).
 

@@ -4,7 +4,7 @@ The coefficients of E. Hairer, S. P. Norsett and G. Wanner, *Solving Ordinary Di
 Equations I*, 2nd ed., Springer 1993 (code DOP853), as scipy ships them in
 ``scipy.integrate._ivp.dop853_coefficients`` (the first 12 stages).  They are written out here
 so that the plant FMU does not import scipy at run time (``scipy.integrate`` alone costs about
-0.5 s of start-up); ``tests/test_simulator.py`` checks them against scipy bit for bit.
+0.5 s of start-up); ``tests/plant/test_simulator.py`` checks them against scipy bit for bit.
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""One FMI host per process, for tests/test_conformance_hosts.py.
+"""One FMI host per process, for tests/interop/test_conformance_hosts.py.
 
 Usage::
 

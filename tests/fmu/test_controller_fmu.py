@@ -11,7 +11,7 @@ from fmpy.validation import validate_fmu
 
 from fmu_helpers import FmuInstance
 from maglev_shaft import COILS
-from test_controller import R_, U_, Q_, closed_loop, fig2_moves
+from controller.test_controller import R_, U_, Q_, closed_loop, fig2_moves
 
 FIG2 = {"Y": {"initial": -1e-4, "moves": fig2_moves()}}
 MEAS = ["X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"]

@@ -39,7 +39,7 @@ from orchestrator.native_build import bridge_file_name, find_compiler
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or find_compiler() is None,
                                 reason="the native wrapper is built on Linux with a C compiler")
 
-C_HOST_SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
+C_HOST_SOURCE = Path(__file__).resolve().parents[1] / "c_host" / "fmu_host.c"
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 
 #: A slave that needs only the standard library: ``x`` integrates ``u``; ``fail`` = 1 makes

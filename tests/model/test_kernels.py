@@ -28,7 +28,7 @@ from maglev_shaft.layout import MODEL, Layout
 
 P = ShaftParameters()
 M = ShaftModel(P)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 FIG2 = {"Y": {"initial": -1e-4, "moves": [{"start": 0.002, "duration": 0.005, "to": 1e-4},
                                           {"start": 0.012, "duration": 0.005, "to": -1e-4}]},
@@ -100,7 +100,7 @@ def _run_loops() -> list[list[list[float]]]:
 
 _UNCOMPILED = """
 import json, sys
-sys.path.insert(0, "tests")
+sys.path.insert(0, "tests/model")
 from maglev_shaft._jit import JIT_ENABLED
 import test_kernels as t
 print(json.dumps({"jit": JIT_ENABLED, "loops": t._run_loops()}))
@@ -245,7 +245,7 @@ def test_closed_form_observer_gain_equals_ackermann(omega: float) -> None:
 
 def test_planned_bulk_access_equals_pythonfmu() -> None:
     """The slaves' planned get_real/set_real give PythonFMU's results, and type errors (raised
-    with ``fmi_error_status``, see maglev_fmi; tests/test_fmi_conformance.py has the rest)."""
+    with ``fmi_error_status``, see maglev_fmi; tests/fmu/test_fmi_conformance.py has the rest)."""
     from pythonfmu import Fmi2Slave, Real
 
     from maglev_plant.shaft_plant_current import ShaftPlantCurrent

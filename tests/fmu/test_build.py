@@ -11,7 +11,7 @@ import pytest
 import maglev_shaft
 from orchestrator.build import BuildError, build_fmus
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: SI exponents (kg, m, s, A, rad) of the units the plant uses, derived by hand.
 SI = {

@@ -21,7 +21,7 @@ from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
 from orchestrator.status import classify_run, count_statuses, format_counts
 from orchestrator.sweep import load_sweep, read_table, run_sweep
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: the current plant alone, inputs at their start values (zero currents): it falls freely
 #: and lands on the backup bearing after about 7 ms; this scenario does not expect that

@@ -423,7 +423,7 @@ def test_failed_initialization_then_free_instance_keeps_host_alive(fmu_paths: di
         gc.collect()
         print("OK", flush=True)
     """)
-    tests_dir = str(Path(__file__).parent)
+    tests_dir = str(Path(__file__).resolve().parents[1])
     for model in PLANTS:
         proc = subprocess.run([sys.executable, "-c", script, tests_dir, str(fmu_paths[model])],
                               capture_output=True, text=True, timeout=120, cwd="/tmp")

@@ -91,7 +91,7 @@ def _short_loops() -> list[list[list[float]]]:
 
 _UNCOMPILED = """
 import json, sys
-sys.path.insert(0, "tests")
+sys.path.insert(0, "tests/controller")
 from maglev_shaft._jit import JIT_ENABLED
 import test_unbalance as t
 print(json.dumps({"jit": JIT_ENABLED, "loops": t._short_loops()}))
@@ -101,7 +101,7 @@ print(json.dumps({"jit": JIT_ENABLED, "loops": t._short_loops()}))
 def test_compiled_and_python_paths_agree():
     """One form per equation: the same functions compiled and as plain Python (``MAGLEV_JIT=0``)
     give the same loops with the synchronous terms (both modes, both controllers)."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     proc = subprocess.run([sys.executable, "-c", _UNCOMPILED], cwd=root, env=dict(os.environ, MAGLEV_JIT="0"),
                           capture_output=True, text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-2000:]

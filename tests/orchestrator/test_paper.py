@@ -268,6 +268,7 @@ def test_run_command_writes_metrics_and_plot(tmp_path, fmu_dir, capsys):
     assert m["tracking_Y"]["all"]["max_abs_error_m"] < 20e-6
 
 
+@pytest.mark.fmu
 def test_stale_fmus_detects_changed_sources(tmp_path):
     import zipfile
 

@@ -33,7 +33,7 @@ value read just after it.
 The FMUs run as shipped: their compiled kernels load from the cache inside each FMU
 (``maglev_shaft._jit``), so every fresh process starts without compiling.
 
-Run: ``python -m pytest tests/test_conformance_hosts.py``.  Needs ``ecospy`` and
+Run: ``python -m pytest tests/interop/test_conformance_hosts.py``.  Needs ``ecospy`` and
 ``fmuloader`` (test extra), Debian's ``libtbb12`` (for Ecos) and a C compiler.
 """
 from __future__ import annotations
@@ -56,7 +56,7 @@ import pytest
 from orchestrator.master import RunResult, run_scenario
 from orchestrator.scenario import Scenario, load_scenario, read_interface
 
-HOSTS_SCRIPT = Path(__file__).resolve().parent / "c_host" / "python_hosts.py"
+HOSTS_SCRIPT = Path(__file__).resolve().parents[1] / "c_host" / "python_hosts.py"
 MODELS = ("ShaftPlantCurrent", "ShaftPlantVoltage", "ShaftControllerCurrent", "ShaftControllerVoltage")
 #: Real start values per model: parameters of the plants, inputs of the controllers.
 START: dict[str, dict[str, float]] = {

@@ -19,8 +19,8 @@ from orchestrator.embedding import HostSupport, boot_module_name, detect_host_su
 from orchestrator.master import RunResult, run_scenario
 from orchestrator.scenario import Scenario, load_scenario, read_interface
 
-C_HOST_SOURCE = Path(__file__).resolve().parent / "c_host" / "fmu_host.c"
-STDLIB_HOST = Path(__file__).resolve().parents[1] / "orchestrator" / "stdlib_host.py"
+C_HOST_SOURCE = Path(__file__).resolve().parents[1] / "c_host" / "fmu_host.c"
+STDLIB_HOST = Path(__file__).resolve().parents[2] / "orchestrator" / "stdlib_host.py"
 
 #: Shortened runs (communication step 0.1 ms): enough for transients of Figs. 2 and 3.
 SHORT = {"scenario.stop_time": 0.03}
@@ -93,7 +93,7 @@ def fig2_short(fmu_dir: Path) -> tuple[Scenario, RunResult]:
 # ----------------------------------------------------------------------------- item 1: C host
 def test_built_binary_names_libpython(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
     """Our native wrapper (a C compiler exists) needs neither a libpython entry nor a RUNPATH
-    (it finds the runtime itself: tests/test_native_wrapper.py); PythonFMU's binary, the
+    (it finds the runtime itself: tests/fmu/test_native_wrapper.py); PythonFMU's binary, the
     fallback, gets both from patchelf."""
     from orchestrator.native_build import bridge_file_name, find_compiler
 
@@ -283,7 +283,7 @@ def test_export_ssp_cli_writes_a_valid_archive(fmu_dir: Path, tmp_path: Path) ->
 
 
 # ----------------------------------------------------------------------------- item 4: vendor plant
-VENDOR_SCRIPT = Path(__file__).resolve().parent / "vendor_plant" / "acme_shaft_plant.py"
+VENDOR_SCRIPT = Path(__file__).resolve().parents[1] / "vendor_plant" / "acme_shaft_plant.py"
 _VENDOR_COILS = {"x_p": "coil_axial_front_mA", "x_n": "coil_axial_rear_mA",
                  "vy_p": "coil_A_upper_mA", "vy_n": "coil_A_lower_mA",
                  "hy_p": "coil_B_upper_mA", "hy_n": "coil_B_lower_mA",
