@@ -42,7 +42,8 @@ VARIANT_RUNS: dict[str, tuple[str, dict[str, str], str]] = {
     "fig3-mean-nu-law": ("fig3-mean", {"nu_reading": "1"},
                          "Fig. 3 (mean-value) with nu (30) read as the law's own accelerations (nu_reading = 1)"),
     "fig3-quasi-nu-law": ("fig3-quasi", {"nu_reading": "1"},
-                          "Fig. 3 (quasi-continuous) with nu (30) read as the law's own accelerations (nu_reading = 1)"),
+                          "Fig. 3 (quasi-continuous) with nu (30) read as the law's own accelerations "
+                          "(nu_reading = 1)"),
 }
 
 

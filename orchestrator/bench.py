@@ -149,7 +149,7 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
             nxt = ctl.step(k * 1e-3, Measurement(float(q[0]), *s.tolist(), omega=float(sim.v[5]), phi=float(q[5])))
             inp = PlantInputs(coil=U, D_phi=D)
             if reference:
-                sol = solve_ivp(lambda t, x: sim.rhs(x, inp)[0], (0.0, 1e-3), sim.x, method="DOP853",
+                sol = solve_ivp(lambda t, x, sim=sim, inp=inp: sim.rhs(x, inp)[0], (0.0, 1e-3), sim.x, method="DOP853",
                                 rtol=1e-12, atol=1e-15)
                 sim.x = sol.y[:, -1].copy()
             else:
@@ -420,8 +420,9 @@ def format_table(res: Mapping[str, Any]) -> str:
     L.append("closed loop (step = Ta)   wall/sim s   real-time factor   in-process RTF   FMI/in-process   shares")
     for c in res["closed_loop"]:
         shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
-        L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      {c['real_time_factor']:8.1f}x"
-                 f"          {c['in_process_real_time_factor']:6.1f}x          {c['fmi_over_in_process']:5.2f}   {shares}")
+        L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      "
+                 f"{c['real_time_factor']:8.1f}x          {c['in_process_real_time_factor']:6.1f}x          "
+                 f"{c['fmi_over_in_process']:5.2f}   {shares}")
     for c in res["closed_loop"]:
         ps = c.get("per_step_us")
         if ps:

@@ -73,7 +73,7 @@ def clearance_warnings(scenario: Any, interfaces: Mapping[str, Any]) -> list[str
         except ValueError:
             continue                         # the plant reports impossible parameters
 
-        def margins(r: np.ndarray) -> np.ndarray:
+        def margins(r: np.ndarray, S: np.ndarray = S, c_ax: float = c_ax, c_rad: float = c_rad) -> np.ndarray:
             s = r[:, :5] @ S.T
             return np.stack([c_ax - np.abs(s[:, 0]), c_rad - np.hypot(s[:, 1], s[:, 3]),
                              c_rad - np.hypot(s[:, 2], s[:, 4])], axis=1)

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import MasterError, ScenarioError
+from .fmu_interface import read_interface
 from .mapping import connection_transform
 from .run_result import RunResult
-from .fmu_interface import read_interface
 from .scenario import Scenario
 from .ssp import export_ssp, parameter_set_name
 

@@ -89,8 +89,12 @@ def fmi2_callbacks() -> Any:
     """A fresh callbacks struct whose logger goes (through fmpy's proxy) to our dispatcher."""
     global _FMI2_LOGGER_CB
     from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
     from fmpy.logging import addLoggerProxy
 
     if _FMI2_LOGGER_CB is None:

@@ -22,9 +22,9 @@ from typing import Any
 import numpy as np
 
 from .errors import MasterError, ScenarioError
+from .fmu_interface import read_interface
 from .mapping import connection_transform
 from .run_result import RunResult
-from .fmu_interface import read_interface
 from .scenario import Scenario
 from .ssp import export_ssp
 

@@ -42,7 +42,8 @@ from .errors import ScenarioError
 from .fmu_interface import FmuInterface
 from .schema import IDENTIFIER, check_keys, close_matches
 
-__all__ = ["VariableMap", "UnitDef", "parse_mapping", "mapped_interface", "connection_transform", "fmu_value", "check_mapped_causality",
+__all__ = ["VariableMap", "UnitDef", "parse_mapping", "mapped_interface", "connection_transform", "fmu_value",
+           "check_mapped_causality",
            "fmu_units", "unit_table"]
 
 _KEYS = ("variable", "unit", "sign", "offset")
@@ -60,7 +61,7 @@ class UnitDef:
 
     def dimension(self) -> str:
         """Readable SI dimension, e.g. ``"kg.m.s-2"`` (``"1"`` if dimensionless)."""
-        parts = [b if e == 1 else f"{b}{e}" for b, e in zip(_BASE, self.exponents) if e]
+        parts = [b if e == 1 else f"{b}{e}" for b, e in zip(_BASE, self.exponents, strict=True) if e]
         return ".".join(parts) or "1"
 
 

@@ -159,7 +159,7 @@ class Master:
             unzipped: dict[Path, Path] = {}
             from fmpy import extract
 
-            for i, spec in enumerate(sc.instances):
+            for spec in sc.instances:
                 if spec.fmu not in unzipped:
                     target = tmp / f"{len(unzipped)}_{spec.fmu.stem}"
                     unzipped[spec.fmu] = Path(extract(str(spec.fmu), unzipdir=str(target)))
@@ -215,7 +215,7 @@ class Master:
         sc = self.scenario
         cb = None if all(i.fmi3 for i in instances) else fmi2_callbacks()
         self._callbacks = cb  # must outlive the instances
-        for inst, spec in zip(instances, sc.instances):
+        for inst, spec in zip(instances, sc.instances, strict=True):
             try:
                 inst.instantiate(cb)
                 inst.enter_initialization(sc.final_time)
@@ -344,7 +344,7 @@ class Master:
                     raise Interrupted(interrupted[0])
                 t = k * h
                 phase = "reading outputs"
-                for cur, calls in readers:
+                for _, calls in readers:
                     for call in calls:
                         call()
                 for dst, di, src, si in routes:
@@ -352,7 +352,7 @@ class Master:
                 for dst, di, src, si, a, b in xroutes:
                     dst[di] = src[si] * a + b
                 phase = "setting inputs"
-                for cur, calls in writers:
+                for _, calls in writers:
                     for call in calls:
                         call()
                 due = events.get(k)
@@ -362,7 +362,7 @@ class Master:
                         log.info("t = %.9g s: event %s.%s = %r", t, cur.name, v.name, value)
                         cur.set_value(v, value)
                 phase = "reading recorded variables"
-                for cur, calls in post:
+                for _, calls in post:
                     for call in calls:
                         call()
                 for view, bi, ci in gathers:
@@ -374,7 +374,7 @@ class Master:
                 if k == K:
                     break
                 phase = "in doStep"
-                for cur, step in steppers:
+                for _, step in steppers:
                     step(t, h)
                 self._steps_done = k + 1
                 if progress is not None:

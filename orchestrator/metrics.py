@@ -52,8 +52,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
+
+from maglev_shaft.arrays import Array
 
 from .errors import ScenarioError
 from .schema import check_keys, close_matches
@@ -61,7 +62,6 @@ from .schema import check_keys, close_matches
 __all__ = ["compute_metrics", "lag_by_cross_correlation", "transition_delays", "validate_metrics_spec",
            "write_metrics"]
 
-Array = NDArray[np.float64]
 
 _TOP = ("sample_period", "phases", "tracking", "orbit", "coils", "excursion", "jitter", "health",
         "expect", "max_abs_error_m")
@@ -149,7 +149,7 @@ def _moving_spans(t: Array, r: Array, margin: int) -> list[tuple[float, float]]:
     stops = np.concatenate([moving[gaps], moving[-1:]]) + 1
     n = len(t) - 1
     return [(float(t[max(0, a - margin)]), float(t[min(n, b + margin)]))
-            for a, b in zip(starts, stops)]
+            for a, b in zip(starts, stops, strict=True)]
 
 
 def lag_by_cross_correlation(t: Array, y: Array, r: Array, max_lag: float,

@@ -131,7 +131,7 @@ def measure(variant: Variant, run: AnalysedRun) -> dict[str, Any]:
         "peak_current_A": float(max(np.max(d[c]) for c in _COILS)),
         "P_loss_mean_W": float(np.mean(power)),
         "both_on_fraction": float(np.mean([np.mean((d[p] > 0) & (d[n] > 0))
-                                           for p, n in zip(_COILS[0::2], _COILS[1::2])])),
+                                           for p, n in zip(_COILS[0::2], _COILS[1::2], strict=True)])),
         "windows": {k: [list(w) for w in v] for k, v in windows.items()},
     }
     for phase, ws in windows.items():

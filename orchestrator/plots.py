@@ -5,12 +5,12 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+
+from maglev_shaft.arrays import Array
 
 __all__ = ["PLOT_KINDS", "SWEEP_METRICS", "pyplot", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep",
            "plot_timeseries", "sweep_metric_columns", "validate_plot_spec"]
 
-Array = NDArray[np.float64]
 Data = Mapping[str, Array]
 UM = 1e6
 
@@ -132,7 +132,7 @@ def plot_timeseries(data: Data, path: Path, title: str = "",
     cols = list(columns) if columns else [c for c in data if c != "time"][:max_panels]
     units = units or {}
     fig, axes = plt.subplots(len(cols), 1, figsize=(8, 1.8 * len(cols) + 1), sharex=True, squeeze=False)
-    for ax, c in zip(axes[:, 0], cols):
+    for ax, c in zip(axes[:, 0], cols, strict=True):
         unit = units.get(c, "")
         scale, shown = _UNIT_SCALE.get(unit, (1.0, unit))
         ax.plot(data["time"], np.asarray(data[c]) * scale, lw=1.0)
@@ -266,13 +266,13 @@ def plot_sweep(rows: Sequence[Mapping[str, object]], variables: Sequence[str], p
     fig, axes = plt.subplots(len(metrics), 1, figsize=(8, 2.6 * len(metrics) + 0.6), sharex=True,
                              squeeze=False)
     ok = np.array([r.get("status") == "ok" for r in rows])
-    for ax, col in zip(axes[:, 0], metrics):
+    for ax, col in zip(axes[:, 0], metrics, strict=True):
         scale, unit = next(((s, u) for suffix, s, u in _METRIC_UNITS if col.endswith(suffix)), (1.0, ""))
         ys = np.array([_number(r.get(col)) for r in rows]) * scale
         for key, idx in groups.items():
             idx = sorted(idx, key=lambda i: xs[i])
             good = [i for i in idx if ok[i]]
-            label = ", ".join(f"{o} = {v}" for o, v in zip(others, key)) or None
+            label = ", ".join(f"{o} = {v}" for o, v in zip(others, key, strict=True)) or None
             ax.plot(xs[good], ys[good], "o-" if as_lines else "o", ms=4, label=label)
         bad = ~ok
         if bad.any():       # at the bottom of the panel: such runs have no meaningful metric

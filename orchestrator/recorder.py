@@ -168,8 +168,8 @@ class Recorder:
         content: dict[str, object] = {name: np.ascontiguousarray(data[:, j])
                                       for j, name in enumerate(names)}
         if self.units is not None and not {"units", "columns"} & set(names):
-            content["units"] = dict(zip(names, self.units))
-            content["columns"] = dict(zip(names, self.columns))
+            content["units"] = dict(zip(names, self.units, strict=True))
+            content["columns"] = dict(zip(names, self.columns, strict=True))
         savemat(str(path), content, oned_as="column", do_compression=True)
 
     def __enter__(self) -> "Recorder":

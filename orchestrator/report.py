@@ -207,12 +207,15 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         add("`Y_ref` makes 5 ms transitions between -100 um and +100 um every 10 ms; mean-value "
             "discretization (n = 11) until 40 ms, quasi-continuous after (the dotted line).")
         add("")
-        add("| phase (window) | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay at 10 % of a step [ms] | delay at 50 % [ms] | lag by cross-correlation [ms] | peak coil current [A] | Joule energy of the phase (its window, mean loss) |")
+        add("| phase (window) | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay at 10 % of a step [ms] "
+            "| delay at 50 % [ms] | lag by cross-correlation [ms] | peak coil current [A] "
+            "| Joule energy of the phase (its window, mean loss) |")
         add("|---|---|---|---|---|---|---|---|---|")
         for name in ("mean-value", "quasi-continuous"):
             t = tr[name]
             c = co[name]
-            add(f"| {name} {_window(f2, name)} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | {_um(t.get('overshoot_m'))} | "
+            add(f"| {name} {_window(f2, name)} | {_um(t['max_abs_error_m'])} | {_um(t['rms_error_m'])} | "
+                f"{_um(t.get('overshoot_m'))} | "
                 f"{_ms(t.get('mean_delay_10pct_s'))} | {_ms(t.get('mean_delay_50pct_s'))} | {_ms(t.get('lag_s'))} | "
                 f"{_fmt(c['peak_current_max_A'])} | {_energy(f2, name)} |")
         add("")
@@ -230,7 +233,8 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
             f"transitions of each phase); the qualitative statement holds, the delay here is about "
             f"{(qc.get('mean_delay_10pct_s') or 0) / 1e-3:.1f} Ta rather than a full Ta.")
         add(f"- No bias currents: sub-samples at which a pair had both coils on: {both} "
-            f"(the mean (11) of two sub-sample currents can still leave both coils on within a period, as the paper notes).")
+            f"(the mean (11) of two sub-sample currents can still leave both coils on within a period, "
+            f"as the paper notes).")
         add("")
     # ---- mean vs quasi table over the single-discretization runs
     m2, q2 = runs.get("fig2-mean"), runs.get("fig2-quasi")
@@ -238,7 +242,8 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
     if m2 and q2:
         add("## Mean-value vs quasi-continuous, one discretization per run")
         add("")
-        add("| run | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay 10 % [ms] | peak current [A] | Joule energy (window, mean loss) |")
+        add("| run | max abs(Y - Y_ref) [um] | RMS [um] | overshoot [um] | delay 10 % [ms] | peak current [A] "
+            "| Joule energy (window, mean loss) |")
         add("|---|---|---|---|---|---|---|")
         for r in (m2, q2):
             t = r.metrics["tracking_Y"]["all"]
@@ -256,7 +261,8 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         add("")
         add(f"![Fig. 3]({path.relative_to(out_dir)})")
         add("")
-        add("| discretization | steady orbit error after 50 ms, max [um] | RMS [um] | peak coil current [A] | Joule energy (window, mean loss) |")
+        add("| discretization | steady orbit error after 50 ms, max [um] | RMS [um] | peak coil current [A] "
+            "| Joule energy (window, mean loss) |")
         add("|---|---|---|---|---|")
         for label, r, o in (("mean-value", m3, om), ("quasi-continuous", q3, oq)):
             c = r.metrics["coils"]["all"]
@@ -428,7 +434,8 @@ def robustness_section(runs: Mapping[str, AnalysedRun], out_dir: Path) -> str:
             o = m["orbit_v-plane"]
             base = f" (balanced: {_um(ref3.metrics['orbit_v-plane']['steady_max_error_m'])} um)" if ref3 else ""
             result = (f"steady orbit error {_um(o['steady_max_error_m'])} um{base}; the constant-disturbance "
-                      "observer does not cancel the rotating force (with the synchronous estimation, parameter `harmonic`, "
+                      "observer does not cancel the rotating force (with the synchronous estimation, "
+                      "parameter `harmonic`, "
                       "see the unbalance section)")
         elif name == "noise":
             j = m["jitter_currents"]["max_rms_step_change"]

@@ -65,8 +65,7 @@ from .errors import ScenarioError
 from .files import SCENARIO_DIR, builtin_files, find_file, read_toml
 from .fmu_interface import FmuInterface, Value, VariableInfo, coerce_value, read_interface
 from .grid import GRID_RTOL, MAX_STEPS, on_grid
-from .mapping import (UnitDef, VariableMap, check_mapped_causality, mapped_interface, parse_mapping,
-                      unit_table)
+from .mapping import UnitDef, VariableMap, check_mapped_causality, mapped_interface, parse_mapping, unit_table
 from .schema import FILE_NAME, IDENTIFIER, TableReader, close_matches, type_name
 
 __all__ = [

@@ -58,8 +58,8 @@ from typing import Any
 from xml.etree import ElementTree as ET
 
 from .errors import ScenarioError
-from .mapping import VariableMap, connection_transform, unit_table
 from .fmu_interface import FmuInterface, Value, VariableInfo, read_interface
+from .mapping import VariableMap, connection_transform, unit_table
 from .scenario import Scenario
 
 __all__ = ["SSD_NAMESPACES", "parameter_set_name", "system_structure", "export_ssp"]
@@ -215,7 +215,7 @@ def system_structure(scenario: Scenario, sources: Mapping[Path, str],
             udef = definitions.get(name)
             if udef is None:
                 raise ScenarioError(f"unit {name!r} is used but not defined by any FMU of {scenario.name}")
-            attrs = {k: str(e) for k, e in zip(_BASE_UNITS, udef.exponents) if e}
+            attrs = {k: str(e) for k, e in zip(_BASE_UNITS, udef.exponents, strict=True) if e}
             if udef.factor != 1.0:
                 attrs["factor"] = repr(udef.factor)
             if udef.offset != 0.0:

@@ -119,7 +119,7 @@ def validate_status_spec(spec: Mapping[str, Any]) -> None:
     ScenarioError
         Naming the bad value (with close matches for a misspelt outcome).
     """
-    
+
     if "expect" in spec:
         raw = spec["expect"]
         items = [raw] if isinstance(raw, str) else raw

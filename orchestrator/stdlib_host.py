@@ -104,7 +104,7 @@ def main(plan_file):
         t = k * h
         values = [fmus[src].get_real(svr) for src, svr, _, _ in links]
         row = [fmus[name].get_real(vr) for name, vr in recs]
-        for (_, _, dst, dvr), value in zip(links, values):
+        for (_, _, dst, dvr), value in zip(links, values, strict=True):
             fmus[dst].set_real(dvr, value)
         out.append(",".join(repr(v) for v in [t] + row))
         if k == n_steps:

@@ -133,7 +133,7 @@ def plot_ta_study(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
         a1.semilogy(ta[ok], err[ok], "o-", color=color, label=f"{_LABEL.get(disc, disc)}: max")
         a1.semilogy(ta[ok], rms[ok], "s--", color=color, ms=4, alpha=0.7, label=f"{_LABEL.get(disc, disc)}: RMS")
         a2.plot(ta[ok], peak[ok], "o-", color=color, label=_LABEL.get(disc, disc))
-        for t, r in zip(ta[~ok], [r for r, good in zip(series, ok) if not good]):
+        for t, r in zip(ta[~ok], [r for r, good in zip(series, ok, strict=True) if not good], strict=True):
             for ax in (a1, a2):
                 ax.axvline(t, color=color, ls=":", lw=1.2)
             a1.annotate(_status(r), (t, 0.98), xycoords=("data", "axes fraction"), rotation=90,
@@ -284,7 +284,9 @@ def mismatch_section(rows: Sequence[Mapping[str, Any]], figure: str) -> list[str
            "realized with the gain (m^/m)/(k^/k), so equal factors reproduce the nominal loop.  "
            "Steady error: max abs(Y - Y_ref) over 100-120 ms (the hold after the last move).  Sweep "
            "`model-mismatch`.", ""]
-    out += ["| beta feedback | runs | not ok (by status) | steady error, nominal [um] | largest steady error of the runs that hold [um] | at (m^/m, k^/k) | largest peak current [A] | loop gains that fail |",
+    out += ["| beta feedback | runs | not ok (by status) | steady error, nominal [um] "
+            "| largest steady error of the runs that hold [um] | at (m^/m, k^/k) | largest peak current [A] "
+            "| loop gains that fail |",
             "|---|---|---|---|---|---|---|---|"]
     stats: dict[bool, dict[str, Any]] = {}
     for beta in (True, False):

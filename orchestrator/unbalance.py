@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from maglev_shaft.arrays import Array, CArray
+
 from .analysis import AnalysedRun, load_saved_run, run_and_analyse
 
 __all__ = ["UNBALANCE_GROUPS", "UnbalanceGroup", "bearing_force", "force_spectrum", "run_unbalance_study",
@@ -41,8 +43,6 @@ __all__ = ["UNBALANCE_GROUPS", "UnbalanceGroup", "bearing_force", "force_spectru
 
 log = logging.getLogger(__name__)
 
-Array = NDArray[np.float64]
-CArray = NDArray[np.complex128]
 
 #: the bound checked on every orbit scenario (ours): compensated steady orbit error within this
 #: factor of the balanced run's
@@ -325,7 +325,8 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
          "abs(dF_sync) [N] | m e omega^2 [N] | status |",
          "|---|---|---|---|---|---|---|---|---|"]
     checks: list[str] = []
-    bounds = [f"| scenario | compensated orbit error / balanced (bound of issue 19: <= {RATIO_BOUND}) | unbalanced / balanced | "
+    bounds = [f"| scenario | compensated orbit error / balanced (bound of issue 19: <= {RATIO_BOUND}) "
+              "| unbalanced / balanced | "
               "peak current compensated / uncompensated [A] (bound of issue 19: not above) | balanced [A] | "
               "abs(F_sync) compensated / balanced / uncompensated [N] |", "|---|---|---|---|---|---|"]
     figures: list[str] = []
@@ -356,18 +357,20 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
             if p_c > p_u:
                 checks.append(f"* {g.scenario}: the compensated run's peak current is above the uncompensated one's; "
                               f"its synchronous bearing force is {abs(comp.sync):.1f} N against {abs(bal.sync):.1f} N "
-                              f"for the balanced orbit, the uncompensated run's {abs(unb.sync):.1f} N is below even the "
+                              f"for the balanced orbit, the uncompensated run's {abs(unb.sync):.1f} N is below even "
+                              "the "
                               f"balanced orbit's at {_orbit_metrics(unb.run)['steady_max_error_m'] / e_bal:.2f}x its "
                               "orbit error: tracking the orbit needs the orbit's force plus the unbalance's.")
         ff = by.get("force-free")
         if g.measure == "force" and ff and bal and unb:
+            e_ff = float(ff.run.scenario.instance("plant").parameters.get("unbalance_e", 0))
             checks.append(f"* {g.scenario}: synchronous bearing force due to the unbalance "
                           f"{abs(ff.sync - bal.sync):.3f} N in force-free rotation, against "
                           f"{abs(unb.sync - bal.sync):.2f} N without the extension and "
                           f"{abs(comp.sync - bal.sync) if comp else float('nan'):.2f} N in compensation "
                           f"(m e omega^2 = {_force_text(*unbalance_force_range(ff))} N); the geometric centre then "
                           f"orbits at {_orbit_metrics(ff.run)['steady_max_error_m'] * 1e6:.2f} um "
-                          f"(eccentricity {float(ff.run.scenario.instance('plant').parameters.get('unbalance_e', 0)) * 1e6:.2f} um).")
+                          f"(eccentricity {e_ff * 1e6:.2f} um).")
         fig = _plot_group(g, runs, out_dir / "unbalance" / f"{g.scenario}.png")
         figures.append(f"**{g.scenario}** ({g.title}): ![{g.scenario}]({fig.relative_to(out_dir)})")
     L += ["", "The bounds of issue 19 (ours, not the paper's), on the steady part of each orbit scenario:", "",

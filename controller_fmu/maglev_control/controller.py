@@ -34,12 +34,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
 
 from maglev_shaft import N_COILS, ParameterError, ShaftModel
+from maglev_shaft.arrays import Array
 from maglev_shaft.model import GAP_FLOOR
 from maglev_shaft.parameters import param
 from maglev_shaft.status import OK, raise_for_status
@@ -53,7 +54,6 @@ from .trajectory import Reference
 __all__ = ["ControllerOutput", "ControllerSettings", "DiscreteFlatnessController", "LawResult",
            "MEAN_VALUE", "NU_APPLIED", "NU_LAW", "QUASI_CONTINUOUS", "Measurement"]
 
-Array = NDArray[np.float64]
 
 MEAN_VALUE = 0
 QUASI_CONTINUOUS = 1
@@ -114,8 +114,9 @@ class ControllerSettings:
     discretization: int = param(MEAN_VALUE, None, "discretization of the law: mean_value (0) = mean-value "
                                 "(10)-(12), quasi_continuous (1) = U_k = u(t_k); tunable", variability="tunable",
                                 kind="Enumeration",
-                                enumeration=("Discretization", (("mean_value", "mean-value discretization (10)-(12)"),
-                                                                ("quasi_continuous", "quasi-continuous: U_k = u(t_k)"))))
+                                enumeration=("Discretization",
+                                             (("mean_value", "mean-value discretization (10)-(12)"),
+                                              ("quasi_continuous", "quasi-continuous: U_k = u(t_k)"))))
     nu_reading: int = param(NU_APPLIED, None, "observer input nu of (30), section 5.3: 0 = mean accelerations "
                             "that the applied (clipped) inputs produce at the predicted positions on the sub-samples, "
                             "1 = mean of the law's own auxiliary accelerations (6) a(t_k + tau_i) (quasi-continuous: "
@@ -236,7 +237,8 @@ class DiscreteFlatnessController:
     """
 
     #: the compiled sample of this controller (initialize included)
-    _sample = staticmethod(current_sample)
+    #: the compiled sample of the law, called with :meth:`_start_args` and the measurement
+    _sample: Callable[..., int] = staticmethod(current_sample)
 
     def __init__(self, model: ShaftModel, reference: Reference, settings: ControllerSettings) -> None:
         settings.validate()
@@ -273,7 +275,7 @@ class DiscreteFlatnessController:
         self._out = np.zeros(OUT.size)
         self._missing: tuple[str, ...] = ()
 
-    def _law_settings(self) -> dict[str, object]:
+    def _law_settings(self) -> dict[str, ArrayLike]:
         st = self.settings
         return {"Ta": st.Ta, "k0": self.k0, "k1": self.k1, "i_max": st.i_max,
                 "beta_feedback": 1.0 if st.beta_feedback else 0.0, "floor": GAP_FLOOR,
@@ -446,5 +448,5 @@ class DiscreteFlatnessController:
         # a sample with a failed signal counts in n_missing
         if self.state[_N_MISSING] != n_missing or self._missing:
             flags = self.state[_MISSING].tolist()
-            self._missing = tuple(n for n, f in zip(_SIGNALS, flags) if f)
+            self._missing = tuple(n for n, f in zip(_SIGNALS, flags, strict=True) if f)
         return self._output(t_k + self.settings.Ta, out)

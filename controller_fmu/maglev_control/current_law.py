@@ -7,22 +7,32 @@ Arrays are the packed model ``m`` (:data:`maglev_shaft.layout.MODEL`) and the co
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
 from maglev_shaft.allocation import currents_for_pair_forces
+from maglev_shaft.arrays import Array, CArray
 from maglev_shaft.geometry import bounded_air_gaps
 from maglev_shaft.magnetics import pair_forces_from_currents
 from maglev_shaft.rigid_body import bearing_accelerations, pair_forces_for_accelerations
 from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
-from .estimation import (LAW, OUT, STATE, SUB, estimate, law_accelerations, observe, predict_subsamples,
-                         start_estimate, sync_law_state, sync_mode, sync_subsamples)
+from .estimation import (
+    LAW,
+    OUT,
+    STATE,
+    SUB,
+    estimate,
+    law_accelerations,
+    observe,
+    predict_subsamples,
+    start_estimate,
+    sync_law_state,
+    sync_mode,
+    sync_subsamples,
+)
 
 __all__ = ["commit", "current_law", "current_sample"]
 
-Array = NDArray[np.float64]
-CArray = NDArray[np.complex128]
 
 _TA, _I_MAX, _BETA_FB, _FLOOR, _NU_LAW = LAW.offsets("Ta", "i_max", "beta_feedback", "floor", "nu_law")
 _WEIGHT = SUB.at("weight")
@@ -46,7 +56,8 @@ def current_law(m: Array, law: Array, sub: Array, state: Array, obs: CArray, q_h
     predicted positions (``nu_reading = 1``: the law's own accelerations,
     :func:`~maglev_control.estimation.law_accelerations`).  With the synchronous estimation
     (``state``, ``obs``; docs/design.md section 4.7) the law acts on the inertia axis (force-free
-    rotation) or subtracts the rotating disturbance (compensation) on the sub-samples.  Writes ``coil, requested, D_phi, nu, r0, saturated, both_on`` of
+    rotation) or subtracts the rotating disturbance (compensation) on the sub-samples.  Writes
+    ``coil, requested, D_phi, nu, r0, saturated, both_on`` of
     ``out``; returns :data:`~maglev_shaft.status.OK` or ``NONFINITE_PREDICTION``.
     """
     n = sub.shape[0]

@@ -17,9 +17,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
+from maglev_shaft.arrays import Array, CArray
 from maglev_shaft.geometry import sensor_coordinates
 from maglev_shaft.layout import MODEL, Layout
 
@@ -30,8 +30,6 @@ from .trajectory import reference_at
 __all__ = ["LAW", "OUT", "SAMPLES", "STATE", "SUB", "estimate", "observe", "predict_subsamples", "sync_law_state",
            "sync_mode", "sync_subsamples"]
 
-Array = NDArray[np.float64]
-CArray = NDArray[np.complex128]
 
 #: settings of a discrete law; the packed reference follows (at ``LAW.size``)
 LAW = Layout("law", [("Ta", 1), ("k0", 1), ("k1", 1), ("i_max", 1), ("beta_feedback", 1), ("u_max", 1),
@@ -128,7 +126,8 @@ def estimate(state: Array, obs: CArray, out: Array) -> None:
     out[_BETA_OUT + 3], out[_BETA_OUT + 4] = oc[_OX + 2].real, oc[_OX + 2].imag
     # the rotor-fixed synchronous amplitudes d = w e^{-j phi_hat} (docs/design.md section 4.7)
     d_p, d_c = rotate(op[_OW], 1.0, -state[_PHI_HAT]), rotate(oc[_OW], 1.0, -state[_PHI_HAT])
-    out[_SYNC_OUT + 0], out[_SYNC_OUT + 1], out[_SYNC_OUT + 2], out[_SYNC_OUT + 3] = d_p.real, d_p.imag, d_c.real, d_c.imag
+    out[_SYNC_OUT + 0], out[_SYNC_OUT + 1] = d_p.real, d_p.imag
+    out[_SYNC_OUT + 2], out[_SYNC_OUT + 3] = d_c.real, d_c.imag
 
 
 @njit

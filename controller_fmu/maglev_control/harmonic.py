@@ -16,7 +16,8 @@ sampling period ``Phi = exp(A Ta)`` is the 3 x 3 matrix of section 5.3 bordered 
 ``(h0, h1, 0, r)``: ``r = e^{j omega Ta}``, ``h1 = (r - e)/(j omega - varphi)`` and
 ``h0 = (G(j omega) - G(varphi))/(j omega - varphi)``, ``G(z) = (e^{z Ta} - 1)/z``
 (:func:`maglev_control.observer.harmonic_matrices`).  The gain that places the eigenvalues of
-``Phi - l C`` is computed in closed form (:func:`maglev_control.observer.harmonic_gain`): ``l3`` from the desired characteristic polynomial at
+``Phi - l C`` is computed in closed form (:func:`maglev_control.observer.harmonic_gain`): ``l3``
+from the desired characteristic polynomial at
 ``z = r``, the rest by the 3 x 3 gain of section 5.3 for the quotient polynomial
 (:func:`maglev_control.observer.observer_gain`); the tests check it against Ackermann's formula.
 ``omega = 0`` makes ``w`` and ``beta`` indistinguishable (``r = 1``): the extension is only

@@ -32,9 +32,9 @@ import math
 from typing import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
+from maglev_shaft.arrays import CArray
 from maglev_shaft.layout import Layout
 
 __all__ = [
@@ -58,7 +58,6 @@ __all__ = [
     "printed_observer_gains_28",
 ]
 
-CArray = NDArray[np.complex128]
 
 
 #: n! for the series of :func:`g1_g2` (numba freezes the array into the machine code)

@@ -97,12 +97,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.polynomial import polynomial as npoly
 from numpy.typing import NDArray
 
 from maglev_shaft import N_COILS, N_PAIRS, PAIRS, ParameterError, ShaftModel
+from maglev_shaft.arrays import Array
 from maglev_shaft.parameters import param
 
 from .controller import ControllerOutput, ControllerSettings, Measurement
@@ -111,7 +113,6 @@ from .trajectory import Reference
 __all__ = ["AxisDesign", "PidController", "PidSettings", "closed_loop_polynomial",
            "design_axis", "linearized_pair", "operating_current", "place_pid", "sampled_pair", "tilt_poles"]
 
-Array = NDArray[np.float64]
 
 _SENSOR_NAMES = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
 
@@ -236,13 +237,13 @@ def closed_loop_polynomial(B: Array, A: Array, a: float, Ta: float, gains: Array
     """
     P0, terms = _loop_terms(B, A, a, Ta, integral)
     P = P0.copy()
-    for g, t in zip(gains, terms):
+    for g, t in zip(gains, terms, strict=True):
         P[:len(t)] += g * t
     return P
 
 
 def place_pid(B: Array, A: Array, a: float, Ta: float, s: float, integral: bool = True
-              ) -> tuple[Array, Array]:
+              ) -> tuple[Array, NDArray[np.inexact[Any]]]:
     """Gains that give the loop a triple (double without integral) pole at ``exp(-s Ta)``.
 
     Returns
@@ -256,11 +257,11 @@ def place_pid(B: Array, A: Array, a: float, Ta: float, s: float, integral: bool 
     rows = np.array([[npoly.polyval(zc, npoly.polyder(t, d)) if d else npoly.polyval(zc, t) for t in terms]
                      for d in range(n)])
     rhs = -np.array([npoly.polyval(zc, npoly.polyder(P0, d)) if d else npoly.polyval(zc, P0) for d in range(n)])
-    gains = np.linalg.solve(rows, rhs)
+    gains = np.asarray(np.linalg.solve(rows, rhs), dtype=np.float64)
     return gains, npoly.polyroots(closed_loop_polynomial(B, A, a, Ta, gains, integral))
 
 
-def _placed_ok(poles: Array, s: float, Ta: float, n_placed: int) -> bool:
+def _placed_ok(poles: NDArray[np.inexact[Any]], s: float, Ta: float, n_placed: int) -> bool:
     """The roots other than the ``n_placed`` nearest ``exp(-s Ta)`` are no slower than it."""
     zc = math.exp(-s * Ta)
     rest = sorted(poles, key=lambda p: abs(p - zc))[n_placed:]
@@ -279,7 +280,7 @@ class AxisDesign:
     s: float                 #: placed rate [rad/s] (s0, or the largest placeable below it)
     gains: Array             #: (K_P, K_I, K_D) [A/m, A/(m s), A s/m]
     a: float                 #: derivative filter pole
-    poles: Array = field(repr=False)   #: closed-loop poles (z-plane)
+    poles: NDArray[np.inexact[Any]] = field(repr=False)   #: closed-loop poles (z-plane), real or complex
 
 
 def design_axis(pair: str, mass: float, F0: float, k_i: float, k_s: float, Ta: float, s_d: float,
@@ -348,6 +349,7 @@ class PidController:
         self.settings = settings
         self.pid = pid
         self.discretization = settings.discretization     # accepted for the common interface
+        self.harmonic = 0                                 # likewise: no synchronous estimation
         self.enabled = True
         Ta = settings.Ta
         p = model.params
@@ -469,7 +471,7 @@ class PidController:
         Ta = st.Ta
         t_next = t_k + Ta
         values = (y.X, y.Y_mv, y.Y_mh, y.Z_mv, y.Z_mh, y.omega, y.phi)
-        self.missing = tuple(n for n, v in zip(_SENSOR_NAMES, values) if not math.isfinite(v))
+        self.missing = tuple(n for n, v in zip(_SENSOR_NAMES, values, strict=True) if not math.isfinite(v))
         if self.missing:
             self.n_missing += 1
         positions_ok = all(math.isfinite(v) for v in values[:5])

@@ -1,6 +1,7 @@
 """FMU slave ``ShaftControllerPID``: decentralized PID per bearing axis around a bias current."""
 from pythonfmu.enums import Fmi2Status
 
+from maglev_control.pid import PidController
 from maglev_control.slave import ControllerSlaveBase
 from maglev_fmi import pin_slave_module
 
@@ -16,10 +17,12 @@ class ShaftControllerPID(ControllerSlaveBase):
                    "flatness-based control of von Loewis, Rudolph, Woittennek)")
     coil_output = ("i", "A", "current")
     kind = "pid"
+    s0: float       # FMI parameter (declared by the base class from the parameter table)
 
     def _initialize(self) -> None:
         super()._initialize()
-        rates = self.ctl.placed_rates  # type: ignore[union-attr]
+        assert isinstance(self.ctl, PidController)
+        rates = self.ctl.placed_rates
         s0 = float(self.s0)
         if min(rates.values()) < s0:
             self.log(f"{self.modelName} '{self.instance_name}': s0 = {s0:g} rad/s is not placeable with one "

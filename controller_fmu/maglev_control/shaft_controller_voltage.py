@@ -6,8 +6,9 @@ import numpy as np
 
 from maglev_control.controller import Measurement
 from maglev_control.slave import ControllerSlaveBase
-from maglev_shaft import COILS
+from maglev_control.voltage import VoltageFlatnessController
 from maglev_fmi import pin_slave_module
+from maglev_shaft import COILS
 
 
 class ShaftControllerVoltage(ControllerSlaveBase):
@@ -28,7 +29,7 @@ class ShaftControllerVoltage(ControllerSlaveBase):
 
     def _declare_extra_outputs(self) -> None:
         self._wanted_names = [f"i_wanted_{c}" for c in COILS]
-        for c, name in zip(COILS, self._wanted_names):
+        for c, name in zip(COILS, self._wanted_names, strict=True):
             self.declare(name, "output", "A", f"current of coil {c} wanted at the end of the current period", 0.0)
 
     def _measurement(self) -> Measurement:
@@ -38,9 +39,8 @@ class ShaftControllerVoltage(ControllerSlaveBase):
 
     def _show(self, out: Any) -> None:
         super()._show(out)
-        assert self.ctl is not None
-        self.__dict__.update(zip(self._wanted_names,
-                                 self.ctl.wanted_currents.tolist()))  # type: ignore[attr-defined]
+        assert isinstance(self.ctl, VoltageFlatnessController)
+        vars(self).update(zip(self._wanted_names, self.ctl.wanted_currents.tolist(), strict=True))
 
 
 pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

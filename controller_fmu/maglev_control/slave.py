@@ -19,6 +19,7 @@ from maglev_shaft import COILS, MODEL_SHA256
 
 from .builder import build_controller, controller_parameters
 from .controller import ControllerOutput, DiscreteFlatnessController, Measurement
+from .pid import PidController
 
 __all__ = ["ControllerSlaveBase"]
 
@@ -36,10 +37,21 @@ class ControllerSlaveBase(ModelSlave):
     kind: ClassVar[str] = "current"
     #: a failed sensor (NaN/Inf) is handled by the observer, not refused
     nonfinite_inputs_ok = frozenset(("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"))
+    # FMI variables declared in __init__ (instance attributes through ModelSlave.declare)
+    X: float
+    Y_mv: float
+    Y_mh: float
+    Z_mv: float
+    Z_mh: float
+    omega: float
+    phi: float
+    discretization: int
+    levitation: bool
+    harmonic: int
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self.ctl: DiscreteFlatnessController | None = None
+        self.ctl: DiscreteFlatnessController | PidController | None = None
         self._start_time = 0.0
         self._parameters = controller_parameters(self.kind)
         for p in self._parameters:
@@ -57,23 +69,31 @@ class ControllerSlaveBase(ModelSlave):
         self._declare_extra_inputs()
         sym, unit, what = self.coil_output
         self._coil_outputs = [f"{sym}_{c}" for c in COILS]
-        for c, name in zip(COILS, self._coil_outputs):
+        for c, name in zip(COILS, self._coil_outputs, strict=True):
             self.declare(name, "output", unit, f"coil {what} of coil {c} for the current sampling period", 0.0)
         self.declare("D_phi", "output", "N.m", "motor torque D_phi, eq. (5)", 0.0)
         for ax in _AXES + ("phi",):
-            self.declare(f"{ax}_ref", "output", _AXIS_UNITS[ax], f"reference {ax}_ref of the flat output at the current communication point", 0.0)
+            self.declare(f"{ax}_ref", "output", _AXIS_UNITS[ax],
+                         f"reference {ax}_ref of the flat output at the current communication point", 0.0)
         for ax in _AXES:
-            self.declare(f"{ax}_hat", "output", _AXIS_UNITS[ax], f"observer estimate of {ax} at the current sample (section 5.3)", 0.0)
+            self.declare(f"{ax}_hat", "output", _AXIS_UNITS[ax],
+                         f"observer estimate of {ax} at the current sample (section 5.3)", 0.0)
         for ax in _AXES:
-            self.declare(f"{ax}_dot_hat", "output", _RATE_UNITS[_AXIS_UNITS[ax]], f"observer estimate of the rate of {ax}", 0.0)
+            self.declare(f"{ax}_dot_hat", "output", _RATE_UNITS[_AXIS_UNITS[ax]],
+                         f"observer estimate of the rate of {ax}", 0.0)
         for ax in _AXES:
-            self.declare(f"beta_{ax}_hat", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"estimated constant disturbance acceleration on {ax} (section 5.2)", 0.0)
+            self.declare(f"beta_{ax}_hat", "output", _ACC_UNITS[_AXIS_UNITS[ax]],
+                         f"estimated constant disturbance acceleration on {ax} (section 5.2)", 0.0)
         for ax in _AXES:
-            self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]], f"observer input nu (30) on {ax} for the period of the current inputs (reading: nu_reading)", 0.0)
-        self.declare("n_saturated", "output", "1", "number of samples so far at which a coil input was clipped to its limit", 0.0)
+            self.declare(f"nu_{ax}", "output", _ACC_UNITS[_AXIS_UNITS[ax]],
+                         f"observer input nu (30) on {ax} for the period of the current inputs (reading: nu_reading)",
+                         0.0)
+        self.declare("n_saturated", "output", "1",
+                     "number of samples so far at which a coil input was clipped to its limit", 0.0)
         self.declare("n_missing", "output", "1", "number of samples so far with a non-finite (failed) "
                      "measurement, bridged by the observer's prediction", 0.0)
-        self.declare("n_both_on", "output", "1", "number of sub-samples so far at which the law wanted both coils of a pair on "
+        self.declare("n_both_on", "output", "1",
+                     "number of sub-samples so far at which the law wanted both coils of a pair on "
                      "(0 for the allocation (8) without bias currents)", 0.0)
         for ax, part, sub in (("Y", "real", "p"), ("Z", "imaginary", "p"), ("psi", "real", "chi"),
                               ("theta", "imaginary", "chi")):
@@ -105,10 +125,10 @@ class ControllerSlaveBase(ModelSlave):
         self._start_time = float(start_time)
 
     def _initialize(self) -> None:
-        self.ctl = build_controller({p.name: getattr(self, p.name) for p in self._parameters}, self.kind)
+        ctl = self.ctl = build_controller({p.name: getattr(self, p.name) for p in self._parameters}, self.kind)
         self._pending: ControllerOutput | None = None
         self._pending_k = -1
-        self._show(self.ctl.initialize(self._start_time))
+        self._show(ctl.initialize(self._start_time))
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         ctl = self.ctl
@@ -156,7 +176,7 @@ class ControllerSlaveBase(ModelSlave):
                   + out.v_hat.tolist() + out.beta_hat.tolist() + out.nu.tolist()
                   + [float(self.ctl.n_saturated), float(self.ctl.n_both_on), float(self.ctl.n_missing)]
                   + out.sync_hat.tolist())
-        self.__dict__.update(zip(self._shown_names, values))
+        vars(self).update(zip(self._shown_names, values, strict=True))
 
     def _show_reference(self, t: float) -> None:
         """References at every communication point (the law itself uses them at ``t_k``)."""

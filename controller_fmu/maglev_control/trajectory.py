@@ -32,21 +32,22 @@ loops it over an array of times (trailing axis of 6 in the order ``(X, Y, Z, psi
 from __future__ import annotations
 
 import difflib
+import itertools
 import json
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
 
 from maglev_shaft._jit import njit
+from maglev_shaft.arrays import Array
 from maglev_shaft.layout import Layout
 
 __all__ = ["FLAT_OUTPUTS", "Move", "REFERENCE", "Reference", "TrajectoryError", "ellipse_terms",
            "polynomial_p", "polynomial_p_clipped", "reference_at", "spin_terms"]
 
-Array = NDArray[np.float64]
 
 #: Order of the flat-output components in every array of this module.
 FLAT_OUTPUTS: tuple[str, ...] = ("X", "Y", "Z", "psi", "theta", "phi")
@@ -75,7 +76,7 @@ def polynomial_p(tau: Array) -> tuple[Array, Array, Array]:
 
 
 @njit
-def polynomial_p_clipped(t):  # type: ignore[no-untyped-def]
+def polynomial_p_clipped(t):
     """:func:`polynomial_p` for ``0 <= t <= 1`` (arrays or floats)."""
     t1 = 1.0 - t
     p = t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
@@ -85,7 +86,7 @@ def polynomial_p_clipped(t):  # type: ignore[no-untyped-def]
 
 
 @njit
-def ellipse_terms(p, dp, ddp, c, s, r_y, r_z, Omega):  # type: ignore[no-untyped-def]
+def ellipse_terms(p, dp, ddp, c, s, r_y, r_z, Omega):
     """The elliptic orbit of (9), ``Y = r_y p cos(Omega t)``, ``Z = r_z p sin(Omega t)``, with the
     exact product rule: ``(Y, Y', Y'', Z, Z', Z'')`` from the ramp ``p`` and its time derivatives
     and ``c, s = cos, sin(Omega t)`` (arrays or floats)."""
@@ -96,7 +97,7 @@ def ellipse_terms(p, dp, ddp, c, s, r_y, r_z, Omega):  # type: ignore[no-untyped
 
 
 @njit
-def spin_terms(t, tau, p, dp, after, omega0, phi0, duration, delta):  # type: ignore[no-untyped-def]
+def spin_terms(t, tau, p, dp, after, omega0, phi0, duration, delta):
     """Spin reference ``(phi, omega, omega')`` with a speed ramp by ``delta`` (arrays or floats).
 
     ``omega = omega0 + delta p(tau)`` with ``p, dp`` = :func:`polynomial_p` and its derivative at
@@ -130,7 +131,8 @@ def reference_at(ref: Array, t: float, r: Array, rd: Array, rdd: Array) -> None:
             rd[a] += delta * dp / dur
             rdd[a] += delta * ddp / (dur * dur)
     if ref[_ELLIPSE] != 0.0:
-        t_star, ry, rz, Om, start = ref[_ELLIPSE + 1], ref[_ELLIPSE + 2], ref[_ELLIPSE + 3], ref[_ELLIPSE + 4], ref[_ELLIPSE + 5]
+        t_star, ry, rz = ref[_ELLIPSE + 1], ref[_ELLIPSE + 2], ref[_ELLIPSE + 3]
+        Om, start = ref[_ELLIPSE + 4], ref[_ELLIPSE + 5]
         p, dp, ddp = polynomial_p_clipped(min(max((t - start) / t_star, 0.0), 1.0))
         y, yd, ydd, z, zd, zdd = ellipse_terms(p, dp / t_star, ddp / (t_star * t_star),
                                                math.cos(Om * t), math.sin(Om * t), ry, rz, Om)
@@ -229,7 +231,7 @@ class Reference:
                 moves.append(Move(_number(m, "start", where), _number(m, "duration", where, positive=True),
                                   _number(m, "to", where)))
             moves.sort(key=lambda mv: mv.start)
-            for a, b in zip(moves, moves[1:]):
+            for a, b in itertools.pairwise(moves):
                 if b.start < a.start + a.duration - 1e-15:
                     raise TrajectoryError(
                         f"trajectory: moves of {name} overlap ({a.start} + {a.duration} > {b.start})")
@@ -316,7 +318,7 @@ class Reference:
         row = np.asarray(margins(self.evaluate(np.array([hi]))[0]))[0]
         return hi, int(np.argmin(row))
 
-    def evaluate(self, t: float | Array) -> tuple[Array, Array, Array]:
+    def evaluate(self, t: ArrayLike) -> tuple[Array, Array, Array]:
         """Reference, first and second derivative at the time(s) ``t`` (:func:`reference_at`).
 
         Returns

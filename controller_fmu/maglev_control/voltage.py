@@ -36,9 +36,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike
 
 from maglev_shaft import ParameterError, ShaftModel
+from maglev_shaft.arrays import Array
 from maglev_shaft.parameters import param
 
 from .controller import ControllerSettings, DiscreteFlatnessController, Measurement
@@ -46,9 +47,9 @@ from .estimation import OUT, SAMPLES
 from .trajectory import Reference
 from .voltage_law import GRID, flux_map, voltage_sample
 
-__all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings", "VoltageFlatnessController"]
+__all__ = ["END_BY_ERROR_DYNAMICS", "END_BY_MODEL", "FLUX_EXACT", "FLUX_PAPER", "VoltageSettings",
+           "VoltageFlatnessController"]
 
-Array = NDArray[np.float64]
 
 FLUX_EXACT = 0
 FLUX_PAPER = 1
@@ -118,7 +119,7 @@ class VoltageFlatnessController(DiscreteFlatnessController):
         #: predicted positions and flux map of the period of the applied voltage (GRID columns)
         self.grid = np.zeros((len(self.taus), GRID.size))
 
-    def _law_settings(self) -> dict[str, object]:
+    def _law_settings(self) -> dict[str, ArrayLike]:
         vs, model = self.voltage, self.model
         return {**super()._law_settings(), "u_max": vs.u_max,
                 "f0": model.smooth_force_floor(vs.bias_current),

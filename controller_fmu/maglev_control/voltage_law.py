@@ -11,10 +11,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_shaft._jit import njit
 from maglev_shaft.allocation import currents_for_coil_forces, smooth_split_pairs
+from maglev_shaft.arrays import Array, CArray
 from maglev_shaft.geometry import bounded_air_gaps
 from maglev_shaft.layout import MODEL, Layout
 from maglev_shaft.magnetics import flux_decay_rate, flux_from_current, flux_transition_grid, pair_forces_from_flux
@@ -22,14 +22,25 @@ from maglev_shaft.rigid_body import bearing_accelerations, pair_forces_for_accel
 from maglev_shaft.status import NONFINITE_PREDICTION, OK
 
 from .current_law import commit
-from .estimation import (LAW, OUT, STATE, SUB, estimate, law_accelerations, measured_position, observe,
-                         predict_subsamples, predicted_end_state, start_estimate, sync_law_state, sync_mode,
-                         sync_subsamples)
+from .estimation import (
+    LAW,
+    OUT,
+    STATE,
+    SUB,
+    estimate,
+    law_accelerations,
+    measured_position,
+    observe,
+    predict_subsamples,
+    predicted_end_state,
+    start_estimate,
+    sync_law_state,
+    sync_mode,
+    sync_subsamples,
+)
 
 __all__ = ["GRID", "flux_map", "mean_flux_accelerations", "voltage_law", "voltage_measure", "voltage_sample"]
 
-Array = NDArray[np.float64]
-CArray = NDArray[np.complex128]
 
 #: columns of the voltage law's grid
 GRID = Layout("grid", [("q", 6), ("A", 10), ("B", 10)])

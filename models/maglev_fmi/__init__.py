@@ -396,7 +396,7 @@ class ModelSlave(Fmi2Slave):
 
     def _set_state(self, state: str) -> None:
         self._state = state
-        self.__dict__.pop("_plans", None)          # plans depend on the state
+        vars(self).pop("_plans", None)          # plans depend on the state
 
     # ------------------------------------------------------------------ FMI entry points
     def enter_initialization_mode(self) -> None:
@@ -462,15 +462,15 @@ class ModelSlave(Fmi2Slave):
 
     def _guarded_step(self, current_time: float, step_size: float) -> bool:
         """Input checks of :meth:`do_step`, then :meth:`_step_impl` (errors: see ``do_step``)."""
-        getter = self.__dict__.get("_inputs_getter")
+        getter = vars(self).get("_inputs_getter")
         if getter is None:          # one C call for the values of the checked inputs
             names = self._input_names
             getter = (operator.attrgetter(*names) if len(names) > 1 else
                       (lambda obj: (getattr(obj, names[0]),)) if names else (lambda obj: ()))
-            self.__dict__["_inputs_getter"] = getter
+            vars(self)["_inputs_getter"] = getter
         values = getter(self)
         bad = [] if math.isfinite(sum(values)) else [       # sum: overflow only leads to the check
-            n for n, v in zip(self._input_names, values) if not math.isfinite(v)]
+            n for n, v in zip(self._input_names, values, strict=True) if not math.isfinite(v)]
         if bad:
             self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
                      f"non-finite input(s) {', '.join(f'{n} = {getattr(self, n)!r}' for n in bad)}; "
@@ -524,7 +524,7 @@ class ModelSlave(Fmi2Slave):
 
     def _plan(self, kind: str, vrs: list[int], setting: bool) -> Callable[..., Any]:
         # plans take the instance as an argument: no reference cycle through the instance
-        cache = self.__dict__.setdefault("_plans", {})
+        cache = vars(self).setdefault("_plans", {})
         key = (kind, setting, tuple(vrs))
         plan = cache.get(key)
         if plan is None:
@@ -556,28 +556,34 @@ class ModelSlave(Fmi2Slave):
             n in self._plain_attributes and "." not in n and n in self.__dict__
             and not hasattr(type(self), n) for n in names)
         convert = _CONVERT[kind]
+        plan: Callable[..., Any]
         if setting and plain:
-            def plan(obj: Any, _vrs: list[int], values: list[Any]) -> None:
-                obj.__dict__.update(zip(names, values))
+            def set_plain(obj: Any, _vrs: list[int], values: list[Any]) -> None:
+                obj.__dict__.update(zip(names, values, strict=True))
+            plan = set_plain
         elif setting:
-            def plan(obj: Any, vrs_: list[int], values: list[Any]) -> None:
-                for vr, value in zip(vrs_, values):
+            def set_each(obj: Any, vrs_: list[int], values: list[Any]) -> None:
+                for vr, value in zip(vrs_, values, strict=True):
                     obj.vars[vr].setter(value)
+            plan = set_each
         elif plain and len(names) > 1:
             get = operator.attrgetter(*names)
 
-            def plan(obj: Any, _vrs: list[int]) -> list[Any]:
+            def get_plain(obj: Any, _vrs: list[int]) -> list[Any]:
                 return list(map(float, get(obj)))
+            plan = get_plain
         else:
-            def plan(obj: Any, vrs_: list[int]) -> list[Any]:
+            def get_each(obj: Any, vrs_: list[int]) -> list[Any]:
                 return [convert(obj.vars[vr].getter()) for vr in vrs_]
+            plan = get_each
         if (not setting and self._state == _INITIALIZATION
                 and any(v.causality in _COMPUTED for v in variables)):
             read = plan
 
-            def plan(obj: Any, vrs_: list[int]) -> list[Any]:
+            def get_initialized(obj: Any, vrs_: list[int]) -> list[Any]:
                 obj._build_for_initialization_mode()
                 return read(obj, vrs_)
+            plan = get_initialized
         return plan
 
     @staticmethod

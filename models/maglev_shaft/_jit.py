@@ -35,7 +35,7 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, TypeVar
+from typing import Any, Callable, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -293,15 +293,16 @@ def _relative_file_name(fn: Callable[..., Any]) -> None:
 def njit(fn: F) -> F:
     """Compile ``fn`` in nopython mode when numba is available (see the module docstring)."""
     if _numba is None:
-        fn.py_func = fn  # type: ignore[attr-defined]
+        fn.py_func = fn
         return fn
     _relative_file_name(fn)
     disp = _numba.njit(nogil=True)(fn)
     try:
-        disp._cache = MaglevFunctionCache(fn)            # what cache=True does, with our cache
+        # what cache=True does, with our cache (a private attribute numba's stubs do not declare)
+        disp._cache = MaglevFunctionCache(fn)  # pyright: ignore[reportAttributeAccessIssue]
     except Exception as exc:  # noqa: BLE001 - still correct, only slower to start
         _warn_once("cache", "compiled kernels are not cached (%s)", exc)
-    return disp  # type: ignore[no-any-return]
+    return cast(F, disp)              # the dispatcher is called like the function it compiles
 
 
 _package_digest(_BASE_PACKAGE)      # now, while the sources surely exist

@@ -5,23 +5,21 @@
 """
 from __future__ import annotations
 
-
 import numpy as np
-from numpy.typing import NDArray
 
 from ._jit import njit
+from .arrays import Array
 from .layout import MODEL
 
 __all__ = ["current_for_force", "currents_for_coil_forces", "currents_for_pair_forces",
            "smooth_split", "smooth_split_pairs"]
 
-Array = NDArray[np.float64]
 
 _K = MODEL.at("k")
 
 
 @njit
-def current_for_force(k, F, gap):  # type: ignore[no-untyped-def]
+def current_for_force(k, F, gap):
     """The force law (2) solved for the current: ``i = sqrt(F/k) (sigma - s)`` for ``F >= 0``."""
     return np.sqrt(F / k) * gap
 
@@ -47,7 +45,7 @@ def currents_for_pair_forces(m: Array, F: Array, gaps: Array, i: Array) -> int:
 
 
 @njit
-def smooth_split(F, f0):  # type: ignore[no-untyped-def]
+def smooth_split(F, f0):
     """Differentiable split of a pair force ``F`` into coil forces ``(F_p, F_n)`` (section 6,
     replacing (8) near ``F = 0``).
 

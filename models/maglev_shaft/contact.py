@@ -31,16 +31,15 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from ._jit import njit
+from .arrays import Array
 from .geometry import bearing_displacements
 from .layout import MODEL
 from .parameters import ParameterError, param, parameter_specs
 
 __all__ = ["BACKUP_SPECS", "BackupBearings", "beyond_clearance", "contact_pair_forces", "contact_margins"]
 
-Array = NDArray[np.float64]
 
 _L_FV, _L_FH, _CR, _CA, _KTD, _DTD = MODEL.offsets("l_fv", "l_fh", "clearance_radial", "clearance_axial",
                                                     "k_td", "d_td")
@@ -86,7 +85,7 @@ BACKUP_SPECS = parameter_specs(BackupBearings)
 
 
 @njit
-def contact_margins(m: Array, s: Array):  # type: ignore[no-untyped-def]
+def contact_margins(m: Array, s: Array):
     """Distances [m] to contact ``(axial, plane v, plane h)`` for the displacements ``s`` of the
     ``p`` coils (3) (:func:`~maglev_shaft.geometry.bearing_displacements`); negative while in
     contact."""
@@ -102,7 +101,7 @@ def beyond_clearance(m: Array, q: Array) -> bool:
 
 
 @njit
-def _stop_force(k_td, d_td, d, d_rate):  # type: ignore[no-untyped-def]
+def _stop_force(k_td, d_td, d, d_rate):
     """Normal force ``max(0, k_td d + d_td d')`` of the one-sided stop at penetration ``d``."""
     return max(0.0, k_td * d + d_td * d_rate)
 

@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
 from ._jit import njit
+from .arrays import Array
 from .contact import beyond_clearance, contact_pair_forces
 from .geometry import air_gaps
 from .layout import MODEL, Layout
@@ -22,7 +20,6 @@ from .status import CONTACT, GAP_CLOSED, OK
 
 __all__ = ["INPUTS", "RHS_WORK", "amplifier_current", "shaft_rhs"]
 
-Array = NDArray[np.float64]
 
 #: inputs held over a communication step: coil currents (limited commands) or voltages, the
 #: motor torque, the external force at G, the amplifier currents at the start of the step
@@ -37,7 +34,7 @@ _MASS, _THETA1, _K, _R, _UNB_E, _UNB_ANGLE, _AMP_TAU, _VOLTAGE = MODEL.offsets(
 
 
 @njit
-def amplifier_current(command, i_start, tau, time_constant):  # type: ignore[no-untyped-def]
+def amplifier_current(command, i_start, tau, time_constant):
     """Current of a first-order amplifier ``i' = (i_cmd - i)/T`` ``tau`` after ``i_start`` under
     a held command: ``i_cmd + (i_start - i_cmd) exp(-tau/T)``; ``T = 0`` is ideal (``i_cmd``)."""
     if time_constant > 0.0:

@@ -9,22 +9,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
 from ._jit import njit
+from .arrays import Array
 from .layout import MODEL
 
 __all__ = ["air_gaps", "bearing_displacements", "bounded_air_gaps", "coil_displacements",
            "sensor_coordinates", "sensor_signals"]
 
-Array = NDArray[np.float64]
 
 _L_FV, _L_FH, _SIGMA = MODEL.offsets("l_fv", "l_fh", "sigma")
 
 
 @njit
-def bearing_displacements(X, Y, Z, psi, theta, l_fv, l_fh):  # type: ignore[no-untyped-def]
+def bearing_displacements(X, Y, Z, psi, theta, l_fv, l_fh):
     """Displacements of the ``p`` coils of the five pairs, eq. (3):
     ``(s_x,p, s_vy,p, s_hy,p, s_vz,p, s_hz,p) = (X, Y + l_fv theta, Y - l_fh theta,
     Z - l_fv psi, Z + l_fh psi)``; the ``n`` coil of each pair has ``s_n = -s_p``."""
@@ -72,14 +69,14 @@ def bounded_air_gaps(m: Array, q: Array, floor: float, gaps: Array) -> bool:
 
 
 @njit
-def sensor_signals(Y, Z, psi, theta, l_mv, l_mh):  # type: ignore[no-untyped-def]
+def sensor_signals(Y, Z, psi, theta, l_mv, l_mh):
     """Radial sensor signals (4): ``(Y_mv, Y_mh, Z_mv, Z_mh) = (Y + l_mv theta, Y - l_mh theta,
     Z - l_mv psi, Z + l_mh psi)``."""
     return Y + l_mv * theta, Y - l_mh * theta, Z - l_mv * psi, Z + l_mh * psi
 
 
 @njit
-def sensor_coordinates(Y_mv, Y_mh, Z_mv, Z_mh, l_mv, l_mh):  # type: ignore[no-untyped-def]
+def sensor_coordinates(Y_mv, Y_mh, Z_mv, Z_mh, l_mv, l_mh):
     """The sensor equations (4) solved for ``(Y, Z, psi, theta)``."""
     L = l_mv + l_mh
     theta = (Y_mv - Y_mh) / L

@@ -17,7 +17,7 @@ from __future__ import annotations
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["Layout", "MODEL"]
 
@@ -62,7 +62,7 @@ class Layout:
         """A new layout: this one followed by ``blocks``."""
         return Layout(name, [(b, s) for b, (_, s) in self.blocks.items()] + list(blocks))
 
-    def pack(self, values: Mapping[str, object], out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    def pack(self, values: Mapping[str, ArrayLike], out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """A new (or filled) array from ``{block: scalar or sequence}``; missing blocks are 0."""
         unknown = sorted(set(values) - set(self.blocks))
         if unknown:

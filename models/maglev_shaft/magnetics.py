@@ -8,53 +8,50 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
 from ._jit import njit
+from .arrays import Array
 from .layout import MODEL
 
 __all__ = ["coil_force", "current_from_flux", "flux_decay_rate", "flux_from_current",
            "flux_rate", "flux_transition_grid", "force_from_flux", "pair_forces_from_currents",
            "pair_forces_from_flux"]
 
-Array = NDArray[np.float64]
 
 _K = MODEL.at("k")
 
 
 @njit
-def coil_force(k, i, gap):  # type: ignore[no-untyped-def]
+def coil_force(k, i, gap):
     """Attractive force ``F = k i^2 / (sigma - s)^2`` [N] of one coil, eq. (2)."""
     return k * (i * i) / (gap * gap)
 
 
 @njit
-def flux_from_current(k, i, gap):  # type: ignore[no-untyped-def]
+def flux_from_current(k, i, gap):
     """Flux linkage ``Psi = 2 k i / (sigma - s)`` [V s], eq. (32)."""
     return 2.0 * k * i / gap
 
 
 @njit
-def current_from_flux(k, psi, gap):  # type: ignore[no-untyped-def]
+def current_from_flux(k, psi, gap):
     """Coil current ``i = Psi (sigma - s) / (2 k)`` [A], eq. (32) solved for ``i``."""
     return psi * gap / (2.0 * k)
 
 
 @njit
-def force_from_flux(k, psi):  # type: ignore[no-untyped-def]
+def force_from_flux(k, psi):
     """Coil force ``F = Psi^2 / (4 k)`` [N], eqs. (2) and (32) combined."""
     return psi * psi / (4.0 * k)
 
 
 @njit
-def flux_decay_rate(R, k, gap):  # type: ignore[no-untyped-def]
+def flux_decay_rate(R, k, gap):
     """Rate ``R (sigma - s) / (2 k)`` [1/s] of the linear flux ODE (33)."""
     return R * gap / (2.0 * k)
 
 
 @njit
-def flux_rate(V, R, k, psi, gap):  # type: ignore[no-untyped-def]
+def flux_rate(V, R, k, psi, gap):
     """Flux derivative ``Psi' = V - R Psi (sigma - s) / (2 k)`` [V], eqs. (31)/(33)."""
     return V - R * current_from_flux(k, psi, gap)
 

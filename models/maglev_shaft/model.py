@@ -24,20 +24,19 @@ Coil quantities are ordered as :data:`~maglev_shaft.parameters.COILS`, pair quan
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from . import allocation, geometry, magnetics, rigid_body
+from .arrays import Array
 from .layout import MODEL
 from .parameters import COILS, PAIRS, ShaftParameters
 from .status import AirGapClosedError
 
 __all__ = ["AirGapClosedError", "GAP_FLOOR", "ShaftModel", "Q_INDEX", "N_Q", "N_COILS", "N_PAIRS"]
 
-Array = NDArray[np.float64]
 
 #: Index of each generalized coordinate in ``q`` (and of its rate in ``v``).
 Q_INDEX = {"X": 0, "Y": 1, "Z": 2, "psi": 3, "theta": 4, "phi": 5}
@@ -75,6 +74,11 @@ class ShaftModel:
     """
 
     params: ShaftParameters
+    # derived from params (so neither compared nor shown): equality and repr are those of params
+    k: Array = field(init=False, repr=False, compare=False)
+    sigma: Array = field(init=False, repr=False, compare=False)
+    R: Array = field(init=False, repr=False, compare=False)
+    packed: Array = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         p = self.params
@@ -82,11 +86,6 @@ class ShaftModel:
         object.__setattr__(self, "sigma", np.array(p.sigma))
         object.__setattr__(self, "R", np.array(p.R))
         object.__setattr__(self, "packed", self.packed_with())
-
-    k: Array = None  # type: ignore[assignment]
-    sigma: Array = None  # type: ignore[assignment]
-    R: Array = None  # type: ignore[assignment]
-    packed: Array = None  # type: ignore[assignment]
 
     def packed_with(self, **extras: float) -> Array:
         """The packed model with some of the plant's extras of the layout set."""
@@ -230,11 +229,12 @@ class ShaftModel:
         """
         rows = _rows(a, N_Q)
         n = rows.shape[0]
-        cols = [_per_row(c, n) for c in (X, omega, psi_dot, theta_dot)]
+        Xs, omegas, psi_dots, theta_dots = (_per_row(c, n) for c in (X, omega, psi_dot, theta_dot))
         F = np.empty((n, N_PAIRS))
         D = np.empty(n)
         for r in range(n):
-            D[r] = rigid_body.pair_forces_for_accelerations(self.packed, rows[r], *(float(c[r]) for c in cols), F[r])
+            D[r] = rigid_body.pair_forces_for_accelerations(self.packed, rows[r], float(Xs[r]), float(omegas[r]),
+                                                            float(psi_dots[r]), float(theta_dots[r]), F[r])
         lead = np.shape(a)[:-1]
         return F.reshape(lead + (N_PAIRS,)), D.reshape(lead)
 

@@ -95,7 +95,12 @@ def parameter_specs(cls: type, prefix: str = "", exclude: Iterable[str] = ()) ->
                                          prefix + meta["description"].format(c=c), "Real",
                                          meta["variability"], meta["positive"]))
             continue
-        default = f.default if f.default is not MISSING else f.default_factory()  # type: ignore[misc]
+        if f.default is not MISSING:
+            default = f.default
+        elif f.default_factory is not MISSING:
+            default = f.default_factory()
+        else:
+            raise TypeError(f"parameter {f.name} of {cls.__name__} has no default")
         out.append(ParameterSpec(f.name, default, meta["unit"], prefix + meta["description"], kind,
                                  meta["variability"], meta["positive"], meta["enumeration"]))
     return tuple(out)
@@ -147,8 +152,10 @@ class ShaftParameters:
                           positive=True)
     Theta2: float = param(5.5e-2, "kg.m2", "transverse moment of inertia Theta2 about y and z through G, eq. (1d)/(1e) "
                           "(estimate)", positive=True)
-    l_fv: float = param(0.11, "m", "distance from G to the force plane of bearing v, eq. (1), (3) (estimate)", positive=True)
-    l_fh: float = param(0.13, "m", "distance from G to the force plane of bearing h, eq. (1), (3) (estimate)", positive=True)
+    l_fv: float = param(0.11, "m", "distance from G to the force plane of bearing v, eq. (1), (3) (estimate)",
+                        positive=True)
+    l_fh: float = param(0.13, "m", "distance from G to the force plane of bearing h, eq. (1), (3) (estimate)",
+                        positive=True)
     l_mv: float = param(0.135, "m", "distance from G to the sensor plane v, eq. (4) (estimate)", positive=True)
     l_mh: float = param(0.155, "m", "distance from G to the sensor plane h, eq. (4) (estimate)", positive=True)
     g_x: float = param(0.0, "m/s2", "gravity component along x")
@@ -176,7 +183,7 @@ class ShaftParameters:
         for f in fields(self):
             value = getattr(self, f.name)
             if isinstance(value, tuple):
-                out.update({f"{f.name}_{c}": v for c, v in zip(COILS, value)})
+                out.update({f"{f.name}_{c}": v for c, v in zip(COILS, value, strict=True)})
             else:
                 out[f.name] = float(value)
         return out
@@ -195,13 +202,13 @@ class ShaftParameters:
             raise ParameterError(f"unknown shaft parameter(s): {', '.join(unknown)}")
         merged = {s.name: s.default for s in PARAMETER_SPECS}
         merged.update({k: float(v) for k, v in values.items()})
-        kwargs: dict[str, object] = {}
+        kwargs: dict[str, Any] = {}
         for f in fields(cls):
             if f.metadata["per_coil"] is not None:
                 kwargs[f.name] = tuple(merged[f"{f.name}_{c}"] for c in COILS)
             else:
                 kwargs[f.name] = merged[f.name]
-        return cls(**kwargs)  # type: ignore[arg-type]
+        return cls(**kwargs)
 
     def with_values(self, **changes: float) -> "ShaftParameters":
         """Copy with some flat-named values changed (``k_x_p=...``, ``m=...``)."""
@@ -230,8 +237,3 @@ class ShaftParameters:
 #: Every scalar parameter of the shaft model, in FMU order.
 PARAMETER_SPECS: tuple[ParameterSpec, ...] = parameter_specs(ShaftParameters)
 _SPEC_BY_NAME = {s.name: s for s in PARAMETER_SPECS}
-
-
-def parameter_names() -> Iterable[str]:
-    """Names of all model parameters in FMU order."""
-    return (s.name for s in PARAMETER_SPECS)

@@ -8,22 +8,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-from numpy.typing import NDArray
-
 from ._jit import njit
+from .arrays import Array
 from .layout import MODEL
 
 __all__ = ["accelerations", "bearing_accelerations", "gyroscopic_accelerations",
            "pair_forces_for_accelerations", "unbalance_force"]
 
-Array = NDArray[np.float64]
 
 _M, _THETA1, _THETA2, _L_FV, _L_FH, _G = MODEL.offsets("m", "Theta1", "Theta2", "l_fv", "l_fh", "g")
 
 
 @njit
-def gyroscopic_accelerations(Theta1, Theta2, omega, psi_dot, theta_dot):  # type: ignore[no-untyped-def]
+def gyroscopic_accelerations(Theta1, Theta2, omega, psi_dot, theta_dot):
     """Gyroscopic terms of (1d)/(1e): ``(-Theta1 omega theta'/Theta2, Theta1 omega psi'/Theta2)``."""
     ratio = Theta1 / Theta2
     return -ratio * omega * theta_dot, ratio * omega * psi_dot
@@ -46,7 +43,7 @@ def bearing_accelerations(m: Array, F: Array, X: float, a: Array) -> None:
 
 
 @njit
-def unbalance_force(mass, eccentricity, angle, phi, omega, alpha):  # type: ignore[no-untyped-def]
+def unbalance_force(mass, eccentricity, angle, phi, omega, alpha):
     """Force ``(F_y, F_z)`` [N] on the geometric centre from a static mass unbalance.
 
     The centre of mass sits at ``e (cos t_u, sin t_u)`` from the geometric centre,

@@ -8,8 +8,17 @@ runs the points (in this process, on a local pool or on Dask).
 from __future__ import annotations
 
 from .runners import SCHEDULER_TIMEOUT, SweepResult, check_scheduler, execute_point, run_sweep
-from .spec import (FIXED_COLUMNS, SWEEP_DIR, RunPoint, Sweep, builtin_sweeps, load_sweep,
-                   scenario_dict, sweep_from_dict, sweep_path)
+from .spec import (
+                   FIXED_COLUMNS,
+                   SWEEP_DIR,
+                   RunPoint,
+                   Sweep,
+                   builtin_sweeps,
+                   load_sweep,
+                   scenario_dict,
+                   sweep_from_dict,
+                   sweep_path,
+)
 from .table import Table, flatten_metrics, read_table, table_path
 
 __all__ = [

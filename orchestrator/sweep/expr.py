@@ -123,7 +123,7 @@ class Expr:
             return -v if isinstance(node.op, ast.USub) else (+v if isinstance(node.op, ast.UAdd) else not v)
         if isinstance(node, ast.Compare):
             left = self._eval(node.left, env)
-            for op, comp in zip(node.ops, node.comparators):
+            for op, comp in zip(node.ops, node.comparators, strict=True):
                 right = self._eval(comp, env)
                 if not _CMPOPS[type(op)](left, right):
                     return False

@@ -524,7 +524,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     grid_points = itertools.product(*axes.values()) if axes else iter([()])
     for combo in grid_points:
         for sample in samples:
-            env: dict[str, Value] = dict(zip(axes, combo))
+            env: dict[str, Value] = dict(zip(axes, combo, strict=True))
             env.update(sample)
             settings: dict[str, Value] = {}
             for rule in rules:

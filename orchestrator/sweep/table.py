@@ -70,7 +70,7 @@ def read_table(path: Path | str) -> list[dict[str, Value | None]]:
     for cells in reader:
         if len(cells) != len(header):
             continue
-        row = {k: (v if k in _TEXT_COLUMNS else _parse(v)) for k, v in zip(header, cells)}
+        row = {k: (v if k in _TEXT_COLUMNS else _parse(v)) for k, v in zip(header, cells, strict=True)}
         rid = row.get("run_id")
         if rid and row.get("status"):
             rows[str(rid)] = row

@@ -1,12 +1,13 @@
 """Plant parameters (name, default, unit, description) and the builder of the plant objects.
 
-One table, derived from the dataclasses that hold the values, serves the FMU adapter (which declares one FMI parameter per entry) and the
+One table, derived from the dataclasses that hold the values, serves the FMU adapter (which
+declares one FMI parameter per entry) and the
 in-process loop of the benchmark (which builds the same objects from a plain dict), so both
 are configured identically.
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from maglev_shaft import BACKUP_SPECS, COILS, PARAMETER_SPECS, BackupBearings, P
 from maglev_shaft.parameters import ParameterSpec, from_values, parameter_specs
 
 from .sensors import SensorChain, SensorSettings
-from .simulator import InitialState, Integration, PlantEffects, ShaftSimulator
+from .simulator import InitialState, Integration, Mode, PlantEffects, ShaftSimulator
 
 __all__ = ["INITIAL_STATE_SPECS", "PlantParameter", "build_plant", "plant_parameters"]
 
@@ -75,7 +76,7 @@ def build_plant(values: Mapping[str, Any], mode: str) -> tuple[ShaftSimulator, S
     sensors = SensorChain(sensing.noise_std, sensing.quantization, sensing.noise_seed)
     integration = from_values(Integration, v)
     try:
-        sim = ShaftSimulator(params, bearings, mode=mode, initial=initial,  # type: ignore[arg-type]
+        sim = ShaftSimulator(params, bearings, mode=cast(Mode, mode), initial=initial,   # checked there
                              h_max=integration.h_max, contact_refinement=integration.contact_refinement,
                              effects=effects)
     except ParameterError as exc:

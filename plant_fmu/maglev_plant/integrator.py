@@ -13,10 +13,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_plant import dop853_tableau as _tableau
 from maglev_shaft._jit import njit
+from maglev_shaft.arrays import Array
 from maglev_shaft.contact import beyond_clearance
 from maglev_shaft.dynamics import INPUTS, RHS_WORK, amplifier_current, shaft_rhs
 from maglev_shaft.layout import MODEL, Layout
@@ -24,7 +24,6 @@ from maglev_shaft.status import CONTACT, GAP_CLOSED, NONFINITE_INPUT, NONFINITE_
 
 __all__ = ["STEP", "plant_step", "rk_steps"]
 
-Array = NDArray[np.float64]
 
 _STAGES = _tableau.N_STAGES
 #: the tableau as arrays (numba freezes module arrays into the machine code)

@@ -85,7 +85,7 @@ class SensorChain:
 
     def get_state(self) -> dict[str, Any]:
         """Generator state (JSON-serializable)."""
-        return copy.deepcopy(self.rng.bit_generator.state)
+        return dict(copy.deepcopy(self.rng.bit_generator.state))
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state of :meth:`get_state`."""

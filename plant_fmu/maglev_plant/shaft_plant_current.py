@@ -1,6 +1,6 @@
 """FMU slave ``ShaftPlantCurrent``: the shaft driven by ideal current amplifiers."""
-from maglev_plant.slave import ShaftPlantBase
 from maglev_fmi import pin_slave_module
+from maglev_plant.slave import ShaftPlantBase
 
 
 class ShaftPlantCurrent(ShaftPlantBase):

@@ -1,9 +1,9 @@
 """FMU slave ``ShaftPlantVoltage``: the shaft driven by coil voltages (flux linkages as states)."""
 import numpy as np
 
-from maglev_shaft import COILS
-from maglev_plant.slave import ShaftPlantBase
 from maglev_fmi import pin_slave_module
+from maglev_plant.slave import ShaftPlantBase
+from maglev_shaft import COILS
 
 
 class ShaftPlantVoltage(ShaftPlantBase):
@@ -16,12 +16,12 @@ class ShaftPlantVoltage(ShaftPlantBase):
 
     def _declare_extra_outputs(self) -> None:
         self._current_names = [f"i_{c}" for c in COILS]
-        for c, name in zip(COILS, self._current_names):
+        for c, name in zip(COILS, self._current_names, strict=True):
             self.declare(name, "output", "A", f"measured current of coil {c}, from eq. (32)", 0.0)
 
     def _update_extra_outputs(self, currents: np.ndarray) -> None:
         # the coil currents of eq. (32) (ShaftSimulator.coil_currents in voltage mode)
-        self.__dict__.update(zip(self._current_names, currents.tolist()))
+        vars(self).update(zip(self._current_names, currents.tolist(), strict=True))
 
 
 pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

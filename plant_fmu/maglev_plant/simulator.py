@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
-from numpy.typing import NDArray
 
 from maglev_shaft import N_COILS, N_Q, BackupBearings, ShaftModel, ShaftParameters
+from maglev_shaft.arrays import Array
 from maglev_shaft.contact import contact_margins
 from maglev_shaft.dynamics import INPUTS, RHS_WORK, shaft_rhs
 from maglev_shaft.parameters import ParameterError, check_finite, param
@@ -27,7 +27,6 @@ from .integrator import STEP, plant_step
 
 __all__ = ["InitialState", "PlantEffects", "PlantInputs", "ShaftSimulator", "SimulationError"]
 
-Array = NDArray[np.float64]
 Mode = Literal["current", "voltage"]
 
 _COIL, _F_DIST, _I_AMP = (INPUTS.slice(n) for n in ("coil", "F_dist", "i_amp"))
@@ -261,19 +260,19 @@ class ShaftSimulator:
         self.touchdown = bool(out[_TOUCHDOWN])
 
     # ------------------------------------------------------------------ state save/restore
-    def get_state(self) -> dict[str, object]:
+    def get_state(self) -> dict[str, Any]:
         """JSON-serializable snapshot of the complete simulator state."""
         return {"x": [float(v) for v in self.x], "touchdown": bool(self.touchdown), "steps": int(self.steps),
                 "i_amp": [float(v) for v in self.i_amp]}
 
-    def set_state(self, state: dict[str, object]) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:
         """Restore a snapshot of :meth:`get_state`."""
         x = np.array(state["x"], dtype=float)
         if x.shape != self.x.shape:
             raise ValueError(f"state has {x.size} values, expected {self.x.size}")
         self.x = x
         self.touchdown = bool(state["touchdown"])
-        self.steps = int(state["steps"])  # type: ignore[arg-type]
+        self.steps = int(state["steps"])
         self.i_amp = np.array(state.get("i_amp", np.zeros(N_COILS)), dtype=float)
 
     @staticmethod

@@ -55,6 +55,7 @@ class ShaftPlantBase(ModelSlave):
     """
 
     mode: ClassVar[str] = "current"
+    sensor_dropout: int     # FMI input (declared in __init__)
     #: longest communication step in sub-steps ``h_max`` (see the class docstring)
     max_substeps_per_step: ClassVar[int] = 100
     #: unit, symbol and meaning of the coil inputs
@@ -69,7 +70,7 @@ class ShaftPlantBase(ModelSlave):
                          variability=p.variability)
         sym, unit, what = self.coil_input
         self._coil_inputs = [f"{sym}_{c}" for c in COILS]
-        for c, name in zip(COILS, self._coil_inputs):
+        for c, name in zip(COILS, self._coil_inputs, strict=True):
             self.declare(name, "input", unit, f"coil {what} of coil {c}, held over the communication step", 0.0)
         self.declare("D_phi", "input", "N.m", "motor torque D_phi about the spin axis, eq. (1f)", 0.0)
         for axis in "xyz":
@@ -127,8 +128,8 @@ class ShaftPlantBase(ModelSlave):
         measured = true if dropout == 0 and self.sensors.ideal else (
             self.sensors.measure(np.array(true), dropout).tolist())
         currents = sim.coil_currents()
-        self.__dict__.update(zip(_OUTPUT_ORDER, [Y, Z, psi, theta, phi, float(sim.x[11])] + measured + [
-            1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)]))
+        vars(self).update(zip(_OUTPUT_ORDER, [Y, Z, psi, theta, phi, float(sim.x[11])] + measured + [
+            1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)], strict=True))
         self._update_extra_outputs(currents)
 
     def _internal_state(self) -> dict[str, Any]:

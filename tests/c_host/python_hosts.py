@@ -8,7 +8,8 @@ Usage::
 ``fmu``: one FMU through ``HOST`` (``fmpy``, ``fmuloader``, ``libcosim``, ``ecos``,
 ``ecos-proxy``): instantiate, set the Real start values ``START_JSON`` (``{"name": value}``)
 as the host does (FMPy and fmuloader: parameters before, inputs in initialization mode, as
-FMI 2.0 section 4.2.4 allows; Ecos in initialization mode; libcosim as initial values), set up, enter initialization mode, read every Real output there if the host's API
+FMI 2.0 section 4.2.4 allows; Ecos in initialization mode; libcosim as initial values), set up,
+enter initialization mode, read every Real output there if the host's API
 can, exit, read them
 again, ``N_STEPS`` steps of ``STEP_SIZE``, read them again, terminate, free.  One JSON line
 on stdout, after ``RESULT`` (hosts print on stdout too): ``{"host", "version", "init",
@@ -48,12 +49,12 @@ def _fmi2_lifecycle(calls: tuple[Any, ...], names: list[str], vrs: list[int], ge
     setup()
     enter()
     set_inputs()
-    out["init"] = dict(zip(names, get(vrs)))
+    out["init"] = dict(zip(names, get(vrs), strict=True))
     exit_init()
-    out["after_init"] = dict(zip(names, get(vrs)))
+    out["after_init"] = dict(zip(names, get(vrs), strict=True))
     for k in range(n):
         step(k * h, h)
-    out["final"] = dict(zip(names, get(vrs)))
+    out["final"] = dict(zip(names, get(vrs), strict=True))
     out["time"] = n * h
     terminate()
     free()
@@ -70,10 +71,10 @@ def run_fmu(host: str, fmu: Path, h: float, n: int, start: dict[str, float]) -> 
     by_name = {v.name: v for v in md.modelVariables}
     svrs, svalues = [by_name[k].valueReference for k in start], [float(v) for v in start.values()]
     inputs = [by_name[k].causality == "input" for k in start]
-    pvr = [vr for vr, i in zip(svrs, inputs) if not i]
-    pval = [x for x, i in zip(svalues, inputs) if not i]
-    ivr = [vr for vr, i in zip(svrs, inputs) if i]
-    ival = [x for x, i in zip(svalues, inputs) if i]
+    pvr = [vr for vr, i in zip(svrs, inputs, strict=True) if not i]
+    pval = [x for x, i in zip(svalues, inputs, strict=True) if not i]
+    ivr = [vr for vr, i in zip(svrs, inputs, strict=True) if i]
+    ival = [x for x, i in zip(svalues, inputs, strict=True) if i]
     stop = n * h
     tmp = Path(tempfile.mkdtemp(prefix=f"host-{host}-"))
     if host == "fmpy":
@@ -114,7 +115,7 @@ def run_fmu(host: str, fmu: Path, h: float, n: int, start: dict[str, float]) -> 
         ns = step_size_ns(h)
         execution = CosimExecution.from_step_size(step_size=ns)
         slave = execution.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name="instance"))
-        for vr, value in zip(svrs, svalues):
+        for vr, value in zip(svrs, svalues, strict=True):
             execution.real_initial_value(slave, vr, value)
         observer = CosimObserver.create_time_series(buffer_size=n + 16)
         execution.add_observer(observer)
@@ -122,7 +123,7 @@ def run_fmu(host: str, fmu: Path, h: float, n: int, start: dict[str, float]) -> 
             observer.start_time_series(slave, vr, CosimVariableType.REAL)
         if not execution.simulate_until(n * ns):
             raise RuntimeError("libcosim: simulate_until failed")
-        series = {name: _samples(observer, slave, vr, n + 1, False)[1] for name, vr in zip(names, vrs)}
+        series = {name: _samples(observer, slave, vr, n + 1, False)[1] for name, vr in zip(names, vrs, strict=True)}
         del execution  # libcosim terminates and frees its slaves here
         return {"host": host, "version": version("libcosimpy"), "init": None,
                 "after_init": {k: float(v[0]) for k, v in series.items()},

@@ -8,14 +8,26 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from maglev_control import (MEAN_VALUE, QUASI_CONTINUOUS, ControllerSettings, DiscreteFlatnessController,
-                            Measurement, Reference, TrajectoryError)
-from maglev_control.observer import (SubsystemObserver, ackermann_observer_gain, continuous_error_matrix,
-                                     continuous_observer_gains, discrete_matrices,
-                                     printed_observer_gains_28)
+from maglev_control import (
+    MEAN_VALUE,
+    QUASI_CONTINUOUS,
+    ControllerSettings,
+    DiscreteFlatnessController,
+    Measurement,
+    Reference,
+    TrajectoryError,
+)
+from maglev_control.observer import (
+    SubsystemObserver,
+    ackermann_observer_gain,
+    continuous_error_matrix,
+    continuous_observer_gains,
+    discrete_matrices,
+    printed_observer_gains_28,
+)
 from maglev_control.trajectory import polynomial_p
 from maglev_plant import InitialState, PlantInputs, ShaftSimulator
-from maglev_shaft import ShaftModel, ShaftParameters
+from maglev_shaft import AirGapClosedError, ShaftModel, ShaftParameters
 
 P = ShaftParameters()
 M = ShaftModel(P)
@@ -254,8 +266,9 @@ def test_mean_value_with_one_subsample_equals_quasi_continuous():
 
 
 def test_current_limit_clips_and_counts():
-    rows, outs, ctl = closed_loop({"Y": {"initial": -1e-4, "moves": fig2_moves(1)}}, q0=np.array([0, -1e-4, 0, 0, 0, 0.0]),
-                                  T=0.012, settings=ControllerSettings(i_max=2.5))
+    rows, outs, ctl = closed_loop({"Y": {"initial": -1e-4, "moves": fig2_moves(1)}},
+                                  q0=np.array([0, -1e-4, 0, 0, 0, 0.0]), T=0.012,
+                                  settings=ControllerSettings(i_max=2.5))
     assert ctl.n_saturated > 0
     assert rows[:, U_].max() <= 2.5
     assert any(o.saturated for o in outs)
@@ -333,7 +346,7 @@ def test_prediction_beyond_a_magnet_gives_bounded_currents_not_an_error():
     law = ctl.control(0.0, q, v, np.zeros(5))
     assert np.all(np.isfinite(law.coil)) and np.all(np.isfinite(law.nu))
     assert law.coil.max() <= 8.0 and law.saturated
-    with pytest.raises(Exception):
+    with pytest.raises(AirGapClosedError):
         M.checked_air_gaps(q)                                 # the plant's check still refuses it
 
 

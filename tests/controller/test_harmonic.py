@@ -10,9 +10,17 @@ import pytest
 from scipy.linalg import expm
 
 from maglev_control.harmonic import synchronous_response
-from maglev_control.observer import (OBSERVER, SubsystemObserver, ackermann_observer_gain, harmonic_gain,
-                                     harmonic_matrices, new_observer_row, observer_correct, observer_discretize,
-                                     observer_predict)
+from maglev_control.observer import (
+    OBSERVER,
+    SubsystemObserver,
+    ackermann_observer_gain,
+    harmonic_gain,
+    harmonic_matrices,
+    new_observer_row,
+    observer_correct,
+    observer_discretize,
+    observer_predict,
+)
 from maglev_shaft import ShaftParameters
 
 P = ShaftParameters()
@@ -94,7 +102,7 @@ def test_estimates_a_rotating_disturbance_with_the_measured_angle() -> None:
     x = np.array([1e-5 + 0j, 0j])          # true (chi, chi')
     phi, omega, alpha = 0.3, 400.0, 2000.0
     phi_hat = phi                          # the observer's prediction of the angle at this sample
-    for k in range(400):
+    for _ in range(400):
         varphi = 1j * omega * RATIO
         # truth over one period: no input, the disturbance turns with the true angle phi
         full = expm(_A(varphi, omega) * TA) @ np.array([x[0], x[1], beta_true, d_true * cmath.exp(1j * phi)])

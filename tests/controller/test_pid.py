@@ -11,8 +11,7 @@ from scipy.linalg import expm
 
 from maglev_control import Measurement
 from maglev_control.builder import build_controller, controller_parameters
-from maglev_control.pid import (closed_loop_polynomial, linearized_pair, operating_current, place_pid,
-                                sampled_pair)
+from maglev_control.pid import closed_loop_polynomial, linearized_pair, operating_current, place_pid, sampled_pair
 from maglev_plant import PlantInputs
 from maglev_plant.builder import build_plant
 from maglev_shaft import COILS, ShaftModel, ShaftParameters

@@ -107,7 +107,7 @@ def test_compiled_and_python_paths_agree():
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["jit"] is False
-    for a, b in zip(res["loops"], _short_loops()):
+    for a, b in zip(res["loops"], _short_loops(), strict=True):
         a, b = np.asarray(a), np.asarray(b)
         scale = np.abs(b).max(axis=0)
         live = scale > 1e-12 * scale.max()
@@ -198,8 +198,8 @@ def test_fmus_declare_the_mode_tunable_and_switch_it_mid_run(fmu_paths):
     the estimate outputs with units; through FMI, harmonic 0 -> 1 at 30 ms on the unbalanced
     Fig. 3 orbit removes most of the orbit error and the estimate appears only after the switch."""
     from fmpy import read_model_description
-
     from fmu_helpers import FmuInstance
+
     from maglev_shaft import COILS
 
     for name in ("ShaftControllerCurrent", "ShaftControllerVoltage"):
@@ -229,8 +229,8 @@ def test_fmus_declare_the_mode_tunable_and_switch_it_mid_run(fmu_paths):
                 y = plant.get(meas)
                 u = ctl.get(coil_in)
                 rows.append([t, *plant.get(["Y", "Z"]), *ctl.get(["Y_ref", "Z_ref", "sync_Y_hat", "sync_Z_hat"])])
-                ctl.set(dict(zip(meas, y)))
-                plant.set(dict(zip(coil_in, u)))
+                ctl.set(dict(zip(meas, y, strict=True)))
+                plant.set(dict(zip(coil_in, u, strict=True)))
                 plant.fmu.doStep(t, 1e-3)
                 ctl.fmu.doStep(t, 1e-3)
         finally:
@@ -239,7 +239,10 @@ def test_fmus_declare_the_mode_tunable_and_switch_it_mid_run(fmu_paths):
         return np.array(rows)
 
     off, switched = run(None), run(30)
-    err = lambda r: np.hypot(r[70:, 1] - r[70:, 3], r[70:, 2] - r[70:, 4]).max()
+
+    def err(r):
+        return np.hypot(r[70:, 1] - r[70:, 3], r[70:, 2] - r[70:, 4]).max()
+
     assert err(switched) < 0.5 * err(off)
     assert np.all(switched[:31, 5:7] == 0.0) and np.all(off[:, 5:7] == 0.0)
     assert abs(complex(*switched[-1, 5:7])) == pytest.approx(5e-6 * 500.0 ** 2, rel=0.2)

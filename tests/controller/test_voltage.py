@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from fmu_helpers import FmuInstance
+
 from maglev_control import ControllerSettings, Measurement, Reference
-from maglev_control.voltage import (END_BY_ERROR_DYNAMICS, FLUX_PAPER, VoltageFlatnessController,
-                                    VoltageSettings)
+from maglev_control.voltage import END_BY_ERROR_DYNAMICS, FLUX_PAPER, VoltageFlatnessController, VoltageSettings
 from maglev_plant import InitialState, PlantInputs, ShaftSimulator
 from maglev_shaft import COILS, ShaftModel, ShaftParameters
 
@@ -70,7 +69,7 @@ def test_predicted_current_matches_the_plant_fmu(fmu_paths):
     psi_pred = A[-1] * psi0 + B[-1] * V
     i_pred = M.current_from_flux(psi_pred, M.sigma)
     with FmuInstance(fmu_paths["ShaftPlantVoltage"], "vplant", params) as plant:
-        plant.set({f"u_{c}": v for c, v in zip(COILS, V)})
+        plant.set({f"u_{c}": v for c, v in zip(COILS, V, strict=True)})
         plant.step(Ta)
         i_fmu = plant.get([f"i_{c}" for c in COILS])
         assert plant.get(["X"])[0] == 0.0

@@ -5,13 +5,13 @@ import json
 
 import numpy as np
 import pytest
+from controller.test_controller import Q_, U_, closed_loop, fig2_moves
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import FmuInstance
+
 from maglev_shaft import COILS
-from controller.test_controller import R_, U_, Q_, closed_loop, fig2_moves
 
 FIG2 = {"Y": {"initial": -1e-4, "moves": fig2_moves()}}
 MEAS = ["X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi"]
@@ -39,8 +39,8 @@ def cosim(fmu_paths, traj, T, N=1, plant_params=None, ctl_params=None, events=No
             y = plant.get(MEAS)
             u = ctl.get(COIL_IN)
             rows.append([t, *plant.get(["Y", "Z"]), *ctl.get(["Y_ref", "Y_hat", "n_saturated"]), *u])
-            ctl.set(dict(zip(MEAS, y)))
-            plant.set(dict(zip(COIL_IN, u)))
+            ctl.set(dict(zip(MEAS, y, strict=True)))
+            plant.set(dict(zip(COIL_IN, u, strict=True)))
             for (kk, name, value) in (events or []):
                 if kk == k:
                     ctl.set({name: value})
@@ -153,7 +153,7 @@ def test_controller_state_save_restore(fmu_paths):
             ctl.fmu.doStep(k * 1e-3, 1e-3)
         s = ctl.fmu.getFMUstate()
         outs = []
-        for rep in range(2):
+        for _ in range(2):
             for k in range(5, 9):
                 ctl.set({"Y_mv": -1e-4 + k * 1e-6, "Y_mh": -1e-4})
                 ctl.fmu.doStep(k * 1e-3, 1e-3)
@@ -184,7 +184,8 @@ def test_scenarios_set_the_discretization_by_name_or_number(fmu_dir, tmp_path):
 
     short = {"scenario.stop_time": "0.015"}
     by_number = run_scenario(load_scenario("fig2-mean", fmu_dir, {**short, "controller.discretization": "1"}))
-    by_name = run_scenario(load_scenario("fig2-mean", fmu_dir, {**short, "controller.discretization": "quasi_continuous"}))
+    by_name = run_scenario(load_scenario("fig2-mean", fmu_dir,
+                                         {**short, "controller.discretization": "quasi_continuous"}))
     mean = run_scenario(load_scenario("fig2-mean", fmu_dir, short))
     assert np.array_equal(by_name.data["plant.Y"], by_number.data["plant.Y"])
     assert not np.array_equal(by_name.data["plant.Y"], mean.data["plant.Y"])

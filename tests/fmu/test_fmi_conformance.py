@@ -27,12 +27,19 @@ from typing import Any
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-
 from fmu_helpers import FmuInstance
+
 from maglev_control.shaft_controller_current import ShaftControllerCurrent
 from maglev_control.shaft_controller_voltage import ShaftControllerVoltage
-from maglev_fmi import (FmiCallError, FmiStateError, InitializationError, ModelSlave, StepSizeError,
-                        VariableAccessError, VariableTypeError)
+from maglev_fmi import (
+    FmiCallError,
+    FmiStateError,
+    InitializationError,
+    ModelSlave,
+    StepSizeError,
+    VariableAccessError,
+    VariableTypeError,
+)
 from maglev_plant.shaft_plant_current import ShaftPlantCurrent
 from maglev_plant.shaft_plant_voltage import ShaftPlantVoltage
 from maglev_shaft import COILS
@@ -199,7 +206,7 @@ def test_outputs_in_initialization_mode_equal_those_after_exit(fmu_paths: dict[s
         after = inst.get(names)
         assert during == after
         assert not errors(inst), errors(inst)
-        by = dict(zip(names, during))
+        by = dict(zip(names, during, strict=True))
         if model.startswith("ShaftPlant"):
             assert by["Y_mv"] != 0.0 and by["omega"] == 150.0
         elif model == "ShaftControllerCurrent":

@@ -206,7 +206,6 @@ def test_shipped_kernel_cache_is_deterministic(fmu_paths: dict[str, Path], tmp_p
     """A fresh compilation (other folders, other process) gives byte for byte the cache the
     FMUs ship: the build stays reproducible with the compiled kernels inside."""
     from maglev_shaft._jit import CACHE_FOLDER
-
     from orchestrator.build import FMU_SPECS, _package_dir, build_fmu
     from orchestrator.jitcache import generate
 

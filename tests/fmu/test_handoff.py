@@ -14,7 +14,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from orchestrator.embedding import HostSupport, boot_module_name, host_files
 

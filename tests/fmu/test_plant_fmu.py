@@ -13,8 +13,8 @@ import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
-
 from fmu_helpers import FmuInstance
+
 from maglev_plant import InitialState, PlantInputs, ShaftSimulator
 from maglev_shaft import COILS, MODEL_SHA256, BackupBearings, ShaftParameters
 
@@ -377,7 +377,8 @@ def test_repeated_instantiation_in_one_process(fmu_paths: dict[str, Path]) -> No
     proc = subprocess.run([sys.executable, "-c", script, *paths], capture_output=True, text=True,
                           timeout=120, cwd="/tmp")
     lines = proc.stdout.strip().splitlines()
-    assert lines and lines[-1] == "ALL RUNS DONE", f"rc={proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr[-3000:]}"
+    assert lines and lines[-1] == "ALL RUNS DONE", (f"rc={proc.returncode}\nstdout:\n{proc.stdout}\n"
+                                                    f"stderr:\n{proc.stderr[-3000:]}")
     assert proc.returncode == 0, f"rc={proc.returncode}\nstderr:\n{proc.stderr[-3000:]}"
     assert len(lines) == 7
     for line in lines[:-1]:

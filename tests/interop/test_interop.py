@@ -8,9 +8,9 @@ import shutil
 import subprocess
 import sys
 import zipfile
-from xml.etree import ElementTree as ET
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
@@ -373,9 +373,10 @@ def test_vendor_plant_closes_the_loop_like_ours(vendor_fmu: Path, fmu_dir: Path)
 
 def test_vendor_mapping_with_spin_and_libcosim_ssp(vendor_fmu: Path, fmu_dir: Path, tmp_path: Path) -> None:
     """Mapped parameters (rpm) and the SSP export of a mapping (ssc:LinearTransformation)."""
+    from fmpy.ssp.ssd import read_ssd
+
     from orchestrator.scenario import scenario_from_dict
     from orchestrator.ssp import SSD_NAMESPACES, export_ssp
-    from fmpy.ssp.ssd import read_ssd
 
     raw = _vendor_raw(vendor_fmu, "fig3-mean")
     raw["scenario"]["stop_time"] = 0.01
@@ -397,8 +398,10 @@ def test_vendor_mapping_with_spin_and_libcosim_ssp(vendor_fmu: Path, fmu_dir: Pa
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "A"}}, r"Y_mv \[A\] has dimension A, the FMU variable \[um\] has dimension m"),
-    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sgn": -1}}, r"unknown key 'sgn' in \[fmus.plant.map\] Y_mv; close matches: sign"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "A"}},
+     r"Y_mv \[A\] has dimension A, the FMU variable \[um\] has dimension m"),
+    ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sgn": -1}},
+     r"unknown key 'sgn' in \[fmus.plant.map\] Y_mv; close matches: sign"),
     ({"Y_mv": {"variable": "gap_A_vert", "unit": "m"}}, "no variable 'gap_A_vert'; close matches: gap_A_vert_um"),
     ({"Y_mv": {"variable": "gap_A_vert_um", "unit": "m", "sign": 2}}, "sign must be 1 or -1"),
     ({"Y_mh": {"variable": "gap_A_vert_um", "unit": "m"}}, "already mapped as Y_mv"),

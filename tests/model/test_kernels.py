@@ -18,8 +18,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from maglev_control import (MEAN_VALUE, QUASI_CONTINUOUS, ControllerSettings, DiscreteFlatnessController,
-                            Measurement, Reference)
+from maglev_control import (
+    MEAN_VALUE,
+    QUASI_CONTINUOUS,
+    ControllerSettings,
+    DiscreteFlatnessController,
+    Measurement,
+    Reference,
+)
 from maglev_control.observer import SubsystemObserver, ackermann_observer_gain, discrete_matrices
 from maglev_control.voltage import VoltageFlatnessController, VoltageSettings
 from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator
@@ -116,7 +122,7 @@ def test_compiled_and_uncompiled_runs_agree() -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["jit"] is False
-    for (kind, *_), a, b in zip(_LOOPS, res["loops"], _run_loops()):
+    for (kind, *_), a, b in zip(_LOOPS, res["loops"], _run_loops(), strict=True):
         a, b = np.asarray(a), np.asarray(b)
         assert np.abs(b[:, 1]).max() > 2e-5 or np.abs(b[:, 0]).max() > 2e-5      # the shaft moved
         # per column: numba's libm and Python's differ in the last bit; signals below 1e-12 of

@@ -10,8 +10,16 @@ import math
 import numpy as np
 import pytest
 
-from maglev_shaft import (COILS, N_COILS, PAIRS, AirGapClosedError, BackupBearings,
-                          ParameterError, ShaftModel, ShaftParameters)
+from maglev_shaft import (
+    COILS,
+    N_COILS,
+    PAIRS,
+    AirGapClosedError,
+    BackupBearings,
+    ParameterError,
+    ShaftModel,
+    ShaftParameters,
+)
 
 G = 9.81
 M = 6.0
@@ -50,7 +58,7 @@ def hand_accelerations(q: np.ndarray, v: np.ndarray, i: np.ndarray, D_phi: float
     """Eqs. (1)-(3) written out: coil forces, pair forces, rigid-body equations (1a)-(1f)."""
     s = hand_displacements(q)
     F = {}
-    for c, ic in zip(COILS, i):
+    for c, ic in zip(COILS, i, strict=True):
         k, sigma = hand_k_sigma(c)
         F[c] = k * ic ** 2 / (sigma - s[c]) ** 2
     Fx = F["x_p"] - F["x_n"]
@@ -102,6 +110,17 @@ def test_flat_round_trip_and_with_values() -> None:
 
 
 # ---------------------------------------------------------------------- hover, eqs. (5) and (8)
+def test_models_compare_by_their_parameters() -> None:
+    """The derived arrays (``k``, ``sigma``, ``R``, ``packed``) follow the parameters: two models
+    of equal parameters are equal (and hash alike), other parameters make another model."""
+    a, b = ShaftModel(ShaftParameters()), ShaftModel(ShaftParameters())
+    assert a == b and hash(a) == hash(b)
+    other = ShaftModel(ShaftParameters(m=7.0))
+    assert a != other
+    assert np.array_equal(a.packed, b.packed) and not np.array_equal(a.packed, other.packed)
+    assert "packed" not in repr(a)
+
+
 def test_hover_currents_by_hand(model: ShaftModel) -> None:
     i = model.hover_currents()
     assert i.shape == (N_COILS,)

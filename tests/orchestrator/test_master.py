@@ -144,7 +144,8 @@ def _plant_and_source(test_fmus: dict[str, Path], *, stop_time: float = 0.025,
         "scenario": {"name": "pair", "stop_time": stop_time, "step_size": H},
         "fmus": {
             "plant": {"fmu": "ShaftPlantCurrent", "unconnected": ["*"]},
-            "source": {"fmu": str(test_fmus["source"]), "unconnected": ["offset"], "parameters": {"amplitude": amplitude}},
+            "source": {"fmu": str(test_fmus["source"]), "unconnected": ["offset"],
+                       "parameters": {"amplitude": amplitude}},
         },
         "record": {"variables": ["plant.Y", "plant.F_dist_y", "source.F_dist_y",
                                  "source.last_t", "source.n_done"]},
@@ -192,7 +193,7 @@ def test_csv_columns_rows_and_mat_file(plant_drop: RunResult, fmu_dir: Path) -> 
     mat = scipy.io.loadmat(str(plant_drop.mat_path))
     names = matlab_names(header)
     assert names[0] == "time" and "plant_Y" in names
-    for name, mname in zip(header, names):
+    for name, mname in zip(header, names, strict=True):
         np.testing.assert_array_equal(mat[mname].ravel(), plant_drop.data[name])
 
 

@@ -9,8 +9,7 @@ import pytest
 
 from orchestrator import cli
 from orchestrator.errors import ScenarioError
-from orchestrator.metrics import (compute_metrics, lag_by_cross_correlation, transition_delays,
-                                  validate_metrics_spec)
+from orchestrator.metrics import compute_metrics, lag_by_cross_correlation, transition_delays, validate_metrics_spec
 from orchestrator.plots import plot_run
 
 

@@ -116,7 +116,7 @@ def test_units_cover_every_column_in_csv_sidecar_and_mat(run: RunFiles) -> None:
     mat = scipy.io.loadmat(str(run.mat), squeeze_me=True)
     names = matlab_names(header)
     assert set(mat["units"].dtype.names) == set(names)
-    for column, mname in zip(header, names):
+    for column, mname in zip(header, names, strict=True):
         assert str(mat["units"][mname]) == units[column]
         assert str(mat["columns"][mname]) == column
 

@@ -9,9 +9,13 @@ import pytest
 from orchestrator import pythonfmu_quirks
 from orchestrator.errors import FmuCallError
 from orchestrator.fmu_interface import FmuInterface
-from orchestrator.pythonfmu_quirks import (add_slave_module_reference, keep_after_fatal,
-                                           logged_initialization_error,
-                                           remove_resources_from_sys_path, share_installed_packages)
+from orchestrator.pythonfmu_quirks import (
+    add_slave_module_reference,
+    keep_after_fatal,
+    logged_initialization_error,
+    remove_resources_from_sys_path,
+    share_installed_packages,
+)
 
 
 def _iface(tool: str) -> FmuInterface:
@@ -92,7 +96,8 @@ def test_deleted_resources_folders_leave_sys_path(monkeypatch: pytest.MonkeyPatc
 
 
 @pytest.mark.parametrize("identical", [True, False])
-def test_bundled_package_is_imported_from_the_installation_only_when_identical(tmp_path: Path, monkeypatch, identical: bool) -> None:
+def test_bundled_package_is_imported_from_the_installation_only_when_identical(tmp_path: Path, monkeypatch,
+                                                                               identical: bool) -> None:
     """Bundled packages equal to installed ones are imported from the installation, so that
     modules do not point at a run's deleted folder; a differing one is left to the FMU."""
     name = f"maglev_sharetest_{'same' if identical else 'diff'}"

@@ -13,10 +13,8 @@ from pathlib import Path
 import pytest
 
 from orchestrator import cli, sweep
-from orchestrator.sweep import runners
-from orchestrator.sweep import spec as sweep_spec
 from orchestrator.errors import SweepError
-from orchestrator.sweep import load_sweep, read_table, run_sweep
+from orchestrator.sweep import load_sweep, read_table, run_sweep, runners, spec as sweep_spec
 
 K_COILS = ("k_x_p", "k_x_n", "k_vy_p", "k_vy_n", "k_hy_p", "k_hy_n", "k_vz_p", "k_vz_n",
            "k_hz_p", "k_hz_n")

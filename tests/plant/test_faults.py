@@ -7,16 +7,15 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from fmu_helpers import FmuInstance
+
 from maglev_control import ControllerSettings, DiscreteFlatnessController, Measurement, Reference
 from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator
 from maglev_plant.sensors import SensorChain
-from maglev_shaft import COILS, ShaftModel, ShaftParameters
+from maglev_shaft import ShaftModel, ShaftParameters
 from orchestrator.master import run_scenario
 from orchestrator.metrics import compute_metrics
 from orchestrator.scenario import load_scenario, scenario_from_dict
@@ -214,7 +213,8 @@ def test_same_scenario_twice_gives_byte_identical_csv(tmp_path, fmu_dir):
 def test_two_plants_side_by_side_do_not_share_state(fmu_dir):
     def scenario(instances):
         raw = {"scenario": {"name": "two", "stop_time": 0.01, "step_size": 0.001},
-               "fmus": {n: {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": p} for n, p in instances.items()},
+               "fmus": {n: {"fmu": "ShaftPlantCurrent", "unconnected": ["*"], "parameters": p}
+                        for n, p in instances.items()},
                "connections": {"auto": False}}
         return scenario_from_dict(raw, fmu_dir=fmu_dir)
     both = run_scenario(scenario({"a": {"Y_0": -1e-4}, "b": {"Z_0": 1e-4, "noise_std": 1e-6}}), None).data

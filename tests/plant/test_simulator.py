@@ -178,7 +178,7 @@ def test_fixed_step_accuracy_against_adaptive_reference() -> None:
         assert np.all(u_sim < 8.0)
         sim.step(TA, PlantInputs(coil=u_sim))
         inputs = PlantInputs(coil=u_ref)
-        sol = solve_ivp(lambda _t, x: ref.rhs(x, inputs)[0], (0.0, TA), x_ref, method="DOP853",
+        sol = solve_ivp(lambda _t, x, inputs=inputs: ref.rhs(x, inputs)[0], (0.0, TA), x_ref, method="DOP853",
                         rtol=1e-12, atol=1e-15)
         assert sol.success
         x_ref = sol.y[:, -1]

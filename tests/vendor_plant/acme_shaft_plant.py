@@ -18,7 +18,7 @@ Vendor conventions (``ours`` = the project's SI quantities of docs/design.md sec
 import math
 
 import numpy as np
-from pythonfmu3 import Fmi3Causality, Fmi3Slave, Fmi3Variability, Float64, Unit
+from pythonfmu3 import Float64, Fmi3Causality, Fmi3Slave, Fmi3Variability, Unit
 
 from maglev_plant.simulator import InitialState, PlantInputs, ShaftSimulator
 from maglev_shaft import COILS, N_Q, BackupBearings, ShaftParameters
