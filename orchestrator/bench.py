@@ -114,6 +114,7 @@ def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: 
                                        "scenario.stop_time": repr(stop)})
     master = Master(sc, None, timing=True, step_samples=True)
     master.run()
+    assert master.step_samples is not None              # asked for by step_samples=True
     return {"scenario": name, "Ta_s": Ta, "n_sub": n_sub, "compute": _stats(compute),
             "fmu_doStep": _stats(master.step_samples["controller"])}
 
@@ -158,6 +159,7 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
             U, D = nxt.coil, nxt.D_phi
         paths.append(np.array(pos))
     err = float(np.abs(paths[0] - paths[1]).max())
+    assert master.step_samples is not None              # asked for by step_samples=True
     return {"per_1ms_of_simulated_time": _stats(master.step_samples["plant"]),
             "position_error_vs_reference_m": err, "reference": "DOP853 rtol=1e-12 atol=1e-15, fig2-mean, 100 ms"}
 

@@ -109,7 +109,7 @@ def default_build_dir() -> Path:
 
 def _package_dir(name: str) -> Path:
     module = __import__(name)
-    return Path(module.__file__).resolve().parent  # type: ignore[arg-type]
+    return Path(module.__file__).resolve().parent
 
 
 def _slave_class(spec: FmuSpec) -> type:
@@ -278,7 +278,8 @@ def portable_entries(packages: Sequence[str] = RUNTIME_PACKAGES) -> dict[str, by
 def _hash_pyc(source: bytes, name: str) -> bytes | None:
     """Bytecode of ``source`` as a checked-hash ``.pyc`` (valid wherever the file is extracted);
     ``None`` for a file this interpreter cannot compile (left to the target)."""
-    from importlib._bootstrap_external import _code_to_hash_pyc  # type: ignore[attr-defined]
+    # CPython's own helper of py_compile's checked-hash mode; private, so not in typeshed
+    from importlib._bootstrap_external import _code_to_hash_pyc  # pyright: ignore[reportAttributeAccessIssue]
 
     try:
         code = compile(source, name, "exec", dont_inherit=True)

@@ -103,7 +103,7 @@ def _boot_facts(z: zipfile.ZipFile) -> tuple[tuple[int, int] | None, tuple[str, 
                 continue
     version = values.get("_BUILD_PYTHON")
     folders = values.get("_SITE_DIRS", ())
-    return (tuple(version) if isinstance(version, tuple) else None,  # type: ignore[return-value]
+    return (tuple(version) if isinstance(version, tuple) else None,
             tuple(str(f) for f in folders) if isinstance(folders, tuple) else ())
 
 

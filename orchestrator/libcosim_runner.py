@@ -121,6 +121,8 @@ def run_libcosim(scenario: Scenario, workdir: Path | str | None = None) -> RunRe
             if var.kind not in ("float", "int"):
                 continue
             slave = execution.slave_index_from_instance_name(ref.instance)
+            if slave is None:
+                raise MasterError(f"libcosim: no slave named {ref.instance!r} in the execution")
             integer = var.kind == "int"
             observer.start_time_series(slave, var.value_reference,
                                        CosimVariableType.INTEGER if integer else CosimVariableType.REAL)

@@ -124,6 +124,8 @@ def _fmu_units_cached(path: str, size: int, mtime: int) -> Mapping[str, UnitDef]
     md = read_model_description(path)
     units: dict[str, UnitDef] = {}
     for u in md.unitDefinitions:
+        if not u.name:                   # a unit without a name cannot be referenced
+            continue
         base = u.baseUnit
         if base is None:
             units[u.name] = UnitDef(u.name, (0,) * len(_BASE))

@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
 from maglev_shaft.arrays import Array
@@ -242,7 +243,7 @@ def transition_delays(t: Array, y: Array, r: Array, fractions: tuple[float, ...]
     return out
 
 
-def _phases(spec: Mapping[str, Any], t: Array) -> list[tuple[str, Array]]:
+def _phases(spec: Mapping[str, Any], t: Array) -> list[tuple[str, NDArray[np.bool_]]]:
     phases = [("all", np.ones_like(t, dtype=bool))]
     for name, start, stop in spec.get("phases", []):
         phases.append((str(name), (t >= start - 1e-12) & (t < stop - 1e-12)))

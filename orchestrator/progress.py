@@ -107,7 +107,7 @@ class ProgressBar:
             self._line(time.perf_counter())
 
 
-class TqdmLoggingHandler(logging.StreamHandler):  # type: ignore[type-arg]
+class TqdmLoggingHandler(logging.StreamHandler):
     """A handler on (the current) ``sys.stderr`` that writes through ``tqdm.write``, above any
     bar shown."""
 

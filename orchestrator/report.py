@@ -202,6 +202,7 @@ def write_paper_report(runs: Mapping[str, AnalysedRun], out_dir: Path,
         mv, qc = tr["mean-value"], tr["quasi-continuous"]
         add("## Fig. 2: transitions within five sampling periods (Ta = 1 ms)")
         add("")
+        assert f2.plot_path is not None          # every paper run is plotted
         add(f"![Fig. 2]({f2.plot_path.relative_to(out_dir)})")
         add("")
         add("`Y_ref` makes 5 ms transitions between -100 um and +100 um every 10 ms; mean-value "
@@ -373,8 +374,8 @@ def _nu_section(add: Callable[[str], None], runs: Mapping[str, AnalysedRun]) -> 
                lambda r: r.metrics["orbit_v-plane"]["steady_max_error_m"])
               for label, a, b in (("mean-value", "fig3-mean", "fig3-mean-nu-law"),
                                   ("quasi-continuous", "fig3-quasi", "fig3-quasi-nu-law"))]
-    pairs = [p for p in pairs if p[1] is not None and p[2] is not None]
-    if not pairs:
+    complete = [(label, a, b, get) for label, a, b, get in pairs if a is not None and b is not None]
+    if not complete:
         return
     add("## The observer input nu of (30): two readings")
     add("")
@@ -389,7 +390,7 @@ def _nu_section(add: Callable[[str], None], runs: Mapping[str, AnalysedRun]) -> 
     add("")
     add("| measure | (a) applied inputs, default | (b) the law's accelerations | (a) / (b) | status (a) / (b) |")
     add("|---|---|---|---|---|")
-    for label, ra, rb, get in pairs:
+    for label, ra, rb, get in complete:
         a, b = get(ra), get(rb)
         ratio = f"{a / b:.2f}" if a is not None and b else "n/a"
         add(f"| {label} | {_um(a)} | {_um(b)} | {ratio} | {ra.status.status} / {rb.status.status} |")

@@ -279,7 +279,8 @@ def _apply_overrides(raw: dict[str, Any], overrides: Mapping[str, str | float] |
     labels: dict[tuple[str, str], str] = {}
     if not overrides:
         return texts, labels
-    fmus = raw.get("fmus") if isinstance(raw.get("fmus"), dict) else {}
+    given = raw.get("fmus")
+    fmus: dict[str, Any] = given if isinstance(given, dict) else {}
     for key, value in overrides.items():
         target, dot, name = str(key).partition(".")
         if not dot or not target or not name:

@@ -79,6 +79,8 @@ def main(plan_file):
                 n_steps, h = int(words[1]), float(words[2])
             else:
                 raise SystemExit("stdlib_host: unknown keyword %r" % kw)
+    if n_steps is None or h is None:
+        raise SystemExit("stdlib_host: the plan has no 'run N_STEPS STEP_SIZE' line")
     callbacks = Callbacks(LOGGER(_log), None, None, None, None)
     for f in fmus.values():
         f.c = f.lib.fmi2Instantiate(f.name.encode(), 1, f.guid, f.resources, ctypes.byref(callbacks), 0, 1)

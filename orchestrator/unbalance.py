@@ -146,7 +146,7 @@ def synchronous_component(t: Array, F: CArray, phi: Array, start: float) -> comp
     return complex(np.mean(x * np.exp(-1j * phi[m])))
 
 
-def force_spectrum(t: Array, F: CArray, start: float) -> tuple[Array, Array]:
+def force_spectrum(t: Array, F: CArray, start: float) -> tuple[NDArray[np.floating[Any]], NDArray[np.floating[Any]]]:
     """Two-sided amplitude spectrum of ``F`` from ``start`` (Hann window, mean removed):
     angular frequencies [rad/s] (positive: forward whirl) and amplitudes [N] scaled so that
     ``A e^{j omega t}`` shows ``A`` at ``omega``."""

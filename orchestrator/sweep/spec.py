@@ -92,6 +92,8 @@ FIXED_COLUMNS: tuple[str, ...] = ("run_id", "index", "status", "error", "wall_ti
 
 #: A value a sweep variable or target takes.
 Value: TypeAlias = float | int | bool | str
+#: what a run sets: a value, or a list of values from a [set] entry
+Setting: TypeAlias = Value | list[Value]
 
 _SCENARIO_TARGETS = ("stop_time", "step_size")
 _METRICS_TARGETS = ("sample_period", "phases")
@@ -123,14 +125,15 @@ class _Rule:
     key: str
     targets: tuple[str, ...]
     expr: Expr | None
-    literal: Value | None
+    literal: Setting | None      # a TOML value when expr is None
     bases: Mapping[str, Value | None]
 
-    def values(self, env: Mapping[str, Any]) -> dict[str, Value]:
-        out: dict[str, Value] = {}
+    def values(self, env: Mapping[str, Any]) -> dict[str, Setting]:
+        out: dict[str, Setting] = {}
         for target in self.targets:
             if self.expr is None:
-                out[target] = self.literal  # type: ignore[assignment]
+                assert self.literal is not None        # a rule has an expression or a value
+                out[target] = self.literal
                 continue
             scope = dict(env)
             if "base" in self.expr.names:
@@ -170,7 +173,7 @@ class RunPoint:
     index: int
     run_id: str
     variables: dict[str, Value]
-    settings: dict[str, Value]
+    settings: dict[str, Setting]
 
 
 @dataclass(frozen=True)
@@ -282,7 +285,7 @@ def _axis_values(ctx: TableReader, name: str, spec: Any) -> list[Value]:
             if (not isinstance(r, list) or not 2 <= len(r) <= 3
                     or not all(isinstance(v, int) and not isinstance(v, bool) for v in r)):
                 raise ctx.error(f"{where}: range must be [start, stop] or [start, stop, step] of integers")
-            values = list(range(*r))
+            values: list[Value] = list(range(*r))
             if not values:
                 raise ctx.error(f"{where}: range {r} is empty")
             return values
@@ -465,7 +468,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
     rules: list[_Rule] = []
     owner: dict[str, str] = {}
 
-    def add_rule(key: str, targets: list[str], expr: Expr | None, literal: Value | None,
+    def add_rule(key: str, targets: list[str], expr: Expr | None, literal: Setting | None,
                  where: str) -> None:
         for t in targets:
             if t in owner:
@@ -485,7 +488,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         if isinstance(value, str):
             add_rule(key, targets, Expr(value, plain_vars, where, ctx), None, where)
         elif isinstance(value, (int, float, bool, list)):
-            add_rule(key, targets, None, value, where)  # type: ignore[arg-type]
+            add_rule(key, targets, None, value, where)
         else:
             raise ctx.error(f"{where}: expected an expression string or a value, not {type_name(value)}")
     used = set().union(*(r.expr.names for r in rules if r.expr is not None)) if rules else set()
@@ -526,7 +529,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
         for sample in samples:
             env: dict[str, Value] = dict(zip(axes, combo, strict=True))
             env.update(sample)
-            settings: dict[str, Value] = {}
+            settings: dict[str, Setting] = {}
             for rule in rules:
                 scope = {"__v": env[rule.key]} if rule.key in env else env
                 settings.update(rule.values(scope))
@@ -555,7 +558,7 @@ def sweep_from_dict(raw: Mapping[str, Any], *, base_dir: Path | str = ".",
                  fmus=MappingProxyType(fmus), source=source, fingerprint=fingerprint)
 
 
-def scenario_dict(base_raw: Mapping[str, Any], settings: Mapping[str, Value]) -> dict[str, Any]:
+def scenario_dict(base_raw: Mapping[str, Any], settings: Mapping[str, Setting]) -> dict[str, Any]:
     """The base scenario's TOML dict with a run's settings applied (a new dict)."""
     raw = copy.deepcopy(dict(base_raw))
     for target, value in settings.items():
