@@ -68,7 +68,9 @@ class FmuInstance:
     def __init__(self, fmu: Path, instance_name: str = "inst",
                  parameters: Mapping[str, float] | None = None, start_time: float = 0.0,
                  initialize: bool = True) -> None:
+        self.path = Path(fmu)
         self.md = read_model_description(str(fmu))
+        assert self.md.coSimulation is not None
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []

@@ -60,6 +60,7 @@ def _timed(fn: Callable[[], int], calls: int, repeat: int) -> float:
 def measure(fmu: Path, folder: Path, calls: int, repeat: int) -> dict[str, float]:
     """Time the calls of the module docstring for one FMU extracted into ``folder``."""
     md = read_model_description(str(fmu))
+    assert md.coSimulation is not None and md.guid is not None
     ident = md.coSimulation.modelIdentifier
     with zipfile.ZipFile(fmu) as z:
         z.extractall(folder)
@@ -120,7 +121,7 @@ def measure(fmu: Path, folder: Path, calls: int, repeat: int) -> dict[str, float
 
 def main() -> None:
     """Command line (see the module docstring)."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("fmus", nargs="+", type=Path)
     parser.add_argument("--calls", type=int, default=20000)
     parser.add_argument("--repeat", type=int, default=7)

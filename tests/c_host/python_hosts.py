@@ -166,7 +166,8 @@ def run_ssp(host: str, name: str, fmu_dir: Path, out: Path) -> None:
         result = run_ecos(scenario, out.parent)
     else:
         raise SystemExit(f"unknown host {host!r}")
-    np.savez(out, **result.data)
+    columns: dict[str, Any] = dict(result.data)
+    np.savez(out, **columns)
 
 
 def main(argv: list[str]) -> int:

@@ -11,7 +11,14 @@ from scipy.linalg import expm
 
 from maglev_control import Measurement
 from maglev_control.builder import build_controller, controller_parameters
-from maglev_control.pid import closed_loop_polynomial, linearized_pair, operating_current, place_pid, sampled_pair
+from maglev_control.pid import (
+    PidController,
+    closed_loop_polynomial,
+    linearized_pair,
+    operating_current,
+    place_pid,
+    sampled_pair,
+)
 from maglev_plant import PlantInputs
 from maglev_plant.builder import build_plant
 from maglev_shaft import COILS, ShaftModel, ShaftParameters
@@ -19,11 +26,17 @@ from maglev_shaft import COILS, ShaftModel, ShaftParameters
 Ta = 1e-3
 
 
+def _pid(values) -> PidController:
+    ctl = build_controller(values, "pid")
+    assert isinstance(ctl, PidController)
+    return ctl
+
+
 def pid_loop(plant_values, ctl_values, stop_time):
     """Plant and PID in process at the communication step Ta (docs/design.md section 7): the
     output computed from the sample at t_k is applied from t_{k+1} on."""
     sim, sensors = build_plant(plant_values, "current")
-    ctl = build_controller(ctl_values, "pid")
+    ctl = _pid(ctl_values)
     out = ctl.initialize(0.0)
     U, D = out.coil, out.D_phi
     inputs = PlantInputs()
@@ -102,13 +115,13 @@ def test_pole_placement_puts_a_triple_pole_at_exp_minus_s_ta(s):
 
 
 def test_default_design_rates_and_the_delay_limit():
-    ctl = build_controller({}, "pid")
+    ctl = _pid({})
     rates = ctl.placed_rates
     # s0 = 500 rad/s is not placeable with one period of delay at Ta = 1 ms; each loop gets less
     assert all(0.0 < r < 500.0 for r in rates.values())
     assert rates["vy"] == pytest.approx(rates["vz"], rel=0.02)    # vy carries the weight, vz not
     # a rate that is placeable is placed exactly
-    low = build_controller({"s0": 50.0}, "pid")
+    low = _pid({"s0": 50.0})
     assert all(r == 50.0 for r in low.placed_rates.values())
     # no placement at all at a bias far beyond what the delayed loop can outrun
     with pytest.raises(ValueError, match="no stable pole placement"):
@@ -118,7 +131,7 @@ def test_default_design_rates_and_the_delay_limit():
 def test_two_plane_loop_of_the_rigid_shaft_is_stable():
     """Y and theta of the rigid shaft with both decentralized loops vy and hy (the tilt couples
     them): every pole of the sampled closed loop inside the unit circle."""
-    ctl = build_controller({}, "pid")
+    ctl = _pid({})
     p = ctl.model.params
     dv, dh = ctl.designs[1], ctl.designs[2]
     T = np.array([[1.0, p.l_fv], [1.0, -p.l_fh]])               # force planes <- (Y, theta), (3)
@@ -203,7 +216,7 @@ def test_integrator_does_not_wind_up_at_the_current_limit():
 
 
 def test_failed_sensor_holds_the_previous_currents():
-    ctl = build_controller({}, "pid")
+    ctl = _pid({})
     ctl.initialize(0.0)
     y = Measurement(0.0, 5e-6, 5e-6, 0.0, 0.0)
     for k in range(5):

@@ -179,7 +179,7 @@ def test_force_analysis_of_a_rotating_force():
     t = np.arange(0.0, 0.2, 1e-4)
     om = 500.0
     phi = om * t + 0.3
-    F = 58.8 + 7.5 * np.exp(1j * (phi + 0.4)) + 2.0 * np.exp(-1j * 3 * om * t)
+    F = np.asarray(58.8 + 7.5 * np.exp(1j * (phi + 0.4)) + 2.0 * np.exp(-1j * 3 * om * t), dtype=np.complex128)
     assert synchronous_component(t, F, phi, 0.05) == pytest.approx(7.5 * np.exp(0.4j), abs=0.02)
     f, A = force_spectrum(t, F, 0.05)
     assert f[np.argmax(A)] == pytest.approx(om, abs=2 * math.pi / 0.15)

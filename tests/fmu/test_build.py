@@ -78,7 +78,8 @@ def test_model_hash_and_bundled_sources(fmu_paths: dict[str, Path]) -> None:
         fmu = fmu_paths[model]
         root = _model_description(fmu)
         sv = next(s for s in root.iter("ScalarVariable") if s.get("name") == "model_sha256")
-        assert sv.find("String").get("start") == maglev_shaft.MODEL_SHA256
+        string = sv.find("String")
+        assert string is not None and string.get("start") == maglev_shaft.MODEL_SHA256
         with zipfile.ZipFile(fmu) as z:
             names = set(z.namelist())
             assert "resources/maglev_shaft/model.py" in names

@@ -170,11 +170,12 @@ def test_discretization_is_an_enumeration_with_named_items(fmu_paths, model):
     md = read_model_description(str(fmu_paths[model]))
     var = next(v for v in md.modelVariables if v.name == "discretization")
     assert var.type == "Enumeration" and var.variability == "tunable" and var.start == "0"
-    assert [(i.name, int(i.value)) for i in var.declaredType.items] == [("mean_value", 0), ("quasi_continuous", 1)]
+    assert var.declaredType is not None
+    assert [(i.name, int(str(i.value))) for i in var.declaredType.items] == [("mean_value", 0), ("quasi_continuous", 1)]
     assert validate_fmu(str(fmu_paths[model])) == []
     # the other readings of the paper stay Integers; nu_reading is in both controllers, default 0
     nu = next(v for v in md.modelVariables if v.name == "nu_reading")
-    assert nu.type == "Integer" and nu.start == "0" and "(30)" in nu.description
+    assert nu.type == "Integer" and nu.start == "0" and "(30)" in str(nu.description)
 
 
 def test_scenarios_set_the_discretization_by_name_or_number(fmu_dir, tmp_path):

@@ -22,7 +22,7 @@ import math
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import pytest
 from fmpy import read_model_description
@@ -127,9 +127,7 @@ def carries_native_wrapper(path: Path) -> bool:
 def instance(path: Path, name: str, parameters: dict[str, Any] | None = None,
              initialize: bool = True) -> FmuInstance:
     """:class:`FmuInstance` that remembers its FMU's path."""
-    inst = FmuInstance(path, name, parameters, initialize=initialize)
-    inst.path = Path(path)  # type: ignore[attr-defined]
-    return inst
+    return FmuInstance(path, name, parameters, initialize=initialize)
 
 
 def refused(inst: FmuInstance, others: list[FmuInstance], call: Any, *args: Any) -> str:
@@ -263,7 +261,8 @@ def test_outputs_in_initialization_mode_with_a_bad_parameter() -> None:
 @pytest.mark.parametrize("model", MODELS)
 def test_needs_execution_tool_is_false(fmu_paths: dict[str, Path], model: str) -> None:
     path = fmu_paths[model]
-    assert read_model_description(str(path)).coSimulation.needsExecutionTool is False
+    cs = read_model_description(str(path)).coSimulation
+    assert cs is not None and cs.needsExecutionTool is False
     with zipfile.ZipFile(path) as z:
         cosim = ET.fromstring(z.read("modelDescription.xml")).find("CoSimulation")
     assert cosim is not None and cosim.get("needsExecutionTool") == "false"
@@ -356,12 +355,14 @@ def test_state_rules_of_setting_variables_in_process() -> None:
     with pytest.raises(VariableAccessError, match=r"m \(parameter, fixed\) cannot be set after"):
         s.set_real([inp, m], [0.7, 60.0])
     assert s.get_real([inp, m]) == [0.5, 6.0]
-    assert s.sim is not None and s.sim.model.params.m == 6.0
+    assert isinstance(s, ShaftPlantCurrent) and s.sim is not None and s.sim.model.params.m == 6.0
     s.set_real([inp], [0.7])                                      # inputs and tunables: fine
     s.set_integer([td], [1])
     assert s.do_step(0.0, TA)
     s.terminate()
-    for call, args in ((s.set_real, ([inp], [0.0])), (s.set_integer, ([td], [0]))):
+    calls: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [(s.set_real, ([inp], [0.0])),
+                                                                 (s.set_integer, ([td], [0]))]
+    for call, args in calls:
         with pytest.raises(VariableAccessError, match="after fmi2Terminate"):
             call(*args)
     assert s.get_real([inp]) == [0.7]
@@ -413,7 +414,7 @@ def test_unknown_value_reference_and_wrong_type_raise_in_process(model: str) -> 
     real = vrs(s, "m")[0]
     integer = next(vr for vr, v in s.vars.items() if type(v).__name__ == "Integer")
     string = vrs(s, "model_sha256")[0]
-    for call, args, error in (
+    cases: tuple[tuple[Callable[..., Any], tuple[Any, ...], type[Exception]], ...] = (
             (s.get_real, ([real, len(s.vars)],), VariableAccessError),
             (s.get_real, ([-1],), VariableAccessError),
             (s.set_real, ([len(s.vars) + 5], [1.0]), VariableAccessError),
@@ -422,11 +423,12 @@ def test_unknown_value_reference_and_wrong_type_raise_in_process(model: str) -> 
             (s.set_integer, ([real], [1]), VariableTypeError),
             (s.get_boolean, ([string],), VariableTypeError),
             (s.set_string, ([real], ["1"]), VariableTypeError),
-            (s.get_string, ([real],), VariableTypeError)):
+            (s.get_string, ([real],), VariableTypeError))
+    for call, args, error in cases:
         with pytest.raises(error) as exc:
             call(*args)
         assert isinstance(exc.value, ValueError) and isinstance(exc.value, FmiCallError)
-        assert "\n" not in str(exc.value) and s.modelName in str(exc.value)
+        assert "\n" not in str(exc.value) and str(s.modelName) in str(exc.value)
     assert s.get_real([real]) == [6.0]
 
 

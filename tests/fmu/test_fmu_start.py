@@ -196,8 +196,8 @@ def test_plain_python_kernels_in_the_fmu(fmu_paths: dict[str, Path], tmp_path: P
 
     fmu = fmu_paths["ShaftPlantCurrent"]
     unzipdir = extract(str(fmu), unzipdir=str(tmp_path / "x"))
-    compiled = _json(_run(_PLANT, [str(fmu), unzipdir], tmp_path))
-    plain = _json(_run(_PLANT, [str(fmu), unzipdir], tmp_path, MAGLEV_JIT="0"))
+    compiled = _json(_run(_PLANT, [str(fmu), str(unzipdir)], tmp_path))
+    plain = _json(_run(_PLANT, [str(fmu), str(unzipdir)], tmp_path, MAGLEV_JIT="0"))
     assert plain["stats"] == {"shipped_hits": 0, "user_hits": 0, "compiled": 0, "not_saved": 0}
     assert plain["Y"] == pytest.approx(compiled["Y"], rel=1e-9, abs=1e-15)
 

@@ -12,6 +12,7 @@ import textwrap
 import venv
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,7 +35,7 @@ _SCRIPT = textwrap.dedent("""
 """)
 
 
-def _run_script(python: Path, folder: Path, cwd: Path) -> dict[str, object]:
+def _run_script(python: Path, folder: Path, cwd: Path) -> dict[str, Any]:
     script = cwd / "handoff.py"
     script.write_text(_SCRIPT)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV", "PYTHONHOME")}
@@ -109,7 +110,7 @@ def _boot_folder(tmp: Path, site_dirs: tuple[str, ...], record: bool) -> Path:
     return res
 
 
-def _probe(res: Path) -> dict[str, object]:
+def _probe(res: Path) -> dict[str, Any]:
     code = (f"import sys, json; sys.path.insert(0, {str(res)!r}); import {boot_module_name('probe_slave')} as b; "
             "import probe_slave as p; print(json.dumps({'planted': p.PLANTED, 'path': p.PATH, "
             "'cls': b.FMU_SLAVE_CLASS.__name__}))")

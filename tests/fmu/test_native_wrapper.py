@@ -295,6 +295,7 @@ class Tiny:
         md = read_model_description(str(fmu))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.messages: list[tuple[int, str]] = []
+        assert md.coSimulation is not None
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self._logger = fmi2CallbackLoggerTYPE(self._log)

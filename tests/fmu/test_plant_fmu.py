@@ -87,7 +87,7 @@ def test_interface_of_design_section_6(fmu_paths: dict[str, Path], model: str) -
     for name, unit in expected_inputs.items():
         assert var[name].causality == "input", name
         assert var[name].type == "Real" and var[name].unit == unit, name
-        assert float(var[name].start) == 0.0, name
+        assert float(str(var[name].start)) == 0.0, name
     for name, unit in expected_outputs.items():
         assert var[name].causality == "output", name
         assert var[name].unit == unit, name
@@ -96,14 +96,14 @@ def test_interface_of_design_section_6(fmu_paths: dict[str, Path], model: str) -
     defaults = design_defaults()
     for name, value in defaults.items():
         assert var[name].causality == "parameter", name
-        assert float(var[name].start) == pytest.approx(value, rel=1e-15), name
+        assert float(str(var[name].start)) == pytest.approx(value, rel=1e-15), name
     units = {"m": "kg", "Theta1": "kg.m2", "l_fv": "m", "g_y": "m/s2", "k_vy_p": "N.m2/A2",
              "sigma_x_p": "m", "R_hz_n": "Ohm", "X_0": "m", "psi_0": "rad", "omega_0": "rad/s",
              "Y_dot_0": "m/s", "psi_dot_0": "rad/s"}
     for name, unit in units.items():
         assert var[name].unit == unit, name
     for name in INITIAL:
-        assert var[name].causality == "parameter" and float(var[name].start) == 0.0, name
+        assert var[name].causality == "parameter" and float(str(var[name].start)) == 0.0, name
     assert var["model_sha256"].start == MODEL_SHA256
 
 

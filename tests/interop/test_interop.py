@@ -26,6 +26,17 @@ STDLIB_HOST = Path(__file__).resolve().parents[2] / "orchestrator" / "stdlib_hos
 SHORT = {"scenario.stop_time": 0.03}
 
 
+def _attr(root: ET.Element, path: str, name: str) -> str:
+    """Attribute ``name`` of the SSD element at ``path`` below ``root`` (both must exist)."""
+    from orchestrator.ssp import SSD_NAMESPACES
+
+    el = root.find(path, SSD_NAMESPACES)
+    assert el is not None, path
+    value = el.get(name)
+    assert value is not None, (path, name)
+    return value
+
+
 def _clean_env() -> dict[str, str]:
     """The environment of a host that knows nothing of Python."""
     env = {k: v for k, v in os.environ.items()
@@ -257,9 +268,11 @@ def test_export_ssp_cli_writes_a_valid_archive(fmu_dir: Path, tmp_path: Path) ->
     assert main(["export-ssp", "fig2-mean", "-o", str(out), "--fmu-dir", str(fmu_dir)]) == 0
     ssd = read_ssd(str(out))  # validates against the SSP 1.0 schema
     scenario = load_scenario("fig2-mean", fmu_dir)
-    assert [e.name for e in ssd.system.elements] == ["plant", "controller"]
-    assert len(ssd.system.connections) == len(scenario.connections) > 10
-    pairs = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    system = ssd.system
+    assert system is not None
+    assert [e.name for e in system.elements] == ["plant", "controller"]
+    assert len(system.connections) == len(scenario.connections) > 10
+    pairs = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in system.connections}
     assert ("plant", "Y_mv", "controller", "Y_mv") in pairs and ("controller", "i_vy_p", "plant", "i_vy_p") in pairs
     with zipfile.ZipFile(out) as z:
         for inst in scenario.instances:
@@ -270,16 +283,15 @@ def test_export_ssp_cli_writes_a_valid_archive(fmu_dir: Path, tmp_path: Path) ->
     assert plant is not None and plant.get("source") == "resources/ShaftPlantCurrent.fmu"
     y_mv = plant.find("ssd:Connectors/ssd:Connector[@name='Y_mv']", ns)
     assert y_mv is not None and y_mv.get("kind") == "output"
-    assert y_mv.find("ssc:Real", ns).get("unit") == "m"
-    y0 = plant.find(".//ssv:Parameter[@name='Y_0']/ssv:Real", ns)
-    assert float(y0.get("value")) == -1e-4 and y0.get("unit") == "m"
-    traj = root.find(".//ssd:Component[@name='controller']//ssv:Parameter[@name='trajectory']/ssv:String", ns)
-    assert json.loads(traj.get("value")) == json.loads(str(scenario.instance("controller").parameters["trajectory"]))
+    assert _attr(y_mv, "ssc:Real", "unit") == "m"
+    y0 = ".//ssv:Parameter[@name='Y_0']/ssv:Real"
+    assert float(_attr(plant, y0, "value")) == -1e-4 and _attr(plant, y0, "unit") == "m"
+    traj = _attr(root, ".//ssd:Component[@name='controller']//ssv:Parameter[@name='trajectory']/ssv:String", "value")
+    assert json.loads(traj) == json.loads(str(scenario.instance("controller").parameters["trajectory"]))
     newton = {u.name: u for u in ssd.units}["N.m"]
     assert (newton.kg, newton.m, newton.s) == (1, 2, -2)
-    step = root.find("ssd:DefaultExperiment//osp:FixedStepAlgorithm", ns)
-    assert float(step.get("baseStepSize")) == scenario.step_size
-    assert float(root.find("ssd:DefaultExperiment", ns).get("stopTime")) == pytest.approx(0.1)
+    assert float(_attr(root, "ssd:DefaultExperiment//osp:FixedStepAlgorithm", "baseStepSize")) == scenario.step_size
+    assert float(_attr(root, "ssd:DefaultExperiment", "stopTime")) == pytest.approx(0.1)
 
 
 # ----------------------------------------------------------------------------- item 4: vendor plant
@@ -390,11 +402,11 @@ def test_vendor_mapping_with_spin_and_libcosim_ssp(vendor_fmu: Path, fmu_dir: Pa
     ns = SSD_NAMESPACES
     conn = root.find(".//ssd:Connection[@startConnector='gap_A_vert_um']", ns)
     assert conn is not None and conn.get("endConnector") == "Y_mv"
-    lt = conn.find("ssc:LinearTransformation", ns)
-    factor, offset = float(lt.get("factor")), float(lt.get("offset"))
+    factor = float(_attr(conn, "ssc:LinearTransformation", "factor"))
+    offset = float(_attr(conn, "ssc:LinearTransformation", "offset"))
     assert factor * 250.0 + offset == pytest.approx(0.0) and factor == pytest.approx(-1e-6)
-    speed = root.find(".//ssd:Component[@name='plant']//ssv:Parameter[@name='init_speed_rpm']/ssv:Real", ns)
-    assert float(speed.get("value")) == pytest.approx(500.0 * 60 / (2 * np.pi))
+    speed = _attr(root, ".//ssd:Component[@name='plant']//ssv:Parameter[@name='init_speed_rpm']/ssv:Real", "value")
+    assert float(speed) == pytest.approx(500.0 * 60 / (2 * np.pi))
 
 
 @pytest.mark.parametrize("change, message", [
@@ -490,11 +502,17 @@ def test_mapping_transforms_compose_and_identity_is_free() -> None:
     assert connection_transform(None, rename) is None and connection_transform(None, None) is None
     assert gap.from_fmu(gap.to_fmu(-1.25e-4)) == pytest.approx(-1.25e-4, rel=1e-15)
     assert gap.to_fmu(-1e-4) == pytest.approx(350.0)        # 100 um below the centre, axis down
-    a, b = connection_transform(gap, None)                   # vendor output -> our input
+    transform = connection_transform(gap, None)                   # vendor output -> our input
+    assert transform is not None
+    a, b = transform
     assert a * 350.0 + b == pytest.approx(-1e-4, abs=1e-18)
-    a, b = connection_transform(None, coil)                  # our output -> vendor input
+    transform = connection_transform(None, coil)                  # our output -> vendor input
+    assert transform is not None
+    a, b = transform
     assert (a, b) == (1e3, 0.0)
-    a, b = connection_transform(gap, coil)                   # vendor -> vendor, composed
+    transform = connection_transform(gap, coil)                   # vendor -> vendor, composed
+    assert transform is not None
+    a, b = transform
     assert a * gap.to_fmu(2.0) + b == pytest.approx(coil.to_fmu(2.0))
     assert fmu_value({"Y_mv": gap}, "Y_mv", -1e-4) == pytest.approx(350.0)
     assert fmu_value({"Y_mv": gap}, "other", 7) == 7 and fmu_value({"omega": rename}, "omega", 3.0) == 3.0

@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -29,6 +30,7 @@ from maglev_control import (
 from maglev_control.observer import SubsystemObserver, ackermann_observer_gain, discrete_matrices
 from maglev_control.voltage import VoltageFlatnessController, VoltageSettings
 from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator
+from maglev_plant.simulator import Mode
 from maglev_shaft import AirGapClosedError, ShaftModel, ShaftParameters
 from maglev_shaft.layout import MODEL, Layout
 
@@ -92,7 +94,8 @@ def voltage_loop(end_state: int = 0, flux_prediction: int = 0, beta: bool = True
 
 
 #: (kind, trajectory or end_state, discretization or flux_prediction, nu_reading)
-_LOOPS = (("current", FIG2, MEAN_VALUE, 0), ("current", FIG3, QUASI_CONTINUOUS, 0), ("current", FIG2, MEAN_VALUE, 1),
+_LOOPS: tuple[tuple[str, Any, int, int], ...] = (
+          ("current", FIG2, MEAN_VALUE, 0), ("current", FIG3, QUASI_CONTINUOUS, 0), ("current", FIG2, MEAN_VALUE, 1),
           ("voltage", 0, 0, 0), ("voltage", 1, 1, 0), ("voltage", 0, 0, 1))
 
 
@@ -160,7 +163,7 @@ def test_energy_is_conserved_without_forces() -> None:
 
 
 @pytest.mark.parametrize("mode", ["current", "voltage"])
-def test_right_hand_side_is_the_rate_of_the_integrated_state(mode: str) -> None:
+def test_right_hand_side_is_the_rate_of_the_integrated_state(mode: Mode) -> None:
     """Central finite differences of the integrated motion equal the right-hand side (with
     unbalance, external force, torque, gyroscopic terms and, in voltage mode, the flux law)."""
     v0 = np.array([1e-3, -2e-3, 1.5e-3, 0.02, -0.03, 400.0])

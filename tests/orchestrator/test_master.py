@@ -327,6 +327,7 @@ def test_failure_mid_run_keeps_results(fmu_dir: Path, test_fmus: dict[str, Path]
     # ... in <out>/<name>.incomplete/ (orchestrator.results), named by the result
     assert res.csv_path == tmp_path / "pair.incomplete" / "pair.csv"
     assert not (tmp_path / "pair").exists()
+    assert res.csv_path is not None
     rows = read_csv(res.csv_path)
     assert rows["time"].tolist() == [k * H for k in range(51)]
     mat = scipy.io.loadmat(str(res.mat_path))

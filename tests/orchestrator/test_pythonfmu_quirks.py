@@ -110,7 +110,7 @@ def test_bundled_package_is_imported_from_the_installation_only_when_identical(t
     try:
         share_installed_packages(resources)
         if identical:
-            assert Path(sys.modules[name].__file__).parent == site / name
+            assert Path(str(sys.modules[name].__file__)).parent == site / name
         else:
             assert name not in sys.modules
     finally:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 from pathlib import Path
+from typing import cast
 
 import pytest
 
@@ -80,7 +81,7 @@ print(json.dumps(out))
 
 @pytest.fixture(scope="module")
 def reference(small: sweep.Sweep, fmu_dir: Path) -> dict[str, dict]:
-    points = {p.run_id: p.variables for p in small.points if p.variables["controller.s0"] > 0}
+    points = {p.run_id: p.variables for p in small.points if float(p.variables["controller.s0"]) > 0}
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
     proc = subprocess.run([sys.executable, "-c", ONE_BY_ONE, str(fmu_dir), json.dumps(points)],
                           capture_output=True, text=True, env=env, timeout=300)
@@ -160,7 +161,7 @@ def test_random_samples_are_reproducible_and_cross_the_grid(tmp_path, fmu_dir):
     b = load_sweep(_write(tmp_path, text, "again.toml"), fmu_dir)
     assert len(a.points) == 10
     assert [p.run_id for p in a.points] == [p.run_id for p in b.points]
-    errs = [p.variables["m_err"] for p in a.points]
+    errs = [float(p.variables["m_err"]) for p in a.points]
     assert all(-0.3 <= e <= 0.3 for e in errs) and len(set(errs[:5])) == 5
     assert errs[:5] == errs[5:]                      # the same samples at every grid point
     assert isinstance(a.points[0].variables["seed"], int)
@@ -203,7 +204,7 @@ def test_unknown_base_and_builtin_names(tmp_path, fmu_dir):
 def test_builtin_sweeps_load(fmu_dir):
     ta = load_sweep("ta-discretization", fmu_dir)
     assert len(ta.points) == 16
-    assert sorted({p.settings["controller.Ta"] for p in ta.points}) == pytest.approx(
+    assert sorted({cast(float, p.settings["controller.Ta"]) for p in ta.points}) == pytest.approx(
         [0.25e-3 * i for i in range(1, 9)])
     mm = load_sweep("model-mismatch", fmu_dir)
     assert len(mm.points) == 50
@@ -263,8 +264,9 @@ def test_dask_local_cluster_equals_one_by_one_runs(small, reference, tmp_path):
     from distributed import LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        res = run_sweep(small, tmp_path, scheduler=cluster.scheduler_address, progress=False)
+                      dashboard_address=None) as cluster:  # pyright: ignore[reportArgumentType]  (None: no dashboard)
+        address = cluster.scheduler_address  # pyright: ignore[reportAttributeAccessIssue]  (stubs: a coroutine)
+        res = run_sweep(small, tmp_path, scheduler=address, progress=False)
     assert res.ran == 8 and res.backend == "dask"
     ok = [r for r in res.rows if r["status"] == "ok"]
     assert len(ok) == 4
@@ -312,7 +314,7 @@ def test_sweep_command(tmp_path, fmu_dir, capsys):
     assert str(table) in out
     rows = read_table(table)
     assert [r["controller.s0"] for r in rows] == [400.0, 600.0]
-    assert all(r["status"] == "ok" and math.isfinite(r["tracking_Y.all.max_abs_error_m"]) for r in rows)
+    assert all(r["status"] == "ok" and math.isfinite(cast(float, r["tracking_Y.all.max_abs_error_m"])) for r in rows)
     # a figure of the swept metrics vs the parameter next to the table
     figure = table.with_suffix(".png")
     assert str(figure) in out and figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -412,7 +414,7 @@ def test_two_table_writers_keep_every_row(tmp_path):
         b.add({"run_id": f"b{i}", "index": i, "status": "ok", "y": -i})
     a.compact(["a0", "a1", "a2"])
     rows = {r["run_id"]: r for r in read_table(path)}
-    assert sorted(rows) == ["a0", "a1", "a2", "b0", "b1", "b2"]
+    assert sorted(str(k) for k in rows) == ["a0", "a1", "a2", "b0", "b1", "b2"]
     assert rows["a2"]["x"] == 2 and rows["b2"]["y"] == -2 and rows["b1"]["x"] is None
 
 
@@ -451,7 +453,7 @@ def test_concurrent_sweeps_of_one_name_keep_every_row(tmp_path, fmu_dir):
         assert stdout.split()[-1] == "4"
     rows = read_table(out / "small" / "small.csv")
     assert len({r["run_id"] for r in rows}) == 8
-    assert sorted({r["controller.s0"] for r in rows}) == [400.0, 450.0, 550.0, 600.0]
+    assert sorted({cast(float, r["controller.s0"]) for r in rows}) == [400.0, 450.0, 550.0, 600.0]
 
 
 def test_plot_sweep_draws_each_metric_against_the_first_variable(tmp_path, monkeypatch):
@@ -476,7 +478,7 @@ def test_plot_sweep_draws_each_metric_against_the_first_variable(tmp_path, monke
     monkeypatch.setattr(plots.pyplot(), "subplots", spy)
     path = plots.plot_sweep(rows, ["Ta", "controller.discretization"], tmp_path / "s.png",
                             summary=["saturated_samples"])
-    assert path == tmp_path / "s.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert path is not None and path == tmp_path / "s.png" and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     axes = drawn[0][:, 0]
     assert len(axes) == 3 and axes[-1].get_xlabel() == "Ta"
     assert "µm" in axes[0].get_ylabel()

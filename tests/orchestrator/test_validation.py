@@ -166,6 +166,8 @@ def test_a_failed_run_keeps_the_previous_results_and_marks_its_own_incomplete(tm
 def test_a_failing_plot_leaves_the_previous_results_whole(tmp_path, fmu_dir, monkeypatch):
     sc = load_scenario("fig2-mean", fmu_dir, SHORT)
     first = analysis.run_into(sc, tmp_path)
+    assert first.result.csv_path is not None and first.metrics_path is not None
+    assert first.result.provenance_path is not None
     folder = first.result.csv_path.parent
     assert folder == tmp_path / "fig2-mean" and first.plot_path == folder / "fig2-mean.png"
     assert first.metrics_path.is_file() and first.result.provenance_path.is_file()
@@ -193,6 +195,7 @@ def test_master_with_out_dir_stages_its_files(tmp_path, fmu_dir):
     res = master.run()
     # during the run the files are in a private temporary folder next to the destination
     assert seen and all(len(names) == 1 and names[0].startswith("fig2-mean.incomplete-") for names in seen)
+    assert res.csv_path is not None and res.provenance_path is not None
     assert res.csv_path == tmp_path / "fig2-mean" / "fig2-mean.csv" and res.csv_path.is_file()
     assert res.provenance_path.parent == res.csv_path.parent
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig2-mean"]

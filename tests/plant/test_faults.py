@@ -207,6 +207,7 @@ def test_same_scenario_twice_gives_byte_identical_csv(tmp_path, fmu_dir):
     sc = load_scenario("noise", fmu_dir, {"scenario.stop_time": "0.02"})
     a = run_scenario(sc, tmp_path / "a")
     b = run_scenario(sc, tmp_path / "b")
+    assert a.csv_path is not None and b.csv_path is not None
     assert a.csv_path.read_bytes() == b.csv_path.read_bytes()
 
 

@@ -13,6 +13,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from maglev_plant import InitialState, PlantInputs, ShaftSimulator, SimulationError
+from maglev_plant.simulator import Mode
 from maglev_shaft import COILS, N_COILS, BackupBearings, ParameterError, ShaftParameters
 
 G = 9.81
@@ -245,7 +246,7 @@ def _busy_inputs() -> PlantInputs:
 
 
 @pytest.mark.parametrize("mode", ["current", "voltage"])
-def test_state_save_restore_is_exact(mode: str) -> None:
+def test_state_save_restore_is_exact(mode: Mode) -> None:
     init = InitialState(q=np.array([0, 1e-5, -2e-5, 1e-5, 0, 0.0]), v=np.array([0, 0, 0, 0.01, 0, 400.0]))
     sim = ShaftSimulator(ShaftParameters(), mode=mode, initial=init)
     inputs = _busy_inputs()

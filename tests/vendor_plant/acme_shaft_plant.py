@@ -71,7 +71,7 @@ class AcmeShaftPlant(Fmi3Slave):
         for name, unit in OUTPUTS:
             setattr(self, name, 0.0)
             self.register_variable(Float64(name, causality=Fmi3Causality.output, unit=unit))
-        self.sim = None
+        self.sim: ShaftSimulator | None = None
         self.inputs = PlantInputs()
 
     def exit_initialization_mode(self):
@@ -85,20 +85,23 @@ class AcmeShaftPlant(Fmi3Slave):
     def do_step(self, current_time, step_size):
         self.inputs.coil = np.array([getattr(self, COIL_NAMES[c]) * 1e-3 for c in COILS])
         self.inputs.D_phi = self.torque_mNm * 1e-3
+        assert self.sim is not None                      # built in exit_initialization_mode
         self.sim.step(step_size, self.inputs)
         self.time = current_time + step_size
         self._publish()
         return True
 
     def _publish(self):
-        q = self.sim.q
-        y_mv, y_mh, z_mv, z_mh = (float(s) for s in self.sim.model.sensor_outputs(q))
+        sim = self.sim
+        assert sim is not None
+        q = sim.q
+        y_mv, y_mh, z_mv, z_mh = (float(s) for s in sim.model.sensor_outputs(q))
         self.axial_um = 1e6 * float(q[0])
         self.gap_A_vert_um = VERT_ZERO_UM - 1e6 * y_mv
         self.gap_B_vert_um = VERT_ZERO_UM - 1e6 * y_mh
         self.gap_A_horiz_um = HORIZ_ZERO_UM + 1e6 * z_mv
         self.gap_B_horiz_um = HORIZ_ZERO_UM + 1e6 * z_mh
-        self.speed_rpm = float(self.sim.v[5]) / RPM
+        self.speed_rpm = float(sim.v[5]) / RPM
         self.angle_deg = float(q[5]) / DEG
         self.centre_vert_um = -1e6 * float(q[1])
         self.centre_horiz_um = 1e6 * float(q[2])
