@@ -12,10 +12,10 @@ from typing import Any
 import pytest
 
 from orchestrator import cli
+from orchestrator.analysis import analyse_run
 from orchestrator.errors import ScenarioError
 from orchestrator.master import run_scenario
 from orchestrator.metrics import validate_metrics_spec
-from orchestrator.analysis import analyse_run
 from orchestrator.report import write_paper_report
 from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
 from orchestrator.status import classify_run, count_statuses, format_counts

@@ -140,7 +140,7 @@ def patched_src(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pkg = Path(maglev_control.__file__).parent
     shutil.copytree(pkg, src / "maglev_control", ignore=shutil.ignore_patterns("__pycache__"))
     with (src / "maglev_control" / "pid.py").open("a", encoding="utf-8") as f:
-        f.write("\nPATCHED_BUILD = True  # another checkout (tests/test_bundle_collision.py)\n")
+        f.write("\nPATCHED_BUILD = True  # another checkout (tests/fmu/test_bundle_collision.py)\n")
     return src
 
 
@@ -189,7 +189,7 @@ def test_fmus_of_one_build_share_their_packages(fmu_dir: Path, tmp_path: Path,
     res = _host([{"fmu": str(fmu_dir / f"{n}.fmu"), "steps": 3} for n in order], tmp_path)
     first, second = res["steps"]
     assert first["ok"] and second["ok"], res
-    for rec, name in zip(res["steps"], order):
+    for rec, name in zip(res["steps"], order, strict=True):
         listing = ";".join(f"{k}={v}" for k, v in _bundle(fmu_dir / f"{name}.fmu").items())
         assert rec["bundle_sha256"] == listing
         assert all(abs(v) < 1e3 for v in rec["outputs"])
