@@ -344,7 +344,7 @@ class Master:
                     raise Interrupted(interrupted[0])
                 t = k * h
                 phase = "reading outputs"
-                for _, calls in readers:
+                for cur, calls in readers:  # noqa: B007 - cur names the instance of a failing call (except below)
                     for call in calls:
                         call()
                 for dst, di, src, si in routes:
@@ -352,7 +352,7 @@ class Master:
                 for dst, di, src, si, a, b in xroutes:
                     dst[di] = src[si] * a + b
                 phase = "setting inputs"
-                for _, calls in writers:
+                for cur, calls in writers:  # noqa: B007 - cur names the instance of a failing call (except below)
                     for call in calls:
                         call()
                 due = events.get(k)
@@ -362,7 +362,7 @@ class Master:
                         log.info("t = %.9g s: event %s.%s = %r", t, cur.name, v.name, value)
                         cur.set_value(v, value)
                 phase = "reading recorded variables"
-                for _, calls in post:
+                for cur, calls in post:  # noqa: B007 - cur names the instance of a failing call (except below)
                     for call in calls:
                         call()
                 for view, bi, ci in gathers:
@@ -374,7 +374,7 @@ class Master:
                 if k == K:
                     break
                 phase = "in doStep"
-                for _, step in steppers:
+                for cur, step in steppers:  # noqa: B007 - cur names the instance of a failing call (except below)
                     step(t, h)
                 self._steps_done = k + 1
                 if progress is not None:

@@ -7,7 +7,9 @@ Markers (registered in ``pyproject.toml``) are set here, so no test can miss the
 * ``fmu``: the test needs built FMUs (it uses one of the FMU fixtures below, or lives in
   ``tests/fmu`` or ``tests/interop``, whose tests build and load FMUs themselves);
 * ``interop``: the test runs a foreign FMI host or tool (``tests/interop``);
-* ``slow``: set by hand on the tests that take longest (``@pytest.mark.slow``).
+* ``slow``: the tests that use a fixture costing tens of seconds (the whole paper report, the
+  portable build, every FMU through every host) and, by hand (``@pytest.mark.slow``), the
+  single tests that take longest.
 """
 from __future__ import annotations
 
@@ -23,10 +25,12 @@ _FMU_FIXTURES = {"fmu_dir", "fmu_paths", "portable_fmu_dir"}
 #: folders whose every test needs FMUs, and those whose tests run foreign hosts
 _FMU_FOLDERS = {"fmu", "interop"}
 _INTEROP_FOLDERS = {"interop"}
+#: fixtures that cost tens of seconds each: the paper's runs, the portable build, the host matrix
+_SLOW_FIXTURES = {"paper", "portable_fmu_dir", "host_runs"}
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Mark each test ``fmu`` and ``interop`` by the fixtures it uses and the folder it lives in."""
+    """Mark each test ``fmu``, ``interop`` and ``slow`` by the fixtures it uses and its folder."""
     for item in items:
         try:
             folder = item.path.resolve().relative_to(_TESTS).parts[0]
@@ -36,6 +40,8 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(pytest.mark.fmu)
         if folder in _INTEROP_FOLDERS:
             item.add_marker(pytest.mark.interop)
+        if _SLOW_FIXTURES.intersection(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")

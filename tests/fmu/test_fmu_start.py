@@ -153,6 +153,7 @@ def _numba_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.rglob("*") if p.suffix in (".nbi", ".nbc"))
 
 
+@pytest.mark.slow
 def test_per_user_fallback_when_the_shipped_cache_does_not_fit(fmu_paths: dict[str, Path],
                                                                tmp_path: Path) -> None:
     """Another CPU setting: the shipped code does not fit, the kernels are compiled once into
@@ -202,6 +203,7 @@ def test_plain_python_kernels_in_the_fmu(fmu_paths: dict[str, Path], tmp_path: P
     assert plain["Y"] == pytest.approx(compiled["Y"], rel=1e-9, abs=1e-15)
 
 
+@pytest.mark.slow
 def test_shipped_kernel_cache_is_deterministic(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
     """A fresh compilation (other folders, other process) gives byte for byte the cache the
     FMUs ship: the build stays reproducible with the compiled kernels inside."""
