@@ -325,9 +325,9 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
          "abs(dF_sync) [N] | m e omega^2 [N] | status |",
          "|---|---|---|---|---|---|---|---|---|"]
     checks: list[str] = []
-    bounds = [f"| scenario | compensated orbit error / balanced (bound of issue 19: <= {RATIO_BOUND}) "
+    bounds = [f"| scenario | compensated orbit error / balanced (our bound: <= {RATIO_BOUND}) "
               "| unbalanced / balanced | "
-              "peak current compensated / uncompensated [A] (bound of issue 19: not above) | balanced [A] | "
+              "peak current compensated / uncompensated [A] (our bound: not above) | balanced [A] | "
               "abs(F_sync) compensated / balanced / uncompensated [N] |", "|---|---|---|---|---|---|"]
     figures: list[str] = []
     for g in groups:
@@ -373,7 +373,7 @@ def _section(results: Mapping[str, Sequence[_Run]], groups: Sequence[UnbalanceGr
                           f"(eccentricity {e_ff * 1e6:.2f} um).")
         fig = _plot_group(g, runs, out_dir / "unbalance" / f"{g.scenario}.png")
         figures.append(f"**{g.scenario}** ({g.title}): ![{g.scenario}]({fig.relative_to(out_dir)})")
-    L += ["", "The bounds of issue 19 (ours, not the paper's), on the steady part of each orbit scenario:", "",
+    L += ["", "Our bounds (not the paper's), on the steady part of each orbit scenario:", "",
           *bounds, "", *checks, ""]
     for f in figures:
         L += [f, ""]

@@ -1,5 +1,5 @@
 """Synchronous disturbance estimation in the closed loop (docs/design.md section 4.7): the
-compensation bound of issue 19 in a short run, force-free rotation, switching the mode, the
+compensation bound (1.3x the balanced orbit error) in a short run, force-free rotation, switching the mode, the
 compiled and the Python path, the voltage controller, and the report's force analysis."""
 from __future__ import annotations
 

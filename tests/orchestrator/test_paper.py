@@ -27,7 +27,7 @@ def test_paper_report_and_files(paper):
     # every verdict of our default method is met; the one failure is the paper's own method of
     # Fig. 4 against our hold threshold (in its column of the Fig. 4 table and the remark below it)
     body = report[:report.index("## Verdict thresholds (ours)")]
-    # the unbalance study (beyond the paper) judges by the bounds of issue 19, named in its table
+    # the unbalance study (beyond the paper) judges by our bounds, named in its table
     # header, and reports what it does not meet (test_unbalance_study_in_the_report)
     start = body.index("## Unbalance:")
     end = body.find("\n## ", start + 1)
