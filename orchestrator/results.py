@@ -58,13 +58,18 @@ def check_writable_dir(path: Path | str, what: str = "--out") -> Path:
         existing = existing.parent
     if not existing.is_dir():
         raise OSError(f"{what} {path}: {existing} is not a folder")
+    _probe_writable(existing, what, path)
+    return path
+
+
+def _probe_writable(folder: Path, what: str, path: Path) -> None:
+    """Create and remove a file in ``folder``; an ``OSError`` names ``what`` and ``path``."""
     try:
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=existing)
+        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=folder)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise OSError(f"{what} {path}: cannot write into {existing}: {exc.strerror or exc}") from None
-    return path
+        raise OSError(f"{what} {path}: cannot write into {folder}: {exc.strerror or exc}") from None
 
 
 def check_writable_file(path: Path | str, what: str = "--json") -> Path:
@@ -82,12 +87,7 @@ def check_writable_file(path: Path | str, what: str = "--json") -> Path:
         raise OSError(f"{what} {path}: is a folder, not a file name")
     if not parent.is_dir():
         raise OSError(f"{what} {path}: folder {parent} does not exist")
-    try:
-        fd, probe = tempfile.mkstemp(prefix=".write-test-", dir=parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as exc:
-        raise OSError(f"{what} {path}: cannot write into {parent}: {exc.strerror or exc}") from None
+    _probe_writable(parent, what, path)
     return path
 
 
