@@ -230,8 +230,9 @@ def _section(rows: list[dict[str, Any]], figure: str | None) -> str:
     if f2 and p2:
         L.append(f"On Fig. 2 the PID's largest tracking error is {p2['max_error_m'] / f2['max_error_m']:.1f} times "
                  f"the flatness controller's, at {p2['P_loss_mean_W'] / f2['P_loss_mean_W']:.1f} times the mean "
-                 "losses. The delayed PID cannot be placed at s0 = 500 rad/s (it gets 113-189 rad/s per "
-                 "loop at Ta = 1 ms); without feedforward it follows the transitions through its "
+                 "losses. The delayed PID cannot be placed at s0 = 500 rad/s at Ta = 1 ms (the rates it "
+                 "gets per loop are logged by the FMU; docs/design.md section 4.6); without feedforward it "
+                 "follows the transitions through its "
                  "integrators only.")
         L.append("")
     if figure:
