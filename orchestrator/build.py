@@ -388,7 +388,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
         Python runtime it was built for at the target.
     build_site_packages : bool, optional
         Let the FMU import from the building environment's ``site-packages`` where they are
-        safe (see :func:`orchestrator.embedding.boot_source`; off by default).
+        safe (see :func:`orchestrator.embedding.boot_data`; off by default).
     kernel_cache : Path, optional
         numba's cache of the kernels (:func:`orchestrator.jitcache.kernel_cache`): the files
         of the bundled packages' modules go to ``resources/maglev_numba_cache/``.

@@ -11,8 +11,9 @@ library is importable:
    model description and the archive are well formed), and every shipped numba cache file
    (:func:`orchestrator.kernel_pickles.scan_archive`): a pickle naming a global outside
    numba's own is a problem;
-2. the boot module (``resources/fmuboot_*.py``): the Python version it was built for, whether it
-   carries its packages, whether it may import from folders recorded at build time;
+2. the boot data (``resources/fmuboot.json``, read by the boot module): the Python version it
+   was built for and the folders it may import from, recorded at build time; and whether it
+   carries its packages (``resources/site-packages/``);
 3. a fresh process of the Python runtime with ``-I -S`` (isolated, no ``site``: no
    ``site-packages`` of any environment, no ``PYTHONPATH``, no user folder) runs
    :mod:`orchestrator.stdlib_host` on the FMU: instantiate, initialize, ten steps of the
@@ -23,7 +24,7 @@ library is importable:
 """
 from __future__ import annotations
 
-import ast
+import json
 import shutil
 import subprocess
 import sys
@@ -97,22 +98,17 @@ class HandoffReport:
 
 
 def _boot_facts(z: zipfile.ZipFile) -> tuple[tuple[int, int] | None, tuple[str, ...]]:
+    """(build Python version, recorded folders) from the FMU's boot data
+    (``resources/fmuboot.json``, :func:`orchestrator.fmu_boot.read_boot_data`); ``(None, ())``
+    where it is missing or malformed."""
+    from .fmu_boot import DATA_FILE, BootDataError, validate_boot_data
+
     try:
-        slave = z.read("resources/slavemodule.txt").decode().strip()
-        tree = ast.parse(z.read(f"resources/{slave}.py"))
-    except (KeyError, SyntaxError, UnicodeDecodeError):
+        data = validate_boot_data(json.loads(z.read(f"resources/{DATA_FILE}").decode("utf-8")), DATA_FILE)
+    except (KeyError, ValueError, BootDataError):
         return None, ()
-    values: dict[str, object] = {}
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
-            try:
-                values[node.targets[0].id] = ast.literal_eval(node.value)
-            except ValueError:
-                continue
-    version = values.get("_BUILD_PYTHON")
-    folders = values.get("_SITE_DIRS", ())
-    return (tuple(version) if isinstance(version, tuple) else None,
-            tuple(str(f) for f in folders) if isinstance(folders, tuple) else ())
+    major, minor = data["build_python"]
+    return (int(major), int(minor)), tuple(str(f) for f in data["site_dirs"])
 
 
 def check_fmu(fmu: Path | str, python: Path | str | None = None, *, timeout: float = 600.0) -> HandoffReport:

@@ -109,8 +109,9 @@ def pin_slave_module(module_name: str) -> None:
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(vars(module)))
 
 #: The file in ``resources/`` where the build records the SHA-256 of every Python module the FMU
-#: bundles (``{name: sha256}``, see :func:`orchestrator.embedding.tree_sha256`).  The FMU's boot
-#: module compares it with what the process has already imported under those names.
+#: bundles (``{name: sha256}``, see :func:`orchestrator.embedding.tree_sha256`), reported as
+#: ``bundle_sha256``.  The FMU's boot module compares the same hashes (from its boot data,
+#: ``resources/fmuboot.json``) with what the process has already imported under those names.
 BUNDLE_FILE = "bundle.json"
 
 
@@ -118,8 +119,8 @@ def read_bundle(resources: str | None) -> dict[str, str]:
     """``{module name: sha256}`` of the modules bundled in the FMU whose ``resources/`` folder
     is ``resources`` (:data:`BUNDLE_FILE`); ``{}`` without a folder or a readable record.
 
-    Standard library only: the FMU's boot module runs this very function (its source is
-    written into the boot module) before it imports any bundled package.
+    The FMU's boot module (:mod:`orchestrator.fmu_boot`) checks the same hashes, which the
+    build also writes into its boot data (``resources/fmuboot.json``).
     """
     import json
     import os

@@ -152,8 +152,9 @@ def unsafe_folder(path: str) -> str | None:
     the path as given and of its real path) exist and are owned by root or the current user
     and writable by nobody else (sudo's rule; the native loader applies it to ``libpython``).
 
-    Standard library only: the FMU's boot module runs this very function (its source is
-    written into the boot module) for the folders a build recorded.
+    Standard library only.  The FMU's boot module applies the same rule to the folders a build
+    recorded with its own copy (:func:`orchestrator.fmu_boot.unsafe_folder`, which a test
+    compares with this one): it runs before any bundled package may be imported.
     """
     import os
 

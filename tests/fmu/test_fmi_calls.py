@@ -97,21 +97,21 @@ def test_two_threads_instantiate_two_fmus_first_at_once(fmi_calls: Path, unzippe
 
 
 _PROMOTE_PROBE = """
-import ast, ctypes, os, sys
+import ctypes, importlib.util, json, os, sys
 boot, bridge = sys.argv[1], sys.argv[2]
 if bridge:
     ctypes.CDLL(bridge)                  # mapped, as when our loader has loaded it
-tree = ast.parse(open(boot).read())
-names = {"_promote_libpython", "_BRIDGE_FILE"}
-keep = [n for n in tree.body if getattr(n, "name", None) in names
-        or (isinstance(n, ast.Assign) and getattr(n.targets[0], "id", None) in names)]
-scope = {"_sys": sys, "_os": os, "__file__": boot}
-exec(compile(ast.Module(body=keep, type_ignores=[]), boot, "exec"), scope)
+# the FMU's own copy, imported under a dotted name: its functions only, no boot
+spec = importlib.util.spec_from_file_location("probe.fmu_boot", boot)
+module = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(module)
+here = os.path.dirname(boot)
+data = module.read_boot_data(here)
 changed = []
 real = sys.setdlopenflags
 sys.setdlopenflags = lambda flags: (changed.append(flags), real(flags))[1]
 before = sys.getdlopenflags()
-scope["_promote_libpython"]()
+module.promote_libpython(here, data["bridge_file"])
 print(len(changed), sys.getdlopenflags() == before)
 """
 

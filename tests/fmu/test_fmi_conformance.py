@@ -545,3 +545,43 @@ def test_fmu_state_restores_the_fmi_state_in_process() -> None:
     s.set_real(vrs(s, "i_vy_p"), [1.0])                  # step-mode rules again
     with pytest.raises(VariableAccessError):
         s.set_real(vrs(s, "m"), [7.0])
+
+
+_TWO_EXTRACTIONS = """
+import shutil, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+path = sys.argv[1]
+md = read_model_description(path)
+outputs = []
+for copy in range(2):
+    folder = extract(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, instanceName="copy%d" % copy,
+                    modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.doStep(0.0, 1e-4)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    outputs.append(fmu.getReal([vr["Y"]])[0])
+    fmu.terminate()
+    fmu.freeInstance()
+    shutil.rmtree(folder)              # as simulate_fmu does, before the next copy
+print(outputs[0] == outputs[1], outputs[0] != 0.0)
+"""
+
+
+def test_pythonfmus_binary_runs_a_second_extraction_after_the_first_is_gone(
+        binary_paths: dict[str, Path]) -> None:
+    """Two extractions of one FMU share its entry module's name in one process; the second is
+    instantiated after the first's folder was deleted (``simulate_fmu`` one after another).
+    PythonFMU's binary executes the entry module again in the first's namespace: it must boot
+    from the second's folder (this crashed the host when the boot read the first's folder)."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _TWO_EXTRACTIONS, str(binary_paths["ShaftPlantCurrent"])],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["True", "True"], done.stdout

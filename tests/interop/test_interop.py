@@ -15,7 +15,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from orchestrator.embedding import HostSupport, boot_module_name, detect_host_support, prepare_for_hosts
+from orchestrator.embedding import BOOT_MODULE, HostSupport, boot_module_name, detect_host_support, prepare_for_hosts
 from orchestrator.master import RunResult, run_scenario
 from orchestrator.scenario import Scenario, load_scenario, read_interface
 
@@ -138,11 +138,12 @@ def test_without_patchelf_the_binary_is_left_alone() -> None:
     out = prepare_for_hosts(entries, "M", "m", "M", support, native_wrapper=False)
     assert out["binaries/linux64/M.so"] == b"\x7fELF original"
     assert out["resources/slavemodule.txt"] == boot_module_name("m").encode()
-    boot = out[f"resources/{boot_module_name('m')}.py"].decode()
-    assert "from m import M" in boot and "/somewhere/site-packages" not in boot   # not recorded
-    compile(boot, "boot", "exec")  # valid Python
+    assert out[f"resources/{boot_module_name('m')}.py"] == BOOT_MODULE.read_bytes()   # copied unchanged
+    data = json.loads(out["resources/fmuboot.json"])
+    assert (data["slave_module"], data["slave_class"], data["model"]) == ("m", "M", "M")
+    assert data["site_dirs"] == [] and data["build_python"] == [3, 11]   # not recorded
     asked = prepare_for_hosts(entries, "M", "m", "M", support, build_site_packages=True)
-    assert "'/somewhere/site-packages'" in asked[f"resources/{boot_module_name('m')}.py"].decode()
+    assert json.loads(asked["resources/fmuboot.json"])["site_dirs"] == ["/somewhere/site-packages"]
     assert entries["resources/slavemodule.txt"] == b"m"  # input not modified
 
 
