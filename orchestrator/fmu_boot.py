@@ -486,7 +486,6 @@ def boot(namespace: dict[str, Any], module_file: str) -> tuple[str, type]:
     if embedded():
         promote_libpython(here, data["bridge_file"])
     set_path(here, build_python, data["site_dirs"])
-    _pin_namespace(namespace)
     collision = bundle_problem(here, model, data["bundle"])
     if collision:
         cls = stand_in(slave_class, collision)
@@ -537,6 +536,7 @@ def run_entry(namespace: dict[str, Any], code_file: str) -> tuple[str, type]:
     """Boot as the FMU's entry module (:func:`boot` in :func:`entry_folder`).  Executed again
     by PythonFMU's class search, nothing may raise there (PythonFMU 0.7's binary then crashes
     the host): a failure gives the stand-in slave under the class name the first run bound."""
+    _pin_namespace(namespace)       # before anything can fail (PythonFMU 0.7 releases one)
     here = entry_folder(namespace, code_file)
     first = namespace.get("FMU_SLAVE_CLASS")
     if first is None:           # the import: an error here is the import's error

@@ -45,8 +45,8 @@ log = logging.getLogger(__name__)
 #: Folder of the C sources (package data of :mod:`orchestrator`).
 NATIVE_SOURCE_DIR: Path = Path(__file__).resolve().parent / "native"
 
-_SOURCES = ("maglev_fmi2.h", "maglev_fmi3.h", "fmi_log_escape.h", "loader.c", "loader_fmi3.c",
-            "bridge.c")
+_SOURCES = ("maglev_fmi2.h", "maglev_fmi3.h", "fmi_log_escape.h", "fmi_states.h", "loader.c",
+            "loader_fmi3.c", "bridge.c")
 #: the binaries folder of an FMI 3.0 FMU on Linux x86-64 (FMI 3.0 section 2.5.1.1, platform tuple)
 FMI3_BINARIES = "binaries/x86_64-linux"
 _COMMON_FLAGS = ("-std=c11", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",

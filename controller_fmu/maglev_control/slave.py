@@ -141,7 +141,7 @@ class ControllerSlaveBase(ModelSlave):
         return Measurement.of_signals(map(float, self._read_sensors(self)))
 
     # -- ModelSlave hooks
-    def setup_experiment(self, start_time: float, stop_time: Any, tolerance: Any) -> None:
+    def _setup_experiment(self, start_time: float, stop_time: Any, tolerance: Any) -> None:
         self._start_time = float(start_time)
 
     def _initialize(self) -> None:

@@ -91,6 +91,8 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variab
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
+from . import states
+
 __all__ = ["ModelSlave", "VariableDecl", "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
            "FmiStateError", "VariableAccessError", "VariableTypeError", "StepSizeError",
            "InitializationError", "RestoreError", "BUNDLE_FILE", "fmi_log_escape", "read_bundle", "bundle_listing",
@@ -253,17 +255,21 @@ class RestoreError(FmiCallError):
 
 
 # ---------------------------------------------------------------------- FMI states
-_INSTANTIATED = "instantiated"
-_INITIALIZATION = "initialization"
-_STEP = "step"
-_TERMINATED = "terminated"
-#: how a refusal names the state (after the function's name)
-_STATE_TEXT = {
-    _INSTANTIATED: "before fmi2EnterInitializationMode",
-    _INITIALIZATION: "in Initialization Mode",
-    _STEP: "after fmi2ExitInitializationMode",
-    _TERMINATED: "after fmi2Terminate",
-}
+# the machine is declared once, in maglev_fmi.states (the native wrapper's fmi_states.h is
+# generated from it); ModelSlave never enters StepFailed or Error (a refused step changes
+# nothing, and PythonFMU's binary has no such states)
+_INSTANTIATED, _INITIALIZATION, _STEP, _TERMINATED = (
+    states.INSTANTIATED, states.INITIALIZATION, states.STEP, states.TERMINATED)
+def _after(operation: str) -> str:
+    """The state after ``operation`` succeeded (:func:`maglev_fmi.states.after`)."""
+    state = states.after(operation)
+    assert state is not None, operation
+    return state
+
+
+#: the states ModelSlave takes (and restores from an FMU state), and how a refusal names each
+#: (after the function's name)
+_STATE_TEXT = {key: states.state(key).when for key in (_INSTANTIATED, _INITIALIZATION, _STEP, _TERMINATED)}
 _KIND_CLASS: dict[str, type] = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 #: what a refused get returns per value reference without ``fmi_error_status`` (see module doc)
 _PLACEHOLDER: dict[str, Any] = {"Real": math.nan, "Integer": 0, "Boolean": False, "String": ""}
@@ -496,20 +502,44 @@ class ModelSlave(Fmi2Slave):
         self._state = state
         vars(self).pop("_plans", None)          # plans depend on the state
 
+    def to_xml(self, model_options: Optional[dict[str, str]] = None) -> Any:
+        """PythonFMU's ``modelDescription.xml``, whose start values PythonFMU reads through
+        ``get_*`` of this (Instantiated) instance: allowed here, for the build, and only here
+        (FMI 2.0 4.2.4 allows no getter in Instantiated)."""
+        self._set_state(self._state)            # drop the plans of the state
+        self.__dict__["_describing"] = True
+        try:
+            return super().to_xml(model_options or {})
+        finally:
+            del self.__dict__["_describing"]
+            self._set_state(self._state)
+
     # ------------------------------------------------------------------ FMI entry points
+    def setup_experiment(self, start_time: float, stop_time: Optional[float] = None,
+                         tolerance: Optional[float] = None) -> None:
+        if not states.allowed(self._state, "setup"):
+            self._refuse(f"fmi2SetupExperiment {_STATE_TEXT[self._state]} is not allowed",
+                         FmiStateError)
+            return
+        self._setup_experiment(start_time, stop_time, tolerance)
+
+    def _setup_experiment(self, start_time: float, stop_time: Optional[float],
+                          tolerance: Optional[float]) -> None:
+        """Hook of ``fmi2SetupExperiment`` (called only where the state allows it)."""
+
     def enter_initialization_mode(self) -> None:
-        if self._state != _INSTANTIATED:
+        if not states.allowed(self._state, "enter_init"):
             self._refuse(f"fmi2EnterInitializationMode {_STATE_TEXT[self._state]} is not allowed",
                          FmiStateError)
             return
-        self._set_state(_INITIALIZATION)
+        self._set_state(_after("enter_init"))
 
     def exit_initialization_mode(self) -> None:
-        if self._state != _INITIALIZATION:
+        if not states.allowed(self._state, "exit_init"):
             self._refuse(f"fmi2ExitInitializationMode {_STATE_TEXT[self._state]} is not allowed "
                          "(call fmi2EnterInitializationMode first, once)", FmiStateError)
             return
-        self._set_state(_STEP)
+        self._set_state(_after("exit_init"))
         self._initial_build = None
         try:
             self._initialize()       # authoritative: the run continues from this build
@@ -525,10 +555,10 @@ class ModelSlave(Fmi2Slave):
         self._initialized = True
 
     def terminate(self) -> None:
-        if self._state != _STEP:
+        if not states.allowed(self._state, "terminate"):
             self._refuse(f"fmi2Terminate {_STATE_TEXT[self._state]} is not allowed", FmiStateError)
             return
-        self._set_state(_TERMINATED)
+        self._set_state(_after("terminate"))
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if step_size != self._accepted_step or self._state is not _STEP:
@@ -546,7 +576,7 @@ class ModelSlave(Fmi2Slave):
 
     def _step_problem(self, step_size: float) -> Optional[tuple[str, type[FmiCallError]]]:
         """Why ``fmi2DoStep`` with ``step_size`` is refused in the current state, or ``None``."""
-        if self._state != _STEP:
+        if not states.allowed(self._state, "do_step"):
             return f"fmi2DoStep {_STATE_TEXT[self._state]} is not allowed", FmiStateError
         if not self._initialized:
             return (self._failed_message or "fmi2DoStep called before a successful initialization",
@@ -612,8 +642,8 @@ class ModelSlave(Fmi2Slave):
             return f"{what} is a constant"
         if caus not in _FREE or var.setter is None:
             return f"{what} is computed by the model: only parameters and inputs can be set"
-        if self._state == _TERMINATED:
-            return f"{what} cannot be set after fmi2Terminate"
+        if not states.allowed(self._state, "set"):
+            return f"{what} cannot be set {_STATE_TEXT[self._state]}"
         if (self._state == _STEP and caus == Fmi2Causality.parameter
                 and variability != Fmi2Variability.tunable):
             return (f"{what} cannot be set after fmi2ExitInitializationMode: only inputs and "
@@ -632,6 +662,10 @@ class ModelSlave(Fmi2Slave):
     def _make_plan(self, kind: str, vrs: tuple[int, ...], setting: bool) -> Callable[..., Any]:
         function = f"fmi2{'Set' if setting else 'Get'}{kind}"
         cls = _KIND_CLASS[kind]
+        if (not setting and vrs and not states.allowed(self._state, "get")
+                and not self.__dict__.get("_describing")):
+            return self._refusal_plan(kind, setting, f"{function} {_STATE_TEXT[self._state]} is not "
+                                      "allowed", FmiStateError)
         variables = []
         for vr in vrs:
             var = self.vars.get(vr) if isinstance(vr, int) else None

@@ -85,37 +85,10 @@
 #define PY_MAJOR_MINOR STR(PY_MAJOR_VERSION) "." STR(PY_MINOR_VERSION)
 
 /* ------------------------------------------------------------------ states (FMI 2.0, 4.2.4) */
-/* One state machine for FMI 2.0 (section 4.2.4) and FMI 3.0 co-simulation without event mode
- * (section 4.3): Instantiated -> Initialization Mode -> Step Mode (FMI 2.0: stepComplete) ->
- * Terminated, with stepFailed after a discarded step and Error after a failed call.  An FMI 3.0
- * call is allowed where its FMI 2.0 counterpart is (fmi3EnterInitializationMode where
- * fmi2SetupExperiment and fmi2EnterInitializationMode are, fmi3Get/SetFloat64 where
- * fmi2Get/SetReal are, ...). */
-enum {
-    ST_INSTANTIATED, ST_INIT_MODE, ST_STEP_COMPLETE, ST_STEP_FAILED, ST_TERMINATED, ST_ERROR,
-    N_STATES
-};
-static const char *const STATE_NAMES[2][N_STATES] = {
-    {"Instantiated", "InitializationMode", "StepComplete", "StepFailed", "Terminated", "Error"},
-    {"Instantiated", "InitializationMode", "StepMode", "StepMode after a discarded step",
-     "Terminated", "Error"}};
-/* The kinds of calls, and the one table of the calls allowed in each state. */
-enum {
-    OP_SETUP, OP_ENTER_INIT, OP_EXIT_INIT, OP_DO_STEP, OP_TERMINATE, OP_RESET, OP_GET, OP_SET,
-    OP_STATUS, OP_FMU_STATE
-};
-#define OP(x) (1u << (x))
-static const unsigned ALLOWED[N_STATES] = {
-    [ST_INSTANTIATED] = OP(OP_SETUP) | OP(OP_ENTER_INIT) | OP(OP_SET) | OP(OP_RESET) |
-                        OP(OP_FMU_STATE),
-    [ST_INIT_MODE] = OP(OP_EXIT_INIT) | OP(OP_GET) | OP(OP_SET) | OP(OP_RESET) | OP(OP_FMU_STATE),
-    [ST_STEP_COMPLETE] = OP(OP_DO_STEP) | OP(OP_TERMINATE) | OP(OP_GET) | OP(OP_SET) |
-                         OP(OP_STATUS) | OP(OP_RESET) | OP(OP_FMU_STATE),
-    [ST_STEP_FAILED] = OP(OP_TERMINATE) | OP(OP_GET) | OP(OP_STATUS) | OP(OP_RESET) |
-                       OP(OP_FMU_STATE),
-    [ST_TERMINATED] = OP(OP_GET) | OP(OP_STATUS) | OP(OP_RESET) | OP(OP_FMU_STATE),
-    [ST_ERROR] = OP(OP_GET) | OP(OP_RESET) | OP(OP_FMU_STATE),
-};
+/* The state machine (states, the calls each allows, the state after a successful call) is
+ * declared once, in models/maglev_fmi/states.py, which the Python slave reads too; this header
+ * is generated from it (a test compares them). */
+#include "fmi_states.h"
 
 /* ------------------------------------------------------------------ the slave's methods */
 enum {
@@ -1031,7 +1004,7 @@ static fmi2Status simple_call(Instance *in, int m, const char *function) {
 static fmi2Status b_enter_initialization_mode(fmi2Component c) {
     ENTER("fmi2EnterInitializationMode", OP_ENTER_INIT);
     fmi2Status st = simple_call(in, M_ENTER, "fmi2EnterInitializationMode");
-    if (st == fmi2OK) in->state = ST_INIT_MODE;
+    if (st == fmi2OK) in->state = STATE_AFTER[OP_ENTER_INIT];
     LEAVE(st);
 }
 
@@ -1039,7 +1012,7 @@ static fmi2Status b_exit_initialization_mode(fmi2Component c) {
     ENTER("fmi2ExitInitializationMode", OP_EXIT_INIT);
     fmi2Status st = simple_call(in, M_EXIT, "fmi2ExitInitializationMode");
     if (st == fmi2OK) {
-        in->state = ST_STEP_COMPLETE;
+        in->state = STATE_AFTER[OP_EXIT_INIT];
         in->check_point = 1;        /* the first step starts at the experiment's start time */
         in->next_point = in->start_time;
         in->first_step = 1;
@@ -1052,7 +1025,7 @@ static fmi2Status b_exit_initialization_mode(fmi2Component c) {
 static fmi2Status b_terminate(fmi2Component c) {
     ENTER("fmi2Terminate", OP_TERMINATE);
     fmi2Status st = simple_call(in, M_TERMINATE, "fmi2Terminate");
-    if (st == fmi2OK) in->state = ST_TERMINATED;
+    if (st == fmi2OK) in->state = STATE_AFTER[OP_TERMINATE];
     LEAVE(st);
 }
 
@@ -1061,7 +1034,7 @@ static fmi2Status b_reset(fmi2Component c) {
     drain_log(in);
     clear_python_instance(in);          /* a new Python instance, as PythonFMU does */
     if (create_python_instance(in) != 0) FAIL_STATE("fmi2Reset");
-    in->state = ST_INSTANTIATED;
+    in->state = STATE_AFTER[OP_RESET];
     in->check_point = 0;
     in->start_time = 0.0;
     in->wants_terminate = 0;

@@ -59,6 +59,7 @@ def test_a_set_outside_the_range_is_refused_and_changes_nothing(value: int) -> N
     vrs = [_vr(s, "harmonic"), _vr(s, "n_sub")]
     with pytest.raises(VariableAccessError, match=rf"n_sub = {value} is outside its declared range \[1, 10000\]"):
         s.set_integer(vrs, [1, value])
+    s.enter_initialization_mode()                         # getters: from Initialization Mode on
     assert s.get_integer(vrs) == [0, 11]                  # nothing written, not even harmonic
     s.set_integer(vrs, [1, N_SUB_MAX])
     assert s.get_integer(vrs) == [1, N_SUB_MAX]
@@ -69,6 +70,7 @@ def test_without_error_status_the_refusal_is_logged() -> None:
     s = _slave(ShaftPlantCurrent, False)
     vr = _vr(s, "contact_refinement")
     s.set_integer([vr], [10**6])
+    s.enter_initialization_mode()
     assert s.get_integer([vr]) == [10]
     assert any("contact_refinement = 1000000 is outside" in m.msg for m in s.log_queue)
 
@@ -158,7 +160,7 @@ def test_the_controller_restores_from_bytes_only_a_state_before_initialization()
     ctl.set_integer([_vr(ctl, "n_sub")], [5])
     state = ctl._fmu_state_from_bytes(before)
     ctl._set_fmu_state(state)
-    assert ctl.get_integer([_vr(ctl, "n_sub")]) == [11]
+    assert ctl.n_sub == 11                       # Instantiated: no getter allowed (FMI 2.0 4.2.4)
     forged = json.loads(before)
     forged["__initialized__"] = True
     with pytest.raises(RestoreError, match="only a state taken before"):
