@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from typing import Optional
 
 __all__ = ["State", "Operation", "STATES", "OPERATIONS", "INSTANTIATED", "INITIALIZATION",
-           "STEP", "STEP_FAILED", "TERMINATED", "ERROR", "state", "allowed", "after", "c_header"]
+           "STEP", "STEP_FAILED", "TERMINATED", "ERROR", "SLAVE_STATES", "state", "when", "allowed",
+           "after", "c_header"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,9 @@ STATES: tuple[State, ...] = (
     State("error", "ST_ERROR", "Error", "Error", "after an error"),
 )
 INSTANTIATED, INITIALIZATION, STEP, STEP_FAILED, TERMINATED, ERROR = (s.key for s in STATES)
+#: the states the Python slave takes (and restores from an FMU state): it never enters
+#: StepFailed or Error (a refused step changes nothing; PythonFMU's binary has no such states)
+SLAVE_STATES = (INSTANTIATED, INITIALIZATION, STEP, TERMINATED)
 
 #: every state but Instantiated (FMI 2.0 4.2.4: variables are read from Initialization Mode on)
 _READABLE = (INITIALIZATION, STEP, STEP_FAILED, TERMINATED, ERROR)
@@ -132,6 +136,11 @@ def state(key: str) -> State:
         If ``key`` is no state of :data:`STATES`.
     """
     return _STATE[key]
+
+
+def when(key: str) -> str:
+    """How a refusal names the state ``key`` (:attr:`State.when`)."""
+    return _STATE[key].when
 
 
 def allowed(state_key: str, operation: str) -> bool:
