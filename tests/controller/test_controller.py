@@ -392,3 +392,11 @@ def test_measurement_fields_are_the_sensor_names_in_order() -> None:
     assert tuple(f.name for f in fields(Measurement))[:len(SENSOR_NAMES)] == SENSOR_NAMES
     y = Measurement.of_signals(float(i) for i in range(len(SENSOR_NAMES)))
     assert y.signals() == tuple(float(i) for i in range(len(SENSOR_NAMES)))
+
+
+def test_non_finite_prediction_is_refused_with_one_exception() -> None:
+    ctl = DiscreteFlatnessController(M, Reference({"Y": {"initial": -1e-4}}), ControllerSettings())
+    q = np.zeros(6)
+    q[1] = np.nan
+    with pytest.raises(AirGapClosedError, match="non-finite"):
+        ctl.control(0.0, q, np.zeros(6), np.zeros(5))

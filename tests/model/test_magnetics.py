@@ -1,0 +1,34 @@
+"""maglev_shaft.magnetics: the force and flux laws, eqs. (2), (5), (8)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hand_model import K_AXIAL, K_RADIAL, R_AXIAL, R_RADIAL, random_state
+
+from maglev_shaft import N_COILS, ShaftModel
+
+
+def test_flux_law(model: ShaftModel) -> None:
+    rng = np.random.default_rng(11)
+    k = np.array([K_AXIAL] * 2 + [K_RADIAL] * 8)
+    R = np.array([R_AXIAL] * 2 + [R_RADIAL] * 8)
+    for _ in range(20):
+        q, _ = random_state(rng)
+        gaps = model.air_gaps(q)
+        i = rng.uniform(0.0, 8.0, size=N_COILS)
+        psi = model.flux_from_current(i, gaps)
+        np.testing.assert_allclose(psi, 2.0 * k * i / gaps, rtol=1e-14)            # eq. (32)
+        np.testing.assert_allclose(model.current_from_flux(psi, gaps), i, rtol=1e-13)
+        F = model.coil_forces(i, gaps)
+        np.testing.assert_allclose(F, k * i ** 2 / gaps ** 2, rtol=1e-14)          # eq. (2)
+        np.testing.assert_allclose(model.coil_forces_from_flux(psi), F, rtol=1e-13)  # F = Psi^2/(4k)
+        np.testing.assert_allclose(psi ** 2 / (4.0 * k), F, rtol=1e-13)
+        u = rng.uniform(-300, 300, size=N_COILS)
+        np.testing.assert_allclose(model.flux_rate(psi, u, gaps), u - R * i, rtol=1e-12, atol=1e-12)  # eq. (31)
+        np.testing.assert_allclose(model.flux_decay_rate(gaps), R * gaps / (2.0 * k), rtol=1e-14)
+
+
+def test_joule_power(model: ShaftModel) -> None:
+    i = np.arange(N_COILS, dtype=float)
+    R = np.array([R_AXIAL] * 2 + [R_RADIAL] * 8)
+    assert model.joule_power(i) == pytest.approx(float(np.sum(R * i ** 2)), rel=1e-15)
