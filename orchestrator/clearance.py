@@ -3,7 +3,7 @@
 The controller refuses a trajectory that closes an air gap of its model
 (:func:`maglev_control.builder.check_air_gaps`); it does not know the backup bearings, whose
 clearance (0.25 mm radial, 0.30 mm axial by default) is a parameter of the plant.  A scenario
-knows both, so before the first step the run (:func:`orchestrator.analysis.run_into`, a sweep's
+knows both, so before the first step the run (:func:`orchestrator.paper.analysis.run_into`, a sweep's
 point) has the master (``checks``, :data:`orchestrator.master.PreRunCheck`) ask
 :func:`clearance_warnings` whether a
 controller's trajectory leaves the clearance of a plant, evaluated at the bearing planes

@@ -15,7 +15,7 @@ log = logging.getLogger("orchestrator")
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from .build import build_fmus, default_build_dir, default_fmi3_build_dir
+    from .fmu_build.build import build_fmus, default_build_dir, default_fmi3_build_dir
     from .results import check_writable_dir
 
     default = default_fmi3_build_dir() if args.fmi3 else default_build_dir()
@@ -28,7 +28,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .handoff import check_fmu
+    from .fmu_build.handoff import check_fmu
 
     failed = 0
     for fmu in args.fmu:
@@ -105,7 +105,7 @@ class _Progress:
 
 def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
     """The FMU folder; the default one is (re)built where FMUs are missing or stale."""
-    from .build import build_fmus, default_build_dir, stale_fmus
+    from .fmu_build.build import build_fmus, default_build_dir, stale_fmus
 
     fmu_dir = Path(fmu_dir_arg) if fmu_dir_arg else default_build_dir()
     if fmu_dir_arg is None:
@@ -118,8 +118,8 @@ def _ensure_fmus(fmu_dir_arg: str | None) -> Path:
 
 
 def _run_one(name: str, out: Path, fmu_dir: Path, overrides: dict[str, str]):
-    """:func:`orchestrator.analysis.run_and_analyse` with a progress bar on stderr."""
-    from .analysis import run_and_analyse
+    """:func:`orchestrator.paper.analysis.run_and_analyse` with a progress bar on stderr."""
+    from .paper.analysis import run_and_analyse
 
     bars: list[_Progress] = []
 
@@ -162,14 +162,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(path)
     # the last line: the run's status (orchestrator/status.py) and its key metrics; exit status
     # 1 unless ok
-    from .report import result_summary
+    from .paper.report import result_summary
 
     print(result_summary(run))
     return 0 if run.status.ok else 1
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import redraw_paper_report
+    from .paper.report import redraw_paper_report
 
     print(redraw_paper_report(Path(args.run_dir), _ensure_fmus(args.fmu_dir)))
     return 0
@@ -200,7 +200,7 @@ class _VersionAction(argparse.Action):
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import format_table, run_benchmarks, write_json
+    from .paper.bench import format_table, run_benchmarks, write_json
     from .results import check_writable_file
 
     if args.json:  # before the benchmark, not after it
@@ -215,8 +215,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_paper(args: argparse.Namespace) -> int:
-    from .analysis import VARIANT_RUNS, load_run
-    from .report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
+    from .paper.analysis import VARIANT_RUNS, load_run
+    from .paper.report import FAULT_SCENARIOS, PAPER_SCENARIOS, write_paper_report
     from .results import check_writable_dir
 
     out = check_writable_dir(Path(args.out))
@@ -230,24 +230,24 @@ def _cmd_paper(args: argparse.Namespace) -> int:
         runs[name] = _run_one(name, out, fmu_dir, {})
     extra = []
     if not args.no_studies:
-        from .studies import run_studies
+        from .paper.studies import run_studies
 
         level = max(logging.getLogger().getEffectiveLevel(), logging.WARNING)
         extra.append(run_studies(out, fmu_dir, log_level=level).section)
     if not args.no_pid_comparison:
-        from .pid_comparison import run_pid_comparison
+        from .paper.pid_comparison import run_pid_comparison
 
         extra.append(run_pid_comparison(out, fmu_dir).section)
     if not args.no_unbalance:
-        from .unbalance import unbalance_section
+        from .paper.unbalance import unbalance_section
 
         extra.append(unbalance_section(out, fmu_dir))
     if not args.no_plant_options:
-        from .plant_options import plant_options_section
+        from .paper.plant_options import plant_options_section
 
         extra.append(plant_options_section(out, fmu_dir))
     if not args.no_margins:
-        from .margins_report import margins_section
+        from .paper.margins_report import margins_section
 
         extra.append(margins_section(out, fmu_dir))
     report = write_paper_report(runs, out, extra_sections=extra)
@@ -256,14 +256,14 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 
 
 def _cmd_margins(args: argparse.Namespace) -> int:
-    from .margins import run_margins
+    from .paper.margins import run_margins
     from .results import check_writable_dir
 
     out = check_writable_dir(Path(args.out))
     result, paths = run_margins(args.scenario, out, _ensure_fmus(args.fmu_dir), speeds=args.speeds,
                                 axes=args.axes, amplitudes=args.amplitudes, settle=args.settle,
                                 periods=args.periods, overrides=_parse_sets(args.set), progress_for=_Progress)
-    from .margins import markdown_table
+    from .paper.margins import markdown_table
 
     print(markdown_table(result))
     for path in paths.values():
@@ -359,7 +359,7 @@ def _parser() -> argparse.ArgumentParser:
         "check", help="check FMUs before handing them over (valid; runs with the Python runtime alone?)",
         description="Validates each FMU and runs it (10 steps) in an isolated process of the Python "
                     "runtime with nothing but its standard library importable (python -I -S); exit "
-                    "status 1 if any FMU fails (see orchestrator/handoff.py).")
+                    "status 1 if any FMU fails (see orchestrator/fmu_build/handoff.py).")
     p.add_argument("fmu", nargs="+", help=".fmu files")
     p.add_argument("--python", default=None,
                    help="the Python runtime to try (default: this interpreter's base executable)")
@@ -436,7 +436,7 @@ def _parser() -> argparse.ArgumentParser:
                         "on 2 cores; their tables in <out>/studies are reused when present)")
     p.add_argument("--no-pid-comparison", action="store_true",
                    help="skip the comparison with the PID baseline ShaftControllerPID (Figs. 2 and 3 "
-                        "and hover at rest with both controllers, orchestrator/pid_comparison.py)")
+                        "and hover at rest with both controllers, orchestrator/paper/pid_comparison.py)")
     p.add_argument("--no-unbalance", action="store_true",
                    help="skip the unbalance study (synchronous disturbance estimation: 18 runs in "
                         "<out>/unbalance)")
@@ -445,7 +445,7 @@ def _parser() -> argparse.ArgumentParser:
                         "(amplifier, sensors, runout, eddy currents, saturation: 72 short runs)")
     p.add_argument("--no-margins", action="store_true",
                    help="skip the ISO 14839-3 stability margins of the four controllers and the margin study "
-                        "(orchestrator/margins_report.py, several minutes)")
+                        "(orchestrator/paper/margins_report.py, several minutes)")
     p.set_defaults(func=_cmd_paper)
 
     p = sub.add_parser(
@@ -514,7 +514,7 @@ def _wrote_since(args: argparse.Namespace, started: float) -> bool:
     leaves nothing)."""
     roots = [Path(v) for v in (getattr(args, n, None) for n in ("out", "output", "json", "run_dir")) if v]
     if args.command == "build" and not args.out:
-        from .build import default_build_dir, default_fmi3_build_dir
+        from .fmu_build.build import default_build_dir, default_fmi3_build_dir
 
         roots.append(default_fmi3_build_dir() if getattr(args, "fmi3", False) else default_build_dir())
     for root in roots:

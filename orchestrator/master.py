@@ -92,7 +92,7 @@ class Master:
         CSV flush interval in rows (default 1: every row).
     folder : Path or str, optional
         Write the files into this existing folder as they are (the caller stages them, e.g.
-        :func:`orchestrator.analysis.run_into`); instead of ``out_dir``.
+        :func:`orchestrator.paper.analysis.run_into`); instead of ``out_dir``.
     checks : sequence of PreRunCheck
         Run before the first step; their lines are logged as warnings (see :data:`PreRunCheck`).
 

@@ -476,7 +476,7 @@ def find_run(folder: Path | str) -> tuple[RunFiles, dict[str, Any], dict[str, An
 def replot(folder: Path | str) -> Path:
     """Redraw ``<folder>/<name>.png`` from a run's saved CSV and resolved scenario.
 
-    Same layout as after the run (:func:`orchestrator.analysis.analyse_run`): the scenario's
+    Same layout as after the run (:func:`orchestrator.paper.analysis.analyse_run`): the scenario's
     ``[plot] kind`` (default ``timeseries``) and ``columns``, its event times, the units
     of the saved columns.  Nothing is simulated and no FMU is needed.
 

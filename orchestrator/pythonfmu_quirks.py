@@ -17,8 +17,8 @@ checks each one.
   the folder (tracebacks and :mod:`inspect` then point at deleted files).
 
 The work-arounds that must run inside the FMU, in any host, are built into it instead: the
-generated entry module (:mod:`orchestrator.embedding`) and the native wrapper
-(:mod:`orchestrator.native_build`, ``docs/native_wrapper.md``); those of the slaves
+generated entry module (:mod:`orchestrator.fmu_build.embedding`) and the native wrapper
+(:mod:`orchestrator.fmu_build.native_build`, ``docs/native_wrapper.md``); those of the slaves
 themselves are in :mod:`maglev_fmi`.
 """
 from __future__ import annotations

@@ -257,7 +257,7 @@ def _fmu_file(ref: str, base_dir: Path, fmu_dir: Path) -> tuple[Path, bool]:
 
 
 def _default_fmu_dir() -> Path:
-    from .build import default_build_dir
+    from .fmu_build.build import default_build_dir
 
     return default_build_dir()
 
@@ -383,7 +383,7 @@ def load_scenario(path_or_name: str | Path, fmu_dir: Path | str | None = None,
         path of a ``.toml`` file.
     fmu_dir : Path or str, optional
         Where ``fmu = "<model name>"`` entries are looked up as ``<fmu_dir>/<name>.fmu``
-        (default: :func:`orchestrator.build.default_build_dir`).
+        (default: :func:`orchestrator.fmu_build.build.default_build_dir`).
     overrides : mapping, optional
         ``{"instance.name": value}`` start-value overrides and ``{"scenario.key": value}``
         (e.g. ``scenario.stop_time``), as given by ``--set``; string values are parsed as
@@ -879,7 +879,7 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
       declare the same value (FMUs in one process share one Python interpreter, so their
       bundled model modules must be identical; docs/design.md section 10), and a Python
       module bundled by several FMUs (their ``bundle_sha256``) must have the same SHA-256 in
-      each (:func:`orchestrator.embedding.bundle_mismatch`);
+      each (:func:`orchestrator.fmu_build.embedding.bundle_mismatch`);
     * units: connected variables have the same unit (a mapping converts between units, :mod:`orchestrator.mapping`).
 
     Raises
@@ -914,7 +914,7 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
                             "built from one checkout (run `orchestrate build`)")
     from maglev_fmi import parse_bundle_listing
 
-    from .embedding import bundle_mismatch
+    from .fmu_build.embedding import bundle_mismatch
 
     bundles = {inst.name: (interfaces[inst.name].path.name, parse_bundle_listing(var.start))
                for inst in scenario.instances

@@ -1,7 +1,7 @@
 """A co-simulation host of the standard library only: the plan file of ``tests/c_host/fmu_host.c``,
 the same Jacobi loop, no FMPy, no numpy.
 
-:mod:`orchestrator.handoff` runs it with ``python -I -S`` (nothing but the standard library
+:mod:`orchestrator.fmu_build.handoff` runs it with ``python -I -S`` (nothing but the standard library
 importable) to show that an FMU needs only the Python runtime; the tests also run it with an
 interpreter other than the one that built the FMUs (Debian's statically linked
 ``/usr/bin/python3``).  Python >= 3.8.

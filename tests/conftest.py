@@ -47,7 +47,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Folder holding every FMU of the project, built from this checkout."""
-    from orchestrator.build import build_fmus
+    from orchestrator.fmu_build.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmu")
     build_fmus(out)
@@ -63,7 +63,7 @@ def fmu_paths(fmu_dir: Path) -> dict[str, Path]:
 @pytest.fixture(scope="session")
 def portable_fmu_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The current plant and controller built with ``--portable`` (numpy, numba, llvmlite inside)."""
-    from orchestrator.build import build_fmus
+    from orchestrator.fmu_build.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmu_portable")
     build_fmus(out, ["ShaftPlantCurrent", "ShaftControllerCurrent"], portable=True)

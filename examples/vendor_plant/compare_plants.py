@@ -26,7 +26,7 @@ SCENARIO = HERE / "acme-step.toml"
 def compare(fmu_dir: Path | None = None, scenario: Path = SCENARIO) -> dict[str, float]:
     """Run ``scenario`` on its (vendor) plant and on ``ShaftPlantCurrent``; returns the largest
     absolute difference of each recorded column (scenario units)."""
-    from orchestrator.build import default_build_dir
+    from orchestrator.fmu_build.build import default_build_dir
     from orchestrator.master import run_scenario
     from orchestrator.scenario import load_scenario, scenario_from_dict
 

@@ -8,7 +8,7 @@ __all__ = ["BUNDLE_FILE", "read_bundle", "bundle_listing", "parse_bundle_listing
 
 
 #: The file in ``resources/`` where the build records the SHA-256 of every Python module the FMU
-#: bundles (``{name: sha256}``, see :func:`orchestrator.embedding.tree_sha256`), reported as
+#: bundles (``{name: sha256}``, see :func:`orchestrator.fmu_build.embedding.tree_sha256`), reported as
 #: ``bundle_sha256``.  The FMU's boot module compares the same hashes (from its boot data,
 #: ``resources/fmuboot.json``) with what the process has already imported under those names.
 BUNDLE_FILE = "bundle.json"
@@ -18,7 +18,7 @@ def read_bundle(resources: str | None) -> dict[str, str]:
     """``{module name: sha256}`` of the modules bundled in the FMU whose ``resources/`` folder
     is ``resources`` (:data:`BUNDLE_FILE`); ``{}`` without a folder or a readable record.
 
-    The FMU's boot module (:mod:`orchestrator.fmu_boot`) checks the same hashes, which the
+    The FMU's boot module (:mod:`orchestrator.fmu_build.fmu_boot`) checks the same hashes, which the
     build also writes into its boot data (``resources/fmuboot.json``).
     """
     import json

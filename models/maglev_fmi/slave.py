@@ -172,7 +172,7 @@ class ModelSlave(PlannedAccess, FmuStates):
         enumeration : (str, sequence of (str, str)), optional
             For ``kind="Enumeration"``: the type name and the items ``(name, description)``,
             which take the values 0, 1, ...  PythonFMU has no Enumeration: the slave holds an
-            Integer and the build (``orchestrator.build``) writes the ``<Enumeration>`` and its
+            Integer and the build (``orchestrator.fmu_build.build``) writes the ``<Enumeration>`` and its
             ``<TypeDefinitions>`` into ``modelDescription.xml``.
         minimum, maximum : float, optional
             The allowed range of a Real, Integer or Enumeration (an Enumeration defaults to its
@@ -246,7 +246,7 @@ class ModelSlave(PlannedAccess, FmuStates):
     def initialization_dependencies(self) -> dict[str, tuple[str, ...]]:
         """Output -> the inputs its value depends on in Initialization Mode (default: none).
 
-        The build writes them into ``<InitialUnknowns>`` (``orchestrator.build``); at
+        The build writes them into ``<InitialUnknowns>`` (``orchestrator.fmu_build.build``); at
         communication points no output depends on an input (outputs change only in
         ``fmi2DoStep``).
         """
@@ -264,7 +264,7 @@ class ModelSlave(PlannedAccess, FmuStates):
 
     def _time_reference(self) -> int:
         """Value reference of the independent variable ``time`` of the FMU's FMI 3.0 variant: one
-        more than the largest of the declared variables, as ``orchestrator.fmi3_build`` declares
+        more than the largest of the declared variables, as ``orchestrator.fmu_build.fmi3_build`` declares
         it (FMI 3.0 requires an independent variable; FMI 2.0 leaves it implicit).  The native
         wrapper answers ``fmi3GetFloat64`` of it with the current communication point.
         """

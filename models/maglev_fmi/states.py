@@ -9,8 +9,8 @@ where ``fmi2SetupExperiment`` and ``fmi2EnterInitializationMode`` are, ``fmi3Get
 
 Two implementations read this table: :class:`maglev_fmi.ModelSlave` (the Python path, the only
 one under PythonFMU's own binary) through :func:`allowed` and :func:`after`, and the project's
-native wrapper through ``orchestrator/native/fmi_states.h``, which :func:`c_header` writes
-(``python -m maglev_fmi.states > orchestrator/native/fmi_states.h``; a test keeps the file
+native wrapper through ``orchestrator/fmu_build/native/fmi_states.h``, which :func:`c_header` writes
+(``python -m maglev_fmi.states > orchestrator/fmu_build/native/fmi_states.h``; a test keeps the file
 equal to the table).  A state or a rule is changed here, and only here.
 
 Standard library only: this module is bundled into every FMU.
@@ -161,7 +161,7 @@ def after(operation: str) -> Optional[str]:
 
 
 def c_header() -> str:
-    """The C header of the table for the native wrapper (``orchestrator/native/fmi_states.h``):
+    """The C header of the table for the native wrapper (``orchestrator/fmu_build/native/fmi_states.h``):
     the state and operation enumerators, ``STATE_NAMES[fmi3][state]``, ``OP(op)`` masks,
     ``ALLOWED[state]`` (the mask of the operations each state allows) and ``STATE_AFTER[op]``
     (the state after a successful call, ``-1``: unchanged)."""
@@ -178,7 +178,7 @@ def c_header() -> str:
     return (
         "/* The FMI co-simulation state machine (FMI 2.0 section 4.2.4; FMI 3.0 section 4.3 without\n"
         " * event mode).  Generated from models/maglev_fmi/states.py by\n"
-        " * `python -m maglev_fmi.states > orchestrator/native/fmi_states.h`; do not edit (a test\n"
+        " * `python -m maglev_fmi.states > orchestrator/fmu_build/native/fmi_states.h`; do not edit (a test\n"
         " * compares this file with the table).  The operations:\n"
         f"{calls} */\n"
         "#ifndef MAGLEV_FMI_STATES_H\n#define MAGLEV_FMI_STATES_H\n\n"

@@ -153,7 +153,7 @@ def unsafe_folder(path: str) -> str | None:
     and writable by nobody else (sudo's rule; the native loader applies it to ``libpython``).
 
     Standard library only.  The FMU's boot module applies the same rule to the folders a build
-    recorded with its own copy (:func:`orchestrator.fmu_boot.unsafe_folder`, which a test
+    recorded with its own copy (:func:`orchestrator.fmu_build.fmu_boot.unsafe_folder`, which a test
     compares with this one): it runs before any bundled package may be imported.
     """
     import os

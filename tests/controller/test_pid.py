@@ -293,7 +293,7 @@ def test_comparison_phase_windows_and_means():
     """The report's numbers on a synthetic run: P_loss 1 W in the transitions, 3 W in the holds."""
     from types import SimpleNamespace
 
-    from orchestrator.pid_comparison import Variant, measure, phase_windows
+    from orchestrator.paper.pid_comparison import Variant, measure, phase_windows
 
     traj = {"Y": {"initial": 0.0, "moves": [{"start": 0.01, "duration": 0.005, "to": 1e-4},
                                             {"start": 0.03, "duration": 0.005, "to": 0.0}]}}
@@ -324,7 +324,7 @@ def test_comparison_margins_and_hover_factor_come_from_the_runs():
     report's sentence are computed from the measured losses, not typed."""
     from types import SimpleNamespace
 
-    from orchestrator.pid_comparison import _section, hover_factors, pid_margins
+    from orchestrator.paper.pid_comparison import _section, hover_factors, pid_margins
 
     def run_of(params, omega=0.0):
         ctl = SimpleNamespace(parameters=params, fmu="/x/ShaftControllerPID.fmu")
@@ -356,7 +356,7 @@ def test_the_comparison_figure_marks_the_first_touchdown(tmp_path, monkeypatch):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from orchestrator.pid_comparison import COMPARISON_RUNS, plot_comparison
+    from orchestrator.paper.pid_comparison import COMPARISON_RUNS, plot_comparison
 
     t = np.linspace(0.0, 0.1, 101)
     runs: dict[str, Any] = {}

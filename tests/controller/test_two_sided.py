@@ -30,7 +30,7 @@ from maglev_control.observer import (
 from maglev_plant import PlantInputs
 from maglev_plant.builder import build_plant
 from maglev_shaft import ParameterError, ShaftParameters
-from orchestrator.unbalance import synchronous_component
+from orchestrator.paper.unbalance import synchronous_component
 
 P = ShaftParameters()
 RATIO = P.Theta1 / P.Theta2
@@ -221,7 +221,7 @@ def fine_loop(traj, e, omega, ctl=None, plant=None, T=0.1, N=10):
 
 def orbit_measures(rows, settle=0.05):
     """Steady orbit error (max, as the orbit metric) and its forward and backward synchronous
-    parts (as orchestrator.unbalance.orbit_whirl_parts) [m]."""
+    parts (as orchestrator.paper.unbalance.orbit_whirl_parts) [m]."""
     m = rows[:, 0] >= settle - 1e-12
     err = (rows[:, 1] - rows[:, 3]) + 1j * (rows[:, 2] - rows[:, 4])
     return (float(np.abs(err[m]).max()), abs(synchronous_component(rows[:, 0], err, rows[:, 7], settle)),

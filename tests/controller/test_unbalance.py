@@ -18,7 +18,7 @@ from maglev_control.builder import build_controller
 from maglev_plant import PlantInputs
 from maglev_plant.builder import build_plant
 from maglev_shaft import ShaftParameters
-from orchestrator.unbalance import bearing_force, force_spectrum, synchronous_component
+from orchestrator.paper.unbalance import bearing_force, force_spectrum, synchronous_component
 
 M = ShaftParameters().m
 ORBIT = {"ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0}, "spin": {"omega0": 500.0}}

@@ -27,7 +27,7 @@ def _python(script: Path, *args: str, cwd: Path, timeout: float = 600) -> subpro
 
 
 def test_fmpy_example_reproduces_fig2_mean(fmu_dir: Path, tmp_path: Path) -> None:
-    from orchestrator.analysis import run_and_analyse
+    from orchestrator.paper.analysis import run_and_analyse
 
     done = _python(EXAMPLES / "fmpy_closed_loop.py", "--fmu-dir", str(fmu_dir), "--out", "fig2.png",
                    cwd=tmp_path)

@@ -1,4 +1,4 @@
-"""Tests of the FMU build (orchestrator.build): reproducibility, units, bundled model."""
+"""Tests of the FMU build (orchestrator.fmu_build.build): reproducibility, units, bundled model."""
 from __future__ import annotations
 
 import hashlib
@@ -9,7 +9,7 @@ from xml.etree import ElementTree as ET
 import pytest
 
 import maglev_shaft
-from orchestrator.build import BuildError, build_fmus
+from orchestrator.fmu_build.build import BuildError, build_fmus
 
 ROOT = Path(__file__).resolve().parents[2]
 

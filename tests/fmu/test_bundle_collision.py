@@ -3,7 +3,7 @@
 Every FMU bundles ``maglev_shaft``, ``maglev_fmi`` and ``maglev_plant`` or ``maglev_control``
 as top-level packages; one Python process imports a package once, so an FMU built from other
 sources would run the first FMU's code.  The boot module compares (``resources/bundle.json``,
-``orchestrator.embedding``), the master compares the FMUs' ``bundle_sha256`` before any step.
+``orchestrator.fmu_build.embedding``), the master compares the FMUs' ``bundle_sha256`` before any step.
 
 The "other build" is made as a user would make it: ``build_fmu`` in a fresh process whose
 ``maglev_control`` is a copy of this checkout's with one added line (PYTHONPATH in front of the
@@ -32,7 +32,7 @@ _BUILD = r"""
 import sys
 from pathlib import Path
 import maglev_control
-from orchestrator.build import FMU_SPECS, build_fmu
+from orchestrator.fmu_build.build import FMU_SPECS, build_fmu
 assert maglev_control.__file__.startswith(sys.argv[2]), maglev_control.__file__
 for spec in FMU_SPECS:
     if spec.model_name in sys.argv[3:]:

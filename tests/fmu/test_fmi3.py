@@ -30,7 +30,7 @@ FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration"
 @pytest.fixture(scope="module")
 def fmi3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The five FMI 3.0 variants, built once for this module from this checkout."""
-    from orchestrator.build import build_fmus
+    from orchestrator.fmu_build.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmu3")
     build_fmus(out, fmi3=True)

@@ -29,11 +29,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmu_helpers import proxied_callbacks
 
-from orchestrator.host_support import detect_host_support
-from orchestrator.native_build import find_compiler
+from orchestrator.fmu_build.host_support import detect_host_support
+from orchestrator.fmu_build.native_build import find_compiler
 
 SOURCE = Path(__file__).resolve().parents[1] / "c_host" / "fmi_calls.c"
-#: the serialized state's header (orchestrator/native/bridge.c)
+#: the serialized state's header (orchestrator/fmu_build/native/bridge.c)
 HEADER = 152
 
 

@@ -96,7 +96,7 @@ BINARIES = ("default", "pythonfmu")
 def pythonfmu_fmu_paths(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The current plant and controller with PythonFMU's own binary (``MAGLEV_NATIVE_WRAPPER=0``),
     as built where no C compiler exists."""
-    from orchestrator.build import build_fmus
+    from orchestrator.fmu_build.build import build_fmus
 
     out = tmp_path_factory.mktemp("fmu_pythonfmu")
     with pytest.MonkeyPatch.context() as mp:
@@ -119,7 +119,7 @@ def binary_paths(binary: str, fmu_paths: dict[str, Path], request: pytest.Fixtur
 
 
 def carries_native_wrapper(path: Path) -> bool:
-    """True if the FMU runs in the project's own FMI wrapper (orchestrator.native_build)."""
+    """True if the FMU runs in the project's own FMI wrapper (orchestrator.fmu_build.native_build)."""
     with zipfile.ZipFile(path) as z:
         return any(n.startswith("binaries/linux64/") and n.endswith(".python.so") for n in z.namelist())
 

@@ -3,7 +3,7 @@
 Every check runs in a fresh Python process with only fmpy imported by the script (as a user's
 script would), an empty per-user cache (``MAGLEV_NUMBA_CACHE_DIR``) and no numba setting of
 its own, so that whatever is compiled or loaded comes from the FMUs themselves
-(:mod:`maglev_shaft._jit`, :mod:`orchestrator.jitcache`).
+(:mod:`maglev_shaft._jit`, :mod:`orchestrator.fmu_build.jitcache`).
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from trust_helpers import PLANT_SCRIPT, private_folder
 
-from orchestrator.bench import COLD_START_SCRIPT
+from orchestrator.paper.bench import COLD_START_SCRIPT
 
 #: run the FMUs named in argv[2:] (from folder argv[1]) one after another with simulate_fmu
 _SEQUENCE = r"""
@@ -199,8 +199,8 @@ def test_shipped_kernel_cache_is_deterministic(fmu_paths: dict[str, Path], tmp_p
     import tempfile
 
     from maglev_shaft._jit import CACHE_FOLDER, user_cache_root
-    from orchestrator.build import FMU_SPECS, _package_dir, build_fmu
-    from orchestrator.jitcache import generate
+    from orchestrator.fmu_build.build import FMU_SPECS, _package_dir, build_fmu
+    from orchestrator.fmu_build.jitcache import generate
 
     for spec in FMU_SPECS:
         build_fmu(spec, tmp_path / "fmu", kernel_cache=None)

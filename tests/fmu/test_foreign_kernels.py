@@ -22,7 +22,7 @@ import pytest
 from trust_helpers import PLANT_SCRIPT, last_json, planted_bytes, private_folder
 
 from maglev_shaft._jit import CACHE_FOLDER, JIT_ENABLED, file_sha256
-from orchestrator.kernel_pickles import foreign_globals
+from orchestrator.fmu_build.kernel_pickles import foreign_globals
 
 pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason="numba is not installed")
 
@@ -104,7 +104,7 @@ def _with_entry(src: Path, dest: Path, name: str, data: bytes) -> Path:
 def test_orchestrate_check_reports_a_foreign_pickle(fmu_paths: dict[str, Path], tmp_path: Path) -> None:
     """An FMU whose shipped index names a foreign global: ``orchestrate check`` names the file
     and the global and fails; the shipped FMUs pass this scan."""
-    from orchestrator.kernel_pickles import scan_archive
+    from orchestrator.fmu_build.kernel_pickles import scan_archive
 
     for fmu in fmu_paths.values():
         assert scan_archive(fmu) == {}, fmu.name
@@ -127,8 +127,8 @@ def test_two_builds_with_a_tampered_cache_between_are_byte_identical(fmu_dir: Pa
     by a planted pickle and its recorded digest rewritten to match, a planted file added): the
     second build refuses the cache, compiles it again and writes the same bytes as the first;
     the planted code never runs.  Private cache root (below the home folder)."""
-    from orchestrator.build import FMU_SPECS, _package_dir, build_fmus
-    from orchestrator.jitcache import RECORD, _sources_key, verify
+    from orchestrator.fmu_build.build import FMU_SPECS, _package_dir, build_fmus
+    from orchestrator.fmu_build.jitcache import RECORD, _sources_key, verify
 
     with private_folder("maglev-build-test-") as private:
         from maglev_shaft._jit import user_cache_root

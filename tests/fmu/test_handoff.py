@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from orchestrator.embedding import HostSupport, boot_module_name, host_files
+from orchestrator.fmu_build.embedding import HostSupport, boot_module_name, host_files
 
 #: A plain FMPy script: plant and controller one after the other in one process (each
 #: ``simulate_fmu`` extracts and deletes its folder), then the plant fed the controller's hover
@@ -197,7 +197,7 @@ def test_check_tells_a_portable_fmu_from_a_default_one(fmu_paths: dict[str, Path
     """``orchestrate check``: the portable FMU runs where only the standard library is importable;
     the default one does not, and the report names numpy."""
     from orchestrator.cli import main
-    from orchestrator.handoff import check_fmu
+    from orchestrator.fmu_build.handoff import check_fmu
 
     default = check_fmu(fmu_paths["ShaftControllerCurrent"])
     assert not default.portable and default.python_version == sys.version_info[:2]
@@ -214,7 +214,7 @@ def test_check_names_platform_python_and_portability(fmu_paths: dict[str, Path])
     """``orchestrate check`` says which platform(s) the FMU has binaries for (only the one it
     was built and tested for: no win64 binary of PythonFMU's), its Python version and whether
     it is portable."""
-    from orchestrator.handoff import check_fmu
+    from orchestrator.fmu_build.handoff import check_fmu
 
     for model, fmu in fmu_paths.items():
         with zipfile.ZipFile(fmu) as z:

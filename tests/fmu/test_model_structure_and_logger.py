@@ -23,7 +23,7 @@ from zipfile import ZipFile
 import numpy as np
 import pytest
 
-from orchestrator.native_build import NATIVE_SOURCE_DIR
+from orchestrator.fmu_build.native_build import NATIVE_SOURCE_DIR
 
 TRICKY = "shaft #1 #r1# 100% ##"
 

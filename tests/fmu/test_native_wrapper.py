@@ -1,4 +1,4 @@
-"""Our own native FMI wrapper (``orchestrator/native``, ``orchestrator/native_build.py``).
+"""Our own native FMI wrapper (``orchestrator/fmu_build/native``, ``orchestrator/fmu_build/native_build.py``).
 
 The built FMUs' ``binaries/linux64/<id>.so`` is our loader (no Python symbols) and
 ``<id>.python.so`` the bridge that runs the PythonFMU slave class.  Tested here, each case
@@ -15,7 +15,7 @@ failing with PythonFMU 0.7's binary:
 * a process that used our FMUs exits 0, run after run (PythonFMU's exit abort).
 
 A tiny stdlib-only slave (:data:`TINY_SOURCE`) is packaged like the project's FMUs
-(PythonFMU's builder, then :func:`orchestrator.embedding.prepare_for_hosts`) for the cases that
+(PythonFMU's builder, then :func:`orchestrator.fmu_build.embedding.prepare_for_hosts`) for the cases that
 need a slave that fails on request.  Subprocesses isolate anything that could crash or abort.
 """
 from __future__ import annotations
@@ -32,8 +32,8 @@ from typing import Any, Iterator
 import numpy as np
 import pytest
 
-from orchestrator.embedding import prepare_for_hosts
-from orchestrator.native_build import bridge_file_name, find_compiler
+from orchestrator.fmu_build.embedding import prepare_for_hosts
+from orchestrator.fmu_build.native_build import bridge_file_name, find_compiler
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux") or find_compiler() is None,
                                 reason="the native wrapper is built on Linux with a C compiler")
@@ -149,14 +149,14 @@ def test_binaries_are_ours_loader_has_no_python_symbol(fmu_paths: dict[str, Path
 
 def test_without_a_compiler_the_build_keeps_pythonfmus_binary(monkeypatch: pytest.MonkeyPatch,
                                                               caplog: pytest.LogCaptureFixture) -> None:
-    import orchestrator.native_build as nb
-    from orchestrator.embedding import HostSupport
+    import orchestrator.fmu_build.native_build as nb
+    from orchestrator.fmu_build.embedding import HostSupport
 
     monkeypatch.setattr(nb, "find_compiler", lambda: None)
     support = HostSupport(libpython=None, patchelf=None, site_dirs=(), python_version=(3, 11))
     entries = {"binaries/linux64/M.so": b"\x7fELF PythonFMU", "binaries/win64/M.dll": b"MZ",
                "resources/m.py": b"class M: pass\n"}
-    with caplog.at_level("WARNING", logger="orchestrator.native_build"):
+    with caplog.at_level("WARNING", logger="orchestrator.fmu_build.native_build"):
         assert nb.build_native_binaries("M", support) is None
         out = prepare_for_hosts(entries, "M", "m", "M", support)
     assert out["binaries/linux64/M.so"] == b"\x7fELF PythonFMU" and out["binaries/win64/M.dll"] == b"MZ"
@@ -226,9 +226,9 @@ def test_c_host_with_a_stripped_environment(tiny_fmu: Path, native_c_host: Path,
 def _with_loader(tiny_fmu: Path, folder: Path, *, libpython_soname: str | None = None,
                  recorded_libpython: str | None = None) -> tuple[Path, Path]:
     """The tiny FMU extracted into ``folder`` with a loader built with these libpython names
-    (:func:`orchestrator.native_build.build_native_binaries`); returns (unzipdir, plan)."""
-    from orchestrator.embedding import detect_host_support
-    from orchestrator.native_build import build_native_binaries
+    (:func:`orchestrator.fmu_build.native_build.build_native_binaries`); returns (unzipdir, plan)."""
+    from orchestrator.fmu_build.embedding import detect_host_support
+    from orchestrator.fmu_build.native_build import build_native_binaries
     from orchestrator.scenario import read_interface
 
     binaries = build_native_binaries("TinyNative", detect_host_support(), libpython_soname=libpython_soname,
@@ -247,7 +247,7 @@ def test_loader_runtime_search_and_safe_path(tiny_fmu: Path, native_c_host: Path
     """With a soname that does not exist, the loader falls back to the recorded path only if
     the file and its folders are safe; MAGLEV_LIBPYTHON comes first; if nothing is found the
     error says what to install or set, with loggingOn false."""
-    from orchestrator.embedding import detect_host_support
+    from orchestrator.fmu_build.embedding import detect_host_support
 
     real = detect_host_support().libpython
     if real is None or str(real).startswith("/tmp/"):

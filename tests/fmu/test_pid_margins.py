@@ -1,4 +1,4 @@
-"""The ISO 14839-3 measurement through the FMUs (orchestrator.margins) against the PID's closed
+"""The ISO 14839-3 measurement through the FMUs (orchestrator.paper.margins) against the PID's closed
 form (maglev_control.pid_loop): the PID is linear about hover, so the multisine injected at its
 output must give the closed-form sampled sensitivity at every excited frequency (measured
 agreement 0.02-0.1 %, asserted within 1 %)."""
@@ -14,7 +14,7 @@ from maglev_shaft import PAIRS
 
 @pytest.mark.parametrize("omega", [0.0, 500.0])
 def test_measured_sensitivity_of_the_pid_equals_its_closed_form(fmu_dir, omega):
-    from orchestrator.margins import measure_margins
+    from orchestrator.paper.margins import measure_margins
 
     res = measure_margins("fig2-pid", fmu_dir, speeds=(omega,), amplitudes=(1.0,))
     ctl = build_controller({}, "pid")

@@ -239,7 +239,7 @@ def portable_fmus(tmp_path_factory: pytest.TempPathFactory) -> Any:
 
     def get() -> dict[str, Path]:
         if not built:
-            from orchestrator.build import build_fmus
+            from orchestrator.fmu_build.build import build_fmus
 
             out = tmp_path_factory.mktemp("fmu_portable_all")
             build_fmus(out, list(MODELS), portable=True)
@@ -567,7 +567,7 @@ def test_omsimulator_command_line_runs_the_ssp_export(master_runs: Any, reproduc
     whose defaults (0 s, 1 s) replace the archive's ``ssd:DefaultExperiment``
     (``oms_RunFile`` in ``src/OMSimulatorLib/OMSimulator.cpp``); its Python API keeps the
     archive's 0.1 s."""
-    from orchestrator.build import build_fmus
+    from orchestrator.fmu_build.build import build_fmus
     from orchestrator.ssp import export_ssp
 
     omsimulator_home()

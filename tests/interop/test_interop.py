@@ -15,7 +15,13 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from orchestrator.embedding import BOOT_MODULE, HostSupport, boot_module_name, detect_host_support, prepare_for_hosts
+from orchestrator.fmu_build.embedding import (
+    BOOT_MODULE,
+    HostSupport,
+    boot_module_name,
+    detect_host_support,
+    prepare_for_hosts,
+)
 from orchestrator.master import RunResult, run_scenario
 from orchestrator.scenario import Scenario, load_scenario, read_interface
 
@@ -106,7 +112,7 @@ def test_built_binary_names_libpython(fmu_paths: dict[str, Path], tmp_path: Path
     """Our native wrapper (a C compiler exists) needs neither a libpython entry nor a RUNPATH
     (it finds the runtime itself: tests/fmu/test_native_wrapper.py); PythonFMU's binary, the
     fallback, gets both from patchelf."""
-    from orchestrator.native_build import bridge_file_name, find_compiler
+    from orchestrator.fmu_build.native_build import bridge_file_name, find_compiler
 
     support = detect_host_support()
     assert support.patches_binaries, f"this machine should support C hosts: {support}"

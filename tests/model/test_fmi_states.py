@@ -9,15 +9,15 @@ from pathlib import Path
 import pytest
 
 from maglev_fmi import states
-from orchestrator.native_build import NATIVE_SOURCE_DIR
+from orchestrator.fmu_build.native_build import NATIVE_SOURCE_DIR
 
 HEADER = NATIVE_SOURCE_DIR / "fmi_states.h"
 
 
 def test_the_committed_header_is_generated_from_the_table() -> None:
     assert HEADER.read_text() == states.c_header(), (
-        "orchestrator/native/fmi_states.h differs from models/maglev_fmi/states.py: run "
-        "python -m maglev_fmi.states > orchestrator/native/fmi_states.h")
+        "orchestrator/fmu_build/native/fmi_states.h differs from models/maglev_fmi/states.py: run "
+        "python -m maglev_fmi.states > orchestrator/fmu_build/native/fmi_states.h")
 
 
 def test_the_bridge_declares_no_state_table_of_its_own() -> None:

@@ -88,7 +88,7 @@ def _cycles(graph: dict[str, set[str]]) -> list[frozenset[str]]:
 def test_the_graph_sees_every_kind_of_import() -> None:
     graph = _graph()
     assert "orchestrator.errors" in graph["orchestrator.scenario"]          # module level
-    assert "orchestrator.build" in graph["orchestrator.scenario"]           # inside a function
+    assert "orchestrator.fmu_build.build" in graph["orchestrator.scenario"]           # inside a function
     assert "orchestrator.run_result" in graph["orchestrator.errors"]        # under TYPE_CHECKING
     assert "orchestrator.sweep.spec" in graph["orchestrator.sweep.runners"]  # inside the package
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [frozenset("abc")]
@@ -105,3 +105,15 @@ def test_no_module_imports_private_names_of_another(module: str) -> None:
     private = [f"{target}.{name}" for target, name in _imports(module, modules[module], modules)
                if name is not None and name.startswith("_")]
     assert not private, f"{module} imports private names: {private}"
+
+
+def test_only_the_cli_reaches_into_the_paper_layer() -> None:
+    """Folders by purpose: the runtime (``orchestrator/``), its sweeps and the build chain
+    (``orchestrator/fmu_build/``) import nothing of the paper's studies and report
+    (``orchestrator/paper/``); the CLI, which offers both, is the one exception."""
+    graph = _graph()
+    outside = {m: sorted(t for t in deps if t.startswith("orchestrator.paper"))
+               for m, deps in graph.items()
+               if not m.startswith("orchestrator.paper") and m != "orchestrator.cli"}
+    assert not {m: t for m, t in outside.items() if t}
+    assert any(t.startswith("orchestrator.paper") for t in graph["orchestrator.cli"])

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from orchestrator.bench import format_table, run_benchmarks, write_json
+from orchestrator.paper.bench import format_table, run_benchmarks, write_json
 
 
 def test_bench_reports_every_measurement(fmu_dir: Path, tmp_path: Path) -> None:

@@ -43,7 +43,7 @@ def test_the_warning_is_logged_before_the_run(fmu_dir, caplog):
 
 
 def test_orchestrate_run_warns_of_the_clearance(fmu_dir, tmp_path, caplog):
-    from orchestrator.analysis import run_into
+    from orchestrator.paper.analysis import run_into
 
     move = {"X": {"initial": 0.0, "moves": [{"start": 0.001, "duration": 0.002, "to": 3.5e-4}]}}
     sc = load_scenario("study-step", fmu_dir, {"controller.trajectory": json.dumps(move)})

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import build, cli
+from orchestrator import cli
+from orchestrator.fmu_build import build
 from orchestrator.progress import ProgressBar, TqdmLoggingHandler
 from orchestrator.provenance import project_version
 

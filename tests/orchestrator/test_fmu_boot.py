@@ -1,4 +1,4 @@
-"""The FMU's boot module (orchestrator/fmu_boot.py) as a module: importing it boots nothing,
+"""The FMU's boot module (orchestrator/fmu_build/fmu_boot.py) as a module: importing it boots nothing,
 its boot data (resources/fmuboot.json) is written deterministically and read with checks
 that name what is wrong."""
 from __future__ import annotations
@@ -13,9 +13,9 @@ from typing import Any
 
 import pytest
 
-from orchestrator import embedding, fmu_boot
-from orchestrator.embedding import BOOT_MODULE, HostSupport, boot_data, host_files
-from orchestrator.fmu_boot import DATA_FILE, BootDataError, read_boot_data, validate_boot_data
+from orchestrator.fmu_build import embedding, fmu_boot
+from orchestrator.fmu_build.embedding import BOOT_MODULE, HostSupport, boot_data, host_files
+from orchestrator.fmu_build.fmu_boot import DATA_FILE, BootDataError, read_boot_data, validate_boot_data
 
 _SUPPORT = HostSupport(libpython=None, patchelf=None, site_dirs=("/somewhere/site-packages",),
                        python_version=(3, 11))

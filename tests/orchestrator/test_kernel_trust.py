@@ -22,7 +22,7 @@ import pytest
 from trust_helpers import Planted, last_json, planted_bytes, private_folder
 
 from maglev_shaft._jit import JIT_ENABLED, MANIFEST, file_sha256, unsafe_folder
-from orchestrator.kernel_pickles import foreign_globals, pickle_globals, scan_archive
+from orchestrator.fmu_build.kernel_pickles import foreign_globals, pickle_globals, scan_archive
 
 pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason="numba is not installed")
 

@@ -221,8 +221,8 @@ def test_oversized_archive_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPat
 _KILLED_BUILD = r"""
 import sys, time
 from pathlib import Path
-import orchestrator.build as build
-import orchestrator.jitcache as jitcache
+import orchestrator.fmu_build.build as build
+import orchestrator.fmu_build.jitcache as jitcache
 jitcache.kernel_cache = lambda packages, uncached: None
 def fake(spec, out_dir, **kw):
     path = Path(out_dir) / f"{spec.model_name}.fmu"
@@ -240,7 +240,7 @@ build.build_fmus(Path(sys.argv[1]))
 def test_killed_build_leaves_the_old_fmus(tmp_path: Path, other_files: bool) -> None:
     """A build killed (SIGKILL) after writing some FMUs: the folder holds the old set, unchanged;
     a finished build the new set; no staging folder is left in the output folder."""
-    from orchestrator.build import FMU_SPECS
+    from orchestrator.fmu_build.build import FMU_SPECS
 
     out = tmp_path / "fmu"
     out.mkdir()
@@ -268,8 +268,8 @@ def test_killed_build_leaves_the_old_fmus(tmp_path: Path, other_files: bool) -> 
 
 def test_partial_build_keeps_the_fmus_not_rebuilt(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``build --fmu X`` into the FMU folder: X replaced, the others kept as they were."""
-    import orchestrator.build as build
-    import orchestrator.jitcache as jitcache
+    import orchestrator.fmu_build.build as build
+    import orchestrator.fmu_build.jitcache as jitcache
 
     out = tmp_path / "fmu"
     out.mkdir()

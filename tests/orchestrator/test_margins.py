@@ -1,4 +1,4 @@
-"""The sensitivity measurement of ``orchestrate margins`` (orchestrator/margins.py, docs/design.md
+"""The sensitivity measurement of ``orchestrate margins`` (orchestrator/paper/margins.py, docs/design.md
 section 11): a known linear loop recovered, linearity, the ISO 14839-3 zones, the closed-form
 helper, and the flatness controllers' (current and voltage) measured S against their linearized
 sampled loops."""
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from maglev_control.pid_loop import iso_zone, sampled_shaft
-from orchestrator.margins import (
+from orchestrator.paper.margins import (
     AXES,
     closed_loop_response,
     design_multisine,
@@ -174,7 +174,7 @@ def test_flatness_controller_measured_S_equals_its_closed_form(fmu_dir: Path, di
     """Through the FMUs (plant and controller at their defaults, hover at rest, small amplitude)
     against the closed form of the linearized sampled loop within 5 % at every line; the
     mean-value discretization on the loaded pairs only (docs/design.md section 11)."""
-    from orchestrator.flatness_margins import flatness_sensitivity
+    from orchestrator.paper.flatness_margins import flatness_sensitivity
 
     res = measure_margins("fig2-mean", fmu_dir, speeds=(0.0,), axes=axes, amplitudes=(1.0, 0.5),
                           overrides={"controller.discretization": discretization})
@@ -198,7 +198,7 @@ def test_voltage_controller_measured_S_equals_its_closed_form(fmu_dir: Path) -> 
     excitation also in the law's first pass, F_ctl had a direct path from the excitation and the
     measured S was biased by about 0.68 at every line (max|S| 1.11 instead of 1.65): this test
     fails on that."""
-    from orchestrator.flatness_margins import voltage_sensitivity
+    from orchestrator.paper.flatness_margins import voltage_sensitivity
     from orchestrator.scenario import load_scenario
 
     axes = ("vy", "vz", "x")

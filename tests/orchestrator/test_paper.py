@@ -52,7 +52,7 @@ def test_paper_report_and_files(paper):
 
 
 def test_report_marks_every_threshold_as_ours_with_the_papers_statement(paper):
-    from orchestrator.report import THRESHOLDS
+    from orchestrator.paper.report import THRESHOLDS
 
     out, _ = paper
     report = (out / "report.md").read_text()
@@ -280,7 +280,7 @@ def test_run_command_writes_metrics_and_plot(tmp_path, fmu_dir, capsys):
 def test_stale_fmus_detects_changed_sources(tmp_path):
     import zipfile
 
-    from orchestrator.build import build_fmus, stale_fmus
+    from orchestrator.fmu_build.build import build_fmus, stale_fmus
 
     [path] = build_fmus(tmp_path, ["ShaftPlantCurrent"])
     assert stale_fmus(tmp_path, ["ShaftPlantCurrent"]) == []
@@ -325,7 +325,7 @@ def test_report_command_redraws_the_report_from_saved_results(paper, fmu_dir, tm
 
 
 def test_unbalance_study_in_the_report(paper):
-    """The unbalance section (orchestrator/unbalance.py): every scenario and variant measured, the
+    """The unbalance section (orchestrator/paper/unbalance.py): every scenario and variant measured, the
     compensation within the 1.3x bound on every orbit scenario, force-free rotation with a small
     synchronous bearing force, the figures written."""
     out, _ = paper

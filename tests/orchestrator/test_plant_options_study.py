@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from maglev_plant.builder import plant_parameters
-from orchestrator.plant_options import ALL_TYPICAL, EFFECTS, variant_parameters
+from orchestrator.paper.plant_options import ALL_TYPICAL, EFFECTS, variant_parameters
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "orchestrator" / "scenarios"
 
@@ -43,7 +43,7 @@ def test_every_study_parameter_is_a_plant_parameter_and_off_by_default() -> None
 
 
 def test_the_section_names_each_limit_where_it_starts(tmp_path: Path) -> None:
-    from orchestrator.plant_options import SCANS, _Row, _scan_variant, _section
+    from orchestrator.paper.plant_options import SCANS, _Row, _scan_variant, _section
 
     mean = "flatness, mean-value"
     eddy = next(s for s in SCANS if s.parameter == "eddy_tau")
@@ -65,7 +65,7 @@ def test_the_flatness_runs_know_the_plant_lags_and_the_pid_is_the_tracking_one()
     import math
 
     from maglev_control.builder import controller_parameters
-    from orchestrator.plant_options import CONTROLLERS, LAG_PARAMETERS, _overrides, lag_settings
+    from orchestrator.paper.plant_options import CONTROLLERS, LAG_PARAMETERS, _overrides, lag_settings
 
     names = {p.name for p in controller_parameters("current")}
     assert set(LAG_PARAMETERS.values()) <= names
@@ -87,7 +87,7 @@ def test_the_figure_marks_a_touchdown_where_it_lies(tmp_path: Path, monkeypatch:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from orchestrator.plant_options import _figure, _Row
+    from orchestrator.paper.plant_options import _figure, _Row
 
     mean, quasi = "flatness, mean-value", "flatness, quasi-continuous"
     by = {(c, f, v): _Row(c, f, v, e, 3.0, 0.3, td, "ok")

@@ -12,11 +12,11 @@ from typing import Any
 import pytest
 
 from orchestrator import cli
-from orchestrator.analysis import analyse_run
 from orchestrator.errors import ScenarioError
 from orchestrator.master import run_scenario
 from orchestrator.metrics import validate_metrics_spec
-from orchestrator.report import write_paper_report
+from orchestrator.paper.analysis import analyse_run
+from orchestrator.paper.report import write_paper_report
 from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
 from orchestrator.status import classify_run, count_statuses, format_counts
 from orchestrator.sweep import load_sweep, read_table, run_sweep
@@ -91,7 +91,7 @@ def test_declared_expected_touchdown_is_ok(fmu_dir: Path, tmp_path: Path,
                    "--set", "scenario.stop_time=0.02"])
     last = _last_line(capsys.readouterr().out)
     assert rc == 0
-    # the status first, then the one-line summary of the run (orchestrator.report.result_summary)
+    # the status first, then the one-line summary of the run (orchestrator.paper.report.result_summary)
     assert re.fullmatch(r"plant-drop: ok \(plant\.touchdown at \d ms, \d+ ms in contact, expected\)"
                         r"(; .*)?; 20 steps in \d+\.\d\d s", last), last
     # the same touchdown without the declaration is not ok
@@ -249,7 +249,7 @@ def test_docs_vendor_example_closes_the_loop(vendor_fmu_built: Path, fmu_dir: Pa
 
 
 def test_mismatch_study_counts_rows_by_status() -> None:
-    from orchestrator.studies import mismatch_section
+    from orchestrator.paper.studies import mismatch_section
 
     def row(m: float, k: float, status: str, hold: float, touchdown: float = 0.0) -> dict[str, Any]:
         return {"status": status, "m_factor": m, "k_factor": k, "controller.beta_feedback": True,

@@ -324,7 +324,7 @@ def test_sweep_command(tmp_path, fmu_dir, capsys):
 
 
 def test_studies_on_coarse_grids(tmp_path, fmu_dir):
-    from orchestrator.studies import run_studies
+    from orchestrator.paper.studies import run_studies
 
     res = run_studies(tmp_path, fmu_dir, workers=2, progress=False, overrides={
         "ta-discretization": {"grid": {"Ta": [0.0005, 0.002], "controller.discretization": [0, 1]}},

@@ -216,7 +216,7 @@ def test_a_mapped_plant_is_plotted_in_the_units_of_its_map(fmu_dir: Path, tmp_pa
     pytest.importorskip("pythonfmu3")
     import importlib.util
 
-    from orchestrator.analysis import _units
+    from orchestrator.paper.analysis import _units
     from orchestrator.scenario import load_scenario
 
     script = Path(__file__).resolve().parents[2] / "examples" / "vendor_plant" / "build_vendor_fmu.py"

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import analysis, cli
+from orchestrator import cli
 from orchestrator.errors import ScenarioError, SweepError
+from orchestrator.paper import analysis
 from orchestrator.results import INCOMPLETE_MARKER, ResultStage
 from orchestrator.scenario import BUILTIN_DIR, load_scenario, scenario_from_dict
 
@@ -219,7 +220,7 @@ def _must_not_run(*args, **kwargs):
 
 
 def test_bench_json_destination_is_checked_before_the_benchmark(tmp_path, monkeypatch, capsys):
-    from orchestrator import bench
+    from orchestrator.paper import bench
 
     monkeypatch.setattr(bench, "run_benchmarks", _must_not_run)
     monkeypatch.setattr(cli, "_ensure_fmus", _must_not_run)

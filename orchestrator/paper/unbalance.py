@@ -249,7 +249,7 @@ def run_unbalance_study(out_dir: Path, fmu_dir: Path | None = None,
 def unbalance_from_saved(out_dir: Path | str, fmu_dir: Path | str | None = None,
                          groups: Sequence[UnbalanceGroup] = UNBALANCE_GROUPS) -> str:
     """:func:`unbalance_section` from the runs saved in ``<out>/unbalance/<variant>/<scenario>/``
-    (``orchestrate report``; nothing simulated, :func:`orchestrator.analysis.load_saved_run`).
+    (``orchestrate report``; nothing simulated, :func:`orchestrator.paper.analysis.load_saved_run`).
 
     Raises
     ------

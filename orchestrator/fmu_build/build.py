@@ -18,8 +18,8 @@ so that building twice from the same sources in the same environment gives byte-
 messages of numba's own array code, so two environments at different paths give different
 bytes there; the numbers are the same).  Every FMU also ships
 the compiled kernels of its packages (numba's cache for a portable CPU target, built once per
-content by :mod:`orchestrator.jitcache`), so that it starts without compiling.  Before that,
-:func:`orchestrator.embedding.prepare_for_hosts` makes each FMU loadable in hosts that are not
+content by :mod:`orchestrator.fmu_build.jitcache`), so that it starts without compiling.  Before that,
+:func:`orchestrator.fmu_build.embedding.prepare_for_hosts` makes each FMU loadable in hosts that are not
 Python processes (a ``libpython`` entry in the Linux binary, an entry module in ``resources/``).
 """
 from __future__ import annotations
@@ -54,7 +54,7 @@ _FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("7a1d3c52-5b0e-4f7e-9d62-1c0f1f3a9e11")
 _BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 #: the FMU's GUID, one line: fmi2Instantiate of the native wrapper checks fmuGUID against it
-#: (orchestrator/native/bridge.c, docs/native_wrapper.md)
+#: (orchestrator/fmu_build/native/bridge.c, docs/native_wrapper.md)
 GUID_FILE = "resources/guid.txt"
 
 
@@ -93,7 +93,7 @@ def checkout_root() -> Path | None:
     and a ``.git`` (a folder, or a file in a git worktree); an installed copy in site-packages
     has neither next to it.
     """
-    root = Path(__file__).resolve().parent.parent
+    root = Path(__file__).resolve().parents[2]
     try:
         pyproject = (root / "pyproject.toml").read_text(encoding="utf-8")
     except OSError:
@@ -109,14 +109,14 @@ def default_build_dir() -> Path:
     root = checkout_root()
     if root is not None:
         return root / "build" / "fmu"
-    from .version import project_version
+    from ..version import project_version
 
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return cache / "maglev-shaft-fmi" / "fmu" / project_version()
 
 
 def default_fmi3_build_dir() -> Path:
-    """The folder of the FMI 3.0 variants: ``fmu3`` next to :func:`orchestrator.build.default_build_dir`
+    """The folder of the FMI 3.0 variants: ``fmu3`` next to :func:`orchestrator.fmu_build.build.default_build_dir`
     (``<checkout>/build/fmu3``, or ``.../maglev-shaft-fmi/fmu3/<version>`` in the user cache)."""
     fmi2 = default_build_dir()
     return fmi2.parent / "fmu3" if fmi2.name == "fmu" else fmi2.parent.parent / "fmu3" / fmi2.name
@@ -290,12 +290,12 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
                    and (not i.filename.startswith("binaries/") or i.filename.startswith("binaries/linux64/"))}
     # fingerprints of the bundled modules, checked by the entry module in the host process
     bundle = bundle_hashes(entries, _bundled_modules(spec))
-    # loadable outside Python too: libpython entry, entry module (orchestrator.embedding)
+    # loadable outside Python too: libpython entry, entry module (orchestrator.fmu_build.embedding)
     entries = prepare_for_hosts(entries, spec.model_name, Path(spec.script).stem, spec.model_name,
                                 build_site_packages=build_site_packages, bundle=bundle)
     if portable:
         entries.update(portable_entries())
-    entries.update(extra or {})          # the compiled kernels (orchestrator.jitcache)
+    entries.update(extra or {})          # the compiled kernels (orchestrator.fmu_build.jitcache)
     md = entries.pop("modelDescription.xml")
     digest = hashlib.sha256()
     for name in sorted(entries):
@@ -305,7 +305,7 @@ def _rewrite(spec: FmuSpec, raw: Path, dest: Path, *, portable: bool = False,
     entries["modelDescription.xml"] = _units_and_xml(spec, md, digest.hexdigest(), bundle)
     # the GUID where the native wrapper finds it in any host (FMPy extracts no modelDescription.xml)
     entries[GUID_FILE] = (ET.fromstring(entries["modelDescription.xml"]).get("guid", "") + "\n").encode()
-    if fmi3:                             # the FMI 3.0 variant of this FMU (orchestrator.fmi3_build)
+    if fmi3:                             # the FMI 3.0 variant of this FMU (orchestrator.fmu_build.fmi3_build)
         from .fmi3_build import fmi3_entries
 
         entries = fmi3_entries(spec.model_name, entries)
@@ -388,12 +388,12 @@ def build_fmu(spec: FmuSpec, out_dir: Path, *, portable: bool = False,
         Python runtime it was built for at the target.
     build_site_packages : bool, optional
         Let the FMU import from the building environment's ``site-packages`` where they are
-        safe (see :func:`orchestrator.embedding.boot_data`; off by default).
+        safe (see :func:`orchestrator.fmu_build.embedding.boot_data`; off by default).
     kernel_cache : Path, optional
-        numba's cache of the kernels (:func:`orchestrator.jitcache.kernel_cache`): the files
+        numba's cache of the kernels (:func:`orchestrator.fmu_build.jitcache.kernel_cache`): the files
         of the bundled packages' modules go to ``resources/maglev_numba_cache/``.
     fmi3 : bool, optional
-        Build the FMU's FMI 3.0 co-simulation variant instead (:mod:`orchestrator.fmi3_build`).
+        Build the FMU's FMI 3.0 co-simulation variant instead (:mod:`orchestrator.fmu_build.fmi3_build`).
 
     Raises
     ------
@@ -469,10 +469,10 @@ def build_fmus(out_dir: Path | None = None, names: Sequence[str] | None = None, 
     from .jitcache import kernel_cache
 
     # numba's cache of every kernel signature, compiled once for a portable CPU target, shipped
-    # only as verified (orchestrator.jitcache.verify)
+    # only as verified (orchestrator.fmu_build.jitcache.verify)
     cache = kernel_cache([_package_dir(p) for p in sorted({p for s in FMU_SPECS for p in s.bundled})],
                          _build_without_kernels)
-    from .progress import ProgressBar
+    from ..progress import ProgressBar
 
     specs = list(specs)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -502,7 +502,7 @@ def _put_in_place(stage: Path, out_dir: Path) -> None:
     finished one the new set, never a mix.  Into a folder with other files (``--out .``) the
     FMUs are moved one by one (``os.replace``, each atomic), after every one was built.
     """
-    from .results import swap_into_place
+    from ..results import swap_into_place
 
     if not out_dir.exists():
         swap_into_place(stage, out_dir)
@@ -523,7 +523,7 @@ def _put_in_place(stage: Path, out_dir: Path) -> None:
 
 def _build_without_kernels(out_dir: Path) -> None:
     """Every FMU without compiled kernels into ``out_dir``: what the kernel cache is compiled
-    from (:func:`orchestrator.jitcache.kernel_cache`)."""
+    from (:func:`orchestrator.fmu_build.jitcache.kernel_cache`)."""
     for spec in FMU_SPECS:
         build_fmu(spec, out_dir, kernel_cache=None)
 

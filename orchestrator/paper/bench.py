@@ -51,7 +51,7 @@ def _stats(samples_s: list[float]) -> dict[str, float]:
 
 
 def _scenario_parts(name: str, fmu_dir: Path, overrides: Mapping[str, str]) -> tuple[Any, dict, dict]:
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(name, fmu_dir, dict(overrides))
     plant = dict(sc.instance("plant").parameters)
@@ -100,7 +100,7 @@ def in_process_loop(plant_values: Mapping[str, Any], ctl_values: Mapping[str, An
 
 def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: int) -> dict[str, Any]:
     """Pure compute (in process) and FMU doStep time of the controller at a sample."""
-    from .master import Master
+    from ..master import Master
 
     sc, plant, ctl = _scenario_parts(name, fmu_dir, {"controller.n_sub": str(n_sub)})
     Ta = float(ctl.get("Ta", 1e-3))
@@ -108,7 +108,7 @@ def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: 
     compute: list[float] = []
     in_process_loop(plant, ctl, mode, stop, compute.append)
     # through FMI: the master with step Ta, so every controller doStep is a sample
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
 
     sc = load_scenario(name, fmu_dir, {"controller.n_sub": str(n_sub), "scenario.step_size": repr(Ta),
                                        "scenario.stop_time": repr(stop)})
@@ -128,8 +128,8 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
     from maglev_plant import PlantInputs
     from maglev_plant.builder import build_plant
 
-    from .master import Master
-    from .scenario import load_scenario
+    from ..master import Master
+    from ..scenario import load_scenario
 
     sc = load_scenario("fig2-mean", fmu_dir, {"scenario.step_size": "0.001",
                                               "scenario.stop_time": repr((samples + WARMUP) * 1e-3)})
@@ -165,8 +165,8 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
 
 
 def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats: int) -> dict[str, Any]:
-    from .master import Master
-    from .scenario import load_scenario
+    from ..master import Master
+    from ..scenario import load_scenario
 
     sc0, plant, ctl = _scenario_parts(name, fmu_dir, {})
     Ta = float(ctl.get("Ta", 1e-3))
@@ -290,7 +290,7 @@ def cold_start_once(plant: Path, controller: Path, env: Mapping[str, str] | None
 
 def _c_host_exe(work: Path) -> Path | None:
     """``tests/c_host/fmu_host.c`` compiled into ``work`` (None without the source or a compiler)."""
-    source = Path(__file__).resolve().parents[1] / "tests" / "c_host" / "fmu_host.c"
+    source = Path(__file__).resolve().parents[2] / "tests" / "c_host" / "fmu_host.c"
     cc = shutil.which("cc") or shutil.which("gcc")
     if not source.is_file() or cc is None:
         return None
@@ -302,7 +302,7 @@ def _c_host_exe(work: Path) -> Path | None:
 
 def _c_host_cold(exe: Path, plant: Path, controller: Path, work: Path) -> dict[str, Any]:
     """Wall time of the C host process: extract, load, instantiate, initialize, 10 steps of Ta."""
-    from .scenario import read_interface
+    from ..scenario import read_interface
 
     ifaces: dict[str, Any] = {}
     lines: list[str] = []

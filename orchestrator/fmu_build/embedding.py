@@ -5,13 +5,13 @@ interpreter is already in the process (FMPy, libcosimpy).  C hosts (fmusim, OMSi
 Simulink, ...) fail with ``undefined symbol: _Py_NoneStruct``, and even with the runtime
 loaded, Python's extension modules (``math``, ``_ctypes``, numpy, ...) cannot see its symbols
 because hosts ``dlopen`` FMUs with ``RTLD_LOCAL``.  The build (:func:`prepare_for_hosts`,
-called by :mod:`orchestrator.build`) fixes both without a compiler:
+called by :mod:`orchestrator.fmu_build.build`) fixes both without a compiler:
 
 1. ``binaries/linux64/<id>.so`` gets a ``NEEDED`` entry for the shared Python library of the
    interpreter that builds (``libpython3.X.so.1.0``) and a ``RUNPATH`` with its folder, written
    by ``patchelf`` (PyPI package ``patchelf``).  ``LD_LIBRARY_PATH`` can still point elsewhere.
 2. ``resources/fmuboot_<script>_<fingerprint>.py`` becomes PythonFMU's slave module
-   (``resources/slavemodule.txt``): an unchanged copy of :mod:`orchestrator.fmu_boot`
+   (``resources/slavemodule.txt``): an unchanged copy of :mod:`orchestrator.fmu_build.fmu_boot`
    (:data:`BOOT_MODULE`), with this FMU's values in ``resources/fmuboot.json``
    (:func:`boot_data`: model identifier, slave module and class, bridge file name, build
    Python version, recorded folders, kernel cache folder, bundle hashes; JSON with sorted keys
@@ -44,7 +44,7 @@ called by :mod:`orchestrator.build`) fixes both without a compiler:
      the runs of a C host, also with ``LD_PRELOAD``);
 
    * checks the modules it bundles against the process
-     (:func:`orchestrator.fmu_boot.bundle_problem`): one Python process holds one module per
+     (:func:`orchestrator.fmu_build.fmu_boot.bundle_problem`): one Python process holds one module per
      name, so where another FMU (or the host itself) has already imported ``maglev_control``
      etc., this FMU would run that copy's code.  The build records the SHA-256 of each bundled
      module's sources in the boot data (and in ``resources/bundle.json``, which the slaves
@@ -158,16 +158,16 @@ def boot_data(model_name: str, slave_module: str, slave_class: str,
               support: HostSupport | None = None, *, build_site_packages: bool = False,
               bundle: Mapping[str, str] | None = None) -> bytes:
     """Content of the FMU's boot data file ``resources/fmuboot.json``
-    (:data:`orchestrator.fmu_boot.DATA_FILE`), which the boot module reads at start.
+    (:data:`orchestrator.fmu_build.fmu_boot.DATA_FILE`), which the boot module reads at start.
 
     JSON with sorted keys and fixed separators (two builds of one checkout write the same
-    bytes), checked with :func:`orchestrator.fmu_boot.validate_boot_data` before it is written.
+    bytes), checked with :func:`orchestrator.fmu_build.fmu_boot.validate_boot_data` before it is written.
 
     Parameters
     ----------
     model_name : str
         The model identifier: for the messages of the stand-in slave and the file name of
-        the FMU's bridge (:func:`orchestrator.native_build.bridge_file_name`).
+        the FMU's bridge (:func:`orchestrator.fmu_build.native_build.bridge_file_name`).
     slave_module, slave_class : str
         The slave script's module name (file stem in ``resources/``) and its class.
     support : HostSupport, optional
@@ -181,7 +181,7 @@ def boot_data(model_name: str, slave_module: str, slave_class: str,
         interpreter's own entries.
     bundle : mapping, optional
         ``{module name: sha256}`` (:func:`bundle_hashes`) that the boot module checks against
-        the process (:func:`orchestrator.fmu_boot.bundle_problem`); without it nothing is
+        the process (:func:`orchestrator.fmu_build.fmu_boot.bundle_problem`); without it nothing is
         checked.
     """
     support = support or detect_host_support()
@@ -255,7 +255,7 @@ def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: 
         See :func:`boot_data`.
     native_wrapper : bool, optional
         Replace PythonFMU's Linux binary by our own wrapper
-        (:func:`orchestrator.native_build.build_native_binaries`; default).  Where that is
+        (:func:`orchestrator.fmu_build.native_build.build_native_binaries`; default).  Where that is
         not possible (no C compiler), or with ``False``, PythonFMU's binary is kept and
         patched as above.
     bundle : mapping, optional
@@ -272,7 +272,7 @@ def prepare_for_hosts(entries: dict[str, bytes], model_name: str, slave_module: 
     out = dict(entries)
     out.update(host_files(model_name, slave_module, slave_class, support,
                           build_site_packages=build_site_packages, bundle=bundle))
-    # our own FMI wrapper (orchestrator.native_build) replaces PythonFMU's Linux binary where
+    # our own FMI wrapper (orchestrator.fmu_build.native_build) replaces PythonFMU's Linux binary where
     # a C compiler exists; it needs no patchelf.  Otherwise PythonFMU's binary is patched.
     from .native_build import build_native_binaries
 

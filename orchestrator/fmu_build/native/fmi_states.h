@@ -1,6 +1,6 @@
 /* The FMI co-simulation state machine (FMI 2.0 section 4.2.4; FMI 3.0 section 4.3 without
  * event mode).  Generated from models/maglev_fmi/states.py by
- * `python -m maglev_fmi.states > orchestrator/native/fmi_states.h`; do not edit (a test
+ * `python -m maglev_fmi.states > orchestrator/fmu_build/native/fmi_states.h`; do not edit (a test
  * compares this file with the table).  The operations:
  *   OP_SETUP: fmi2SetupExperiment
  *   OP_ENTER_INIT: fmi2EnterInitializationMode, fmi3EnterInitializationMode

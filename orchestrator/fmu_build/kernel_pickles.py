@@ -9,7 +9,7 @@ every pickle in a byte string names, with :mod:`pickletools` (nothing is unpickl
 writes for a compiled function (its serialization helpers, its type objects, numpy's dtypes
 and the few builtins they need).  ``orchestrate check`` reports the foreign ones of every
 shipped file (:func:`scan_archive`); the build refuses a cache that has any
-(:mod:`orchestrator.jitcache`).
+(:mod:`orchestrator.fmu_build.jitcache`).
 """
 from __future__ import annotations
 

@@ -26,7 +26,7 @@
  *
  * No RUNPATH, no NEEDED libpython: the search above is the whole policy.
  *
- * Compile-time definitions (orchestrator/native_build.py):
+ * Compile-time definitions (orchestrator/fmu_build/native_build.py):
  *   MAGLEV_MODEL_IDENTIFIER  e.g. "ShaftPlantCurrent"
  *   MAGLEV_BRIDGE_FILE       file name of the bridge, e.g. "ShaftPlantCurrent.python.so"
  *   MAGLEV_PY_VERSION        "3.11": the runtime's major.minor must match the bridge's

@@ -70,7 +70,7 @@ ALL_TYPICAL: dict[str, float] = {k: v for e in EFFECTS for k, v in e.typical.ite
 
 #: the controllers of the study: label, Fig. 2 scenario, Fig. 3 scenario; the PID is the one tuned
 #: for tracking within zone B (``fig2-pid-tracking``, and ``fig3-pid`` at its bias, :data:`PID_TRACKING`;
-#: the commissioned ``fig2-pid`` at i0 = 0.85 A touches down in Fig. 2, orchestrator.pid_comparison)
+#: the commissioned ``fig2-pid`` at i0 = 0.85 A touches down in Fig. 2, orchestrator.paper.pid_comparison)
 CONTROLLERS: tuple[tuple[str, str, str], ...] = (
     ("flatness, mean-value", "fig2-mean", "fig3-mean"),
     ("flatness, quasi-continuous", "fig2-quasi", "fig3-quasi"),
@@ -142,7 +142,7 @@ def _variants() -> list[str]:
 
 
 #: the ISO 14839-3 sensitivity peak is measured for these variants (mean-value controller, axis
-#: ``vy`` at rest; :func:`orchestrator.margins.measure_margins` with a 5 Hz multisine base)
+#: ``vy`` at rest; :func:`orchestrator.paper.margins.measure_margins` with a 5 Hz multisine base)
 SENSITIVITY_VARIANTS: tuple[str, ...] = ("ideal", "amplifier-typical", "amplifier-severe", "sensors-typical",
                                          "sensors-severe", "eddy-typical", "eddy-severe", "saturation-typical",
                                          "saturation-severe", "all-typical")
@@ -150,7 +150,7 @@ SENSITIVITY_VARIANTS: tuple[str, ...] = ("ideal", "amplifier-typical", "amplifie
 
 def _sensitivity(variant: str, fmu_dir: Path | None) -> tuple[float, float, str] | None:
     """``(max |S|, f at the peak [Hz], zone)`` of axis ``vy`` of the mean-value controller on the
-    variant's plant at rest (ISO 14839-3, :mod:`orchestrator.margins`)."""
+    variant's plant at rest (ISO 14839-3, :mod:`orchestrator.paper.margins`)."""
     from .margins import measure_margins
 
     plant = variant_parameters(variant)

@@ -16,7 +16,7 @@ The loop, linearized at hover (centre, spin ``omega``):
   observer input ``nu`` of the applied period), the sensors and the excitation; outputs the
   force ``v`` of the new currents at the centre gaps, ``F_ctl`` and ``F_cmd``.  This is the
   controller's own code, linearized, not an identification from the FMU's responses.
-* the loop closes with one period of delay (:func:`orchestrator.margins.closed_loop_response`).
+* the loop closes with one period of delay (:func:`orchestrator.paper.margins.closed_loop_response`).
 
 The allocation (8) is not differentiable at zero force: the mean (11) of currents of forces
 of both signs makes the mean-value discretization nonlinear at the unloaded pairs (``vz``,

@@ -1,7 +1,7 @@
 """The stability-margin section of ``orchestrate paper`` (docs/design.md section 11): ISO 14839-3
 peaks and zones per bearing axis of each controller, the check of the measurement against the
 closed form of the flatness controller's loop, and how the margins move with ``s0``, the
-observer rate and ``Ta``.  Everything measured with :func:`orchestrator.margins.measure_margins`;
+observer rate and ``Ta``.  Everything measured with :func:`orchestrator.paper.margins.measure_margins`;
 results in ``<out>/margins/``."""
 from __future__ import annotations
 
@@ -70,8 +70,8 @@ def _closed_form_check(res: MarginsResult, name: str, S: Mapping[str, NDArray[np
 def _closed_form_rows(results: Mapping[str, MarginsResult], fmu_dir: Path | str | None) -> list[str]:
     """The check table's rows: the current controller (mean-value on the loaded pairs,
     quasi-continuous on all axes) and the voltage controller at the parameters of ``fig4``."""
+    from ..scenario import load_scenario
     from .flatness_margins import flatness_sensitivity, voltage_sensitivity
-    from .scenario import load_scenario
 
     rows = []
     for (label, _, _), discretization, axes, name in ((MARGIN_RUNS[0], 0, ("vy", "hy"), "current, mean-value"),
@@ -121,7 +121,7 @@ def margins_section(out_dir: Path | str, fmu_dir: Path | str | None = None) -> s
         lines.append(f"![{label}](margins/{res.scenario}/sensitivity.png)")
     lines.append("")
     # the check against the closed form
-    lines += ["**Check against the closed form** (`orchestrator/flatness_margins.py`: the model's "
+    lines += ["**Check against the closed form** (`orchestrator/paper/flatness_margins.py`: the model's "
               "equations linearized at hover, the controller's sample linearized in its dynamic state, "
               "one period of delay; for the voltage controller the plant with its flux linkages (33) and "
               "the controller's observers, remembered voltages and predicted positions). The mean-value "

@@ -1,12 +1,12 @@
 """Entry module of an FMU of this project (PythonFMU's slave module, ``resources/slavemodule.txt``).
 
-The build (:func:`orchestrator.embedding.host_files`) copies this file unchanged into each
+The build (:func:`orchestrator.fmu_build.embedding.host_files`) copies this file unchanged into each
 FMU as ``resources/fmuboot_<script>_<fingerprint>.py`` and writes the FMU's own values next to
 it, to ``resources/fmuboot.json`` (:data:`DATA_FILE`, :func:`read_boot_data`): the model
 identifier, the slave script's module and class, the file name of the FMU's bridge of our
 native wrapper, the Python version of the build, the ``site-packages`` folders recorded by
 ``orchestrate build --build-site-packages``, the folder of the shipped kernels and the SHA-256
-of each bundled module (:func:`orchestrator.embedding.bundle_hashes`).
+of each bundled module (:func:`orchestrator.fmu_build.embedding.bundle_hashes`).
 
 Imported as a top-level module (as PythonFMU and our native wrapper import it from the FMU's
 ``resources/``), it boots the FMU: before the slave class is imported it makes the FMU work in
@@ -21,7 +21,7 @@ process has already imported under the same names: an equal one is shared, a dif
 missing package, another Python version) or a bundled module collides, a stand-in slave of
 the same name reports why, at instantiation and at every call, with status error and on
 standard error.  PythonFMU's binary executes this file a second time to find the class (in
-the names that run binds): every step is idempotent.  Imported as ``orchestrator.fmu_boot``
+the names that run binds): every step is idempotent.  Imported as ``orchestrator.fmu_build.fmu_boot``
 (the build, the tests), it only defines its functions.
 
 Standard library only, and nothing imported from outside the FMU before the import path is

@@ -1,4 +1,4 @@
-"""Compile the FMUs' own native FMI wrapper (``orchestrator/native/*.c``) at build time.
+"""Compile the FMUs' own native FMI wrapper (``orchestrator/fmu_build/native/*.c``) at build time.
 
 PythonFMU 0.7's Linux binary is replaced, where a C compiler exists, by two shared objects
 of our own in ``binaries/linux64/`` (design and reasons: ``docs/native_wrapper.md``):
@@ -17,7 +17,7 @@ The output is byte-reproducible: the sources are copied to fixed names in a temp
 compiled there with ``-ffile-prefix-map`` and without debug information, and nothing depends
 on time.  Where no compiler (or no ``Python.h``) exists, :func:`build_native_binaries` logs a
 warning and returns ``None``; the build then keeps PythonFMU's binary (see
-:func:`orchestrator.embedding.prepare_for_hosts`).  Set ``MAGLEV_NATIVE_WRAPPER=0`` to force
+:func:`orchestrator.fmu_build.embedding.prepare_for_hosts`).  Set ``MAGLEV_NATIVE_WRAPPER=0`` to force
 that fallback.
 
 Its per-call cost against PythonFMU's binary is measured by ``tests/c_host/percall.py``
@@ -90,7 +90,7 @@ def build_native_binaries(model_identifier: str, support: HostSupport, *,
     model_identifier : str
         The FMU's ``modelIdentifier`` (also the slave class's name).
     support : HostSupport
-        What :func:`orchestrator.host_support.detect_host_support` found: the Python version and
+        What :func:`orchestrator.fmu_build.host_support.detect_host_support` found: the Python version and
         the building interpreter's ``libpython`` (recorded as the last fallback path).
     libpython_soname, recorded_libpython : str, optional
         Override the soname the loader searches for and the recorded absolute path (``""``:

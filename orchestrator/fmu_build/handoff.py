@@ -9,7 +9,7 @@ library is importable:
 1. the archive (:func:`orchestrator.archives.check_archive`: no absolute, ``..`` or link
    entries, bounded size; refused before anything is extracted), ``fmpy.validate_fmu`` (the
    model description and the archive are well formed), and every shipped numba cache file
-   (:func:`orchestrator.kernel_pickles.scan_archive`): a pickle naming a global outside
+   (:func:`orchestrator.fmu_build.kernel_pickles.scan_archive`): a pickle naming a global outside
    numba's own is a problem;
 2. the boot data (``resources/fmuboot.json``, read by the boot module): the Python version it
    was built for and the folders it may import from, recorded at build time; and whether it
@@ -20,7 +20,7 @@ library is importable:
    default experiment's step size, terminate, free.  Whatever the FMU imports beyond the
    standard library must come from the FMU itself, so the run passes for a portable FMU and,
    for the default build, names the package the target must have (the FMU's stand-in slave
-   reports it: see :mod:`orchestrator.embedding`).
+   reports it: see :mod:`orchestrator.fmu_build.embedding`).
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ class HandoffReport:
 
 def _boot_facts(z: zipfile.ZipFile) -> tuple[tuple[int, int] | None, tuple[str, ...]]:
     """(build Python version, recorded folders) from the FMU's boot data
-    (``resources/fmuboot.json``, :func:`orchestrator.fmu_boot.read_boot_data`); ``(None, ())``
+    (``resources/fmuboot.json``, :func:`orchestrator.fmu_build.fmu_boot.read_boot_data`); ``(None, ())``
     where it is missing or malformed."""
     from .fmu_boot import DATA_FILE, BootDataError, validate_boot_data
 
@@ -134,7 +134,7 @@ def check_fmu(fmu: Path | str, python: Path | str | None = None, *, timeout: flo
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
-    from .archives import check_archive
+    from ..archives import check_archive
     from .kernel_pickles import scan_archive
 
     path = Path(fmu)

@@ -1,5 +1,5 @@
 """The ``orchestrate paper`` report (``report.md``: figures, tables, verdicts) and the one-line
-summary of a run; the runs themselves are :mod:`orchestrator.analysis`'s."""
+summary of a run; the runs themselves are :mod:`orchestrator.paper.analysis`'s."""
 from __future__ import annotations
 
 import json
@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from ..plots import fig4_limits, plot_fig3, plot_fig4
 from .analysis import VARIANT_RUNS, AnalysedRun, load_saved_run
-from .plots import fig4_limits, plot_fig3, plot_fig4
 
 __all__ = ["FAULT_SCENARIOS", "PAPER_SCENARIOS", "THRESHOLDS", "Threshold", "redraw_paper_report",
            "result_summary", "robustness_section", "write_paper_report"]
@@ -60,7 +60,7 @@ THRESHOLDS: dict[str, Threshold] = {
         "are necessary\" (the radial axes hold the centre; the paper plots X only)"),
     "studies-breakdown": Threshold(
         "T8", "quasi-continuous 'breaks down' at the first Ta where its run is not ok or its max error "
-              "exceeds 50 % of the 100 um step (orchestrator.studies.BREAKDOWN_FRACTION)",
+              "exceeds 50 % of the 100 um step (orchestrator.paper.studies.BREAKDOWN_FRACTION)",
         "none: the parameter studies are beyond the paper (section 7 only says that \"discrete-time "
         "control with rather slow sampling can be designed\")"),
 }
@@ -123,19 +123,19 @@ def result_summary(run: AnalysedRun) -> str:
 
 def redraw_paper_report(out_dir: Path | str, fmu_dir: Path | str | None = None) -> Path:
     """``orchestrate report``: ``<out>/report.md`` again from the saved runs of ``orchestrate
-    paper`` in ``out_dir`` (:func:`orchestrator.analysis.load_saved_run`; runs not found are left
+    paper`` in ``out_dir`` (:func:`orchestrator.paper.analysis.load_saved_run`; runs not found are left
     out of the report).
     The studies section is rebuilt from the tables in ``<out>/studies`` when they exist (a
     complete table runs nothing), the PID comparison from its saved runs in
-    ``<out>/pid-comparison`` (:func:`orchestrator.pid_comparison.pid_comparison_from_saved`), the
-    unbalance study from ``<out>/unbalance`` (:func:`orchestrator.unbalance.unbalance_from_saved`).
+    ``<out>/pid-comparison`` (:func:`orchestrator.paper.pid_comparison.pid_comparison_from_saved`), the
+    unbalance study from ``<out>/unbalance`` (:func:`orchestrator.paper.unbalance.unbalance_from_saved`).
 
     Raises
     ------
     ValueError
         If ``out_dir`` holds none of the paper's runs.
     """
-    from .progress import ProgressBar
+    from ..progress import ProgressBar
 
     out_dir = Path(out_dir)
     names = [name for name in PAPER_SCENARIOS + tuple(VARIANT_RUNS) + FAULT_SCENARIOS
@@ -204,7 +204,7 @@ def provenance_line(runs: Iterable[AnalysedRun]) -> str:
     the report itself was written."""
     import datetime as dt
 
-    from .version import git_revision, project_version
+    from ..version import git_revision, project_version
 
     prov: dict[str, Any] = {}
     for run in runs:

@@ -1,6 +1,6 @@
 """FMI 3.0 co-simulation variants of the project's FMUs (``orchestrate build --fmi3``).
 
-An FMI 3.0 variant is its FMI 2.0 twin (:func:`orchestrator.build.build_fmu`) with
+An FMI 3.0 variant is its FMI 2.0 twin (:func:`orchestrator.fmu_build.build.build_fmu`) with
 
 * ``modelDescription.xml`` in FMI 3.0 form (:func:`fmi3_model_description`), converted from
   the twin's, which the build writes from the slave's declarations: so both carry the same
@@ -8,11 +8,11 @@ An FMI 3.0 variant is its FMI 2.0 twin (:func:`orchestrator.build.build_fmu`) wi
   ``<ModelStructure>`` dependencies and GUID (``instantiationToken``);
 * the native wrapper under ``binaries/x86_64-linux/`` (FMI 3.0's platform folder): the same
   bridge, and the loader compiled with ``MAGLEV_FMI3``, which exports the FMI 3.0 functions
-  (``orchestrator/native/loader_fmi3.c``; :func:`orchestrator.native_build.build_fmi3_loader`);
+  (``orchestrator/fmu_build/native/loader_fmi3.c``; :func:`orchestrator.fmu_build.native_build.build_fmi3_loader`);
 * every ``resources/`` file unchanged (the same Python slave, the same compiled kernels).
 
 The variant is opt-in: the FMI 2.0 FMUs and their results stay as they are.  It goes to its own
-folder (:func:`orchestrator.build.default_fmi3_build_dir`) under the same file names, so that a master reads
+folder (:func:`orchestrator.fmu_build.build.default_fmi3_build_dir`) under the same file names, so that a master reads
 either set with ``--fmu-dir``.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The compiled kernels every FMU ships: numba's cache built at FMU build time.
 
-``orchestrate build`` (:func:`orchestrator.build.build_fmus`) calls :func:`kernel_cache` once,
+``orchestrate build`` (:func:`orchestrator.fmu_build.build.build_fmus`) calls :func:`kernel_cache` once,
 with a function that builds the FMUs without a cache into a folder (this module does not
 build FMUs itself).  :func:`kernel_cache` has the FMUs built into a temporary folder and runs
 :data:`EXERCISE_SCENARIOS` (current and voltage control, mean-value and quasi-continuous,
@@ -165,7 +165,7 @@ def kernel_cache(packages: Sequence[Path], build_uncached: Callable[[Path], obje
         The folders of every bundled package (their sources make the cache's key).
     build_uncached : callable
         ``build_uncached(folder)`` writes every FMU, without compiled kernels, into ``folder``
-        (:func:`orchestrator.build.build_fmus` passes one); :func:`generate` runs them.
+        (:func:`orchestrator.fmu_build.build.build_fmus` passes one); :func:`generate` runs them.
 
     Returns
     -------
@@ -200,7 +200,7 @@ def kernel_cache(packages: Sequence[Path], build_uncached: Callable[[Path], obje
         build_uncached(fmus)
         log.info("compiling the kernels for the FMUs' cache (NUMBA_CPU_NAME=generic; a few "
                  "minutes, once per change of the model's sources)")
-        from .progress import ProgressBar
+        from ..progress import ProgressBar
 
         bar = ProgressBar(1 + len(EXERCISE_GROUPS), "pass", "compiling kernels", heartbeat=15.0)
         try:
@@ -235,7 +235,7 @@ def verify(final: Path) -> str | None:
     """Why the cache a build kept in ``final`` must not be shipped, or ``None``: the folder is
     private (:func:`maglev_shaft._jit.unsafe_folder`), every file below ``cache/`` is listed in
     :data:`RECORD` with the SHA-256 written when it was compiled and has it, and no pickle names
-    a global outside numba's own (:func:`orchestrator.kernel_pickles.foreign_globals`)."""
+    a global outside numba's own (:func:`orchestrator.fmu_build.kernel_pickles.foreign_globals`)."""
     from maglev_shaft._jit import file_sha256, unsafe_folder
 
     from .kernel_pickles import scan_files

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .plots import pyplot as _plt
-from .sweep import SweepResult, load_sweep, run_sweep
+from ..plots import pyplot as _plt
+from ..sweep import SweepResult, load_sweep, run_sweep
 
 __all__ = ["STUDY_SWEEPS", "StudyResults", "run_studies", "ta_section", "mismatch_section",
            "plot_ta_study", "plot_mismatch_study", "BREAKDOWN_FRACTION"]
@@ -93,7 +93,7 @@ def _status_note(row: Mapping[str, Any]) -> str:
 
 def _status_counts(rows: Sequence[Mapping[str, Any]]) -> str:
     """``"7 touchdown, 1 failed"`` for the rows that are not ok (``"0"`` if none)."""
-    from .status import count_statuses
+    from ..status import count_statuses
 
     counts = count_statuses(_status(r) for r in rows if not _ok(r))
     return ", ".join(f"{n} {s}" for s, n in counts.items()) or "0"

@@ -10,7 +10,7 @@ axis: ``fig2-pid``, ``fig3-pid``); the PID tuned for tracking within zone B (the
 ``i0 = 1.15 A``: ``fig2-pid-tracking``, and ``fig3-pid`` with that bias); and the earlier baseline
 (pole placement at ``i0 = 2.25 A``, zone D), each shown with its margin.  Every number of the
 section is computed here from the recorded columns, from the PID's closed form or from the
-measurement through the FMUs (:mod:`orchestrator.margins`):
+measurement through the FMUs (:mod:`orchestrator.paper.margins`):
 
 * tracking error: largest ``|Y - Y_ref|`` (Fig. 2) or radial ``|(Y, Z) - (Y_ref, Z_ref)|``
   (Fig. 3), over the whole run and over the last phase;
@@ -185,7 +185,7 @@ def hover_factors(rows: list[dict[str, Any]]) -> dict[str, float]:
 
 def plot_comparison(runs: Mapping[str, AnalysedRun], path: Path) -> Path:
     """Side by side: Fig. 2 ``Y`` and Fig. 3 orbit error (top), ``P_loss`` (bottom), per controller."""
-    from .plots import pyplot
+    from ..plots import pyplot
 
     plt = pyplot()
     fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex="col")
@@ -348,7 +348,7 @@ def _section(rows: list[dict[str, Any]], figure: str | None) -> str:
 
 def measured_margins(scenario: str, fmu_dir: Path | None, omega: float) -> list[dict[str, Any]]:
     """Margins per bearing axis of ``scenario``'s loop measured through its FMUs at hover and spin
-    ``omega`` (:func:`orchestrator.margins.measure_margins`, ISO 14839-3 multisine)."""
+    ``omega`` (:func:`orchestrator.paper.margins.measure_margins`, ISO 14839-3 multisine)."""
     from .margins import measure_margins
 
     res = measure_margins(scenario, fmu_dir, speeds=(omega,), amplitudes=(2.0,))
@@ -405,7 +405,7 @@ def run_pid_comparison(out_dir: Path | str, fmu_dir: Path | str | None = None,
 def pid_comparison_from_saved(out_dir: Path | str, fmu_dir: Path | str | None = None,
                               variants: tuple[Variant, ...] = COMPARISON_RUNS) -> ComparisonResult:
     """:func:`run_pid_comparison` from the runs it saved in ``<out>/pid-comparison/<key>/``
-    (``orchestrate report``; nothing simulated, :func:`orchestrator.analysis.load_saved_run`;
+    (``orchestrate report``; nothing simulated, :func:`orchestrator.paper.analysis.load_saved_run`;
     measured margins from the saved ``pid-comparison.json``).
 
     Raises

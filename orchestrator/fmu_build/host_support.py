@@ -16,7 +16,7 @@ from pathlib import Path
 
 __all__ = ["RUNTIME_PACKAGES", "HostSupport", "detect_host_support"]
 
-log = logging.getLogger("orchestrator.embedding")
+log = logging.getLogger("orchestrator.fmu_build.embedding")
 
 #: Third-party packages the slaves import at run time (PythonFMU itself is bundled into the FMU);
 #: numba is optional (without it the kernels run as plain Python).

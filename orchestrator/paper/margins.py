@@ -65,8 +65,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from maglev_control.pid_loop import ISO_ZONES, iso_zone, sampled_shaft
 
-from .master import Master, ProgressCallback
-from .scenario import Scenario, VariableRef, load_scenario
+from ..master import Master, ProgressCallback
+from ..scenario import Scenario, VariableRef, load_scenario
 
 __all__ = ["AXES", "AxisSensitivity", "Injection", "MarginsResult", "Multisine", "closed_loop_response",
            "design_multisine", "injection_for", "margins_table", "markdown_table", "measure_margins",
@@ -309,8 +309,8 @@ _HOVER_ZERO = ("X_0", "Y_0", "Z_0", "psi_0", "theta_0")
 
 
 def _interfaces(scenario: Scenario) -> dict[str, Any]:
-    from .fmu_interface import read_interface
-    from .mapping import mapped_interface
+    from ..fmu_interface import read_interface
+    from ..mapping import mapped_interface
 
     return {inst.name: mapped_interface(read_interface(inst.fmu), inst.mapping) for inst in scenario.instances}
 
@@ -575,7 +575,7 @@ def markdown_table(result: MarginsResult) -> str:
 def plot_sensitivity(result: MarginsResult, path: Path, title: str = "") -> Path:
     """Bode magnitude of ``S`` per axis [dB] over frequency [Hz] (log axis), one panel per speed,
     with the ISO 14839-3 zone limits drawn."""
-    from .plots import pyplot
+    from ..plots import pyplot
 
     plt = pyplot()
     speeds = list(dict.fromkeys(e.omega for e in result.main()))

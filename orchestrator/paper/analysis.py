@@ -1,7 +1,7 @@
 """A scenario run and analysed into its result folder, or loaded back from it.
 
 Every run of ``orchestrate run`` and ``orchestrate paper`` (the report's runs and the runs of
-its sections, :mod:`orchestrator.pid_comparison`, :mod:`orchestrator.unbalance`) goes through
+its sections, :mod:`orchestrator.paper.pid_comparison`, :mod:`orchestrator.paper.unbalance`) goes through
 :func:`run_and_analyse`: the scenario by name (:func:`load_run`, built-in, a file or one of
 :data:`VARIANT_RUNS`), run by the master into a :class:`~orchestrator.results.ResultStage`
 and analysed there (:func:`analyse_run`: metrics JSON, status, PNG) before it replaces the
@@ -16,15 +16,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from .clearance import clearance_warnings
-from .errors import Interrupted, MasterError
-from .master import run_scenario
-from .metrics import compute_metrics, validate_metrics_spec, write_metrics
-from .plots import held_columns, plot_run
-from .results import ResultStage, failure_reason, writer_lock
-from .run_result import RunResult
-from .scenario import Scenario, load_scenario
-from .status import RunStatus, classify_run
+from ..clearance import clearance_warnings
+from ..errors import Interrupted, MasterError
+from ..master import run_scenario
+from ..metrics import compute_metrics, validate_metrics_spec, write_metrics
+from ..plots import held_columns, plot_run
+from ..results import ResultStage, failure_reason, writer_lock
+from ..run_result import RunResult
+from ..scenario import Scenario, load_scenario
+from ..status import RunStatus, classify_run
 
 __all__ = ["AnalysedRun", "VARIANT_RUNS", "analyse_run", "load_run", "load_saved_run", "run_and_analyse",
            "run_into", "variant_overrides"]
@@ -63,8 +63,8 @@ class AnalysedRun:
 def _units(scenario: Scenario) -> dict[str, str]:
     """``{"instance.variable": unit}`` from the FMUs' model descriptions, for a mapped FMU
     (``[fmus.<name>.map]``) in the units of the map, as the values are recorded."""
-    from .fmu_interface import read_interface
-    from .mapping import mapped_interface
+    from ..fmu_interface import read_interface
+    from ..mapping import mapped_interface
 
     units: dict[str, str] = {}
     for inst in scenario.instances:
@@ -75,7 +75,7 @@ def _units(scenario: Scenario) -> dict[str, str]:
 
 
 def _model_names(scenario: Scenario) -> dict[str, str]:
-    from .fmu_interface import read_interface
+    from ..fmu_interface import read_interface
 
     return {inst.name: read_interface(inst.fmu).model_name for inst in scenario.instances}
 
@@ -209,8 +209,8 @@ def load_saved_run(folder: Path | str, fmu_dir: Path | str | None = None) -> Ana
     ValueError
         If ``folder`` is not a complete run's result folder.
     """
-    from .provenance import find_run, replot
-    from .recorder import read_csv
+    from ..provenance import find_run, replot
+    from ..recorder import read_csv
 
     files, _, _ = find_run(folder)
     scenario = load_scenario(files.scenario, fmu_dir)
