@@ -35,7 +35,7 @@ from pathlib import Path
 
 __all__ = ["HandoffReport", "check_fmu"]
 
-_HOST = Path(__file__).resolve().parent / "stdlib_host.py"
+_HOST = Path(__file__).resolve().parents[1] / "stdlib_host.py"
 
 
 @dataclass

@@ -17,7 +17,7 @@ from orchestrator.provenance import project_version
 
 def test_default_fmu_dir_is_the_checkouts_whatever_the_current_directory(tmp_path: Path,
                                                                         monkeypatch: pytest.MonkeyPatch) -> None:
-    root = Path(build.__file__).resolve().parent.parent
+    root = Path(build.__file__).resolve().parents[2]
     monkeypatch.chdir(tmp_path)
     assert build.default_build_dir() == root / "build" / "fmu"
     # an installed copy (no checkout around the package): the user cache, one set per version
