@@ -121,6 +121,26 @@ static int version_matches(const char *version) {
            !(version[n] >= '0' && version[n] <= '9');
 }
 
+/* 1 if the process's Python runtime is the version this FMU was built for; its version goes
+ * to `shown` for the message.  Py_Version (Python 3.11 on, a constant) is read where it
+ * exists: Py_GetVersion() formats its answer into one static buffer at every call, so with two
+ * FMUs (two loaders, two locks) instantiated at once by two threads, one could read the buffer
+ * half rewritten by the other ("3.11.7 (main, May  9" failed the check in 1 of 40 runs). */
+static int runtime_version_matches(char *shown, size_t size) {
+    const unsigned long *hex = (const unsigned long *)dlsym(RTLD_DEFAULT, "Py_Version");
+    if (hex != NULL) {
+        unsigned long v = *hex;
+        char major_minor[32];
+        snprintf(shown, size, "%lu.%lu.%lu", (v >> 24) & 0xffUL, (v >> 16) & 0xffUL, (v >> 8) & 0xffUL);
+        snprintf(major_minor, sizeof major_minor, "%lu.%lu", (v >> 24) & 0xffUL, (v >> 16) & 0xffUL);
+        return strcmp(major_minor, MAGLEV_PY_VERSION) == 0;
+    }
+    const char *(*get_version)(void) = (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
+    const char *version = get_version ? get_version() : NULL;
+    snprintf(shown, size, "%.20s", version ? version : "unknown");
+    return version_matches(shown);
+}
+
 /* sudo-style safe path: the file and every parent folder up to "/" exist, are owned by root
  * or by the effective user, and are not writable by group or others.  Checked on the
  * symlink-free path (realpath), which is also what gets dlopen()ed. */
@@ -259,16 +279,14 @@ static const MaglevBridge *the_bridge(const HostLogger *log, const char *functio
                      MAGLEV_PY_VERSION, MAGLEV_PY_VERSION, MAGLEV_PY_VERSION);
             return NULL;
         }
-        const char *(*get_version)(void) =
-            (const char *(*)(void))dlsym(RTLD_DEFAULT, "Py_GetVersion");
-        const char *version = get_version ? get_version() : NULL;
-        if (!version_matches(version)) {
+        char version[32];
+        if (!runtime_version_matches(version, sizeof version)) {
             pthread_mutex_unlock(&g_lock);
             host_log(log, fmi2Error,
                      "%s: the FMU %s was built for Python %s but the Python runtime "
-                     "of this process is %.20s; run the host with a Python %s interpreter (or, "
+                     "of this process is %s; run the host with a Python %s interpreter (or, "
                      "for a C host, set MAGLEV_LIBPYTHON to a libpython%s.so.1.0)",
-                     function, MAGLEV_MODEL_IDENTIFIER, MAGLEV_PY_VERSION, version ? version : "unknown",
+                     function, MAGLEV_MODEL_IDENTIFIER, MAGLEV_PY_VERSION, version,
                      MAGLEV_PY_VERSION, MAGLEV_PY_VERSION);
             return NULL;
         }
