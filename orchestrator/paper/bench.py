@@ -274,6 +274,7 @@ def cold_start_once(plant: Path, controller: Path, env: Mapping[str, str] | None
     RuntimeError
         If the process fails.
     """
+    plant, controller = Path(plant).resolve(), Path(controller).resolve()   # the process runs elsewhere
     with tempfile.TemporaryDirectory(prefix="maglev_cold_") as tmp:
         t0 = _clock()
         done = subprocess.run([sys.executable, "-c", COLD_START_SCRIPT, str(plant), str(controller)],
@@ -342,6 +343,7 @@ def _c_host_cold(exe: Path, plant: Path, controller: Path, work: Path) -> dict[s
 def cold_start(fmu_dir: Path, repeats: int = 3, c_host: bool = True) -> dict[str, Any]:
     """Cold start of plant + controller, current and voltage pairs (module docstring): the
     median of ``repeats`` fresh processes and each run's split."""
+    fmu_dir = Path(fmu_dir).resolve()      # the fresh processes run in temporary folders
     out: dict[str, Any] = {"repeats": repeats, "fmpy": [], "c_host": []}
     with tempfile.TemporaryDirectory(prefix="maglev_cold_") as tmp:
         exe = _c_host_exe(Path(tmp)) if c_host else None

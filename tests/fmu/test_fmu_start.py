@@ -226,3 +226,16 @@ def test_shipped_kernel_cache_is_deterministic(fmu_paths: dict[str, Path], tmp_p
     assert shipped and set(shipped) == set(fresh)
     assert all(shipped[n] == fresh[n] for n in shipped), [n for n in shipped if shipped[n] != fresh[n]]
     assert _package_dir("maglev_shaft")      # the sources the FMUs bundle are this checkout's
+
+
+def test_bench_cold_start_takes_fmu_paths_relative_to_the_current_folder(
+        fmu_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``orchestrate bench --fmu-dir build/fmu``: the fresh processes of the cold start run in
+    temporary folders, so the paths are made absolute first (they were passed on as given, and
+    the first process could not find the FMU)."""
+    from orchestrator.paper.bench import cold_start_once
+
+    monkeypatch.chdir(fmu_dir.parent)
+    rel = Path(fmu_dir.name)
+    res = cold_start_once(rel / "ShaftPlantCurrent.fmu", rel / "ShaftControllerCurrent.fmu")
+    assert res["total_s"] > 0.0 and res["process_s"] >= res["total_s"]
