@@ -289,8 +289,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     fmu_dir = _ensure_fmus(args.fmu_dir)
     sweep = load_sweep(args.spec, fmu_dir)
     level = logging.getLogger().getEffectiveLevel()
+    from .paper.clearance import clearance_warnings
+
     res = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler,
-                    retry_failed=args.retry_failed, log_level=max(level, logging.WARNING))
+                    retry_failed=args.retry_failed, log_level=max(level, logging.WARNING),
+                    checks=(clearance_warnings,))
     log.info("sweep %s: %d run(s) done (%.2f runs/s on %s), %d skipped; %s", sweep.name,
              res.ran, res.runs_per_second, res.backend, res.skipped, res.summary())
     print(res.table)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeAlias
@@ -109,6 +109,13 @@ class FmuInterface:
     model_name, model_identifier, guid, generation_tool : str
     variables : Mapping[str, VariableInfo]
         By name, in the order of the XML.
+    declared : Mapping[str, str]
+        What the FMU declares for the master to check, by the names of the variables that carry
+        it: the attributes of its ``maglev-shaft-fmi`` tool annotation (FMI 2.0
+        ``<VendorAnnotations>``, FMI 3.0 ``<Annotations>``; :data:`maglev_fmi.ANNOTATION_TOOL`),
+        empty for an FMU without one.  Keys: ``samplingPeriod`` (the parameter the communication
+        step must divide), ``modelFingerprint`` and ``bundleFingerprint`` (String constants that
+        must agree between the FMUs of one process).
     """
 
     path: Path
@@ -118,6 +125,13 @@ class FmuInterface:
     guid: str
     generation_tool: str
     variables: Mapping[str, VariableInfo]
+    declared: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}))
+
+    def declared_variable(self, key: str) -> VariableInfo | None:
+        """The variable that :attr:`declared` names under ``key``, or ``None`` (no such
+        declaration, or it names no variable of the FMU)."""
+        name = self.declared.get(key)
+        return None if name is None else self.variables.get(name)
 
     def by_causality(self, causality: str) -> list[VariableInfo]:
         """Variables of one causality, in XML order."""
@@ -190,11 +204,38 @@ def read_interface(path: Path) -> FmuInterface:
     iface = FmuInterface(path=path, fmi_version=md.fmiVersion, model_name=str(md.modelName),
                          model_identifier=str(md.coSimulation.modelIdentifier), guid=str(md.guid),
                          generation_tool=str(md.generationTool or ""),
-                         variables=MappingProxyType(variables))
+                         variables=MappingProxyType(variables),
+                         declared=MappingProxyType(_tool_annotation(path)))
     _INTERFACE_CACHE[key] = iface
     return iface
 
 
+
+
+def _tool_annotation(path: Path) -> dict[str, str]:
+    """The attributes of the ``<Interface>`` in the FMU's ``maglev-shaft-fmi`` annotation (FMI 2.0
+    ``<VendorAnnotations><Tool name>``, FMI 3.0 ``<Annotations><Annotation type>``), ``{}`` if
+    it has none.  FMPy's model description does not keep annotations, so the XML is read here
+    (after FMPy has read and validated it)."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    from maglev_fmi import ANNOTATION_ELEMENT, ANNOTATION_TOOL
+
+    try:
+        if path.is_dir():
+            text = (path / "modelDescription.xml").read_bytes()
+        else:
+            with zipfile.ZipFile(path) as zf:
+                text = zf.read("modelDescription.xml")
+        root = ET.fromstring(text)
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return {}
+    for tool in [*root.findall("VendorAnnotations/Tool"), *root.findall("Annotations/Annotation")]:
+        if ANNOTATION_TOOL in (tool.get("name"), tool.get("type")):
+            element = tool.find(ANNOTATION_ELEMENT)
+            return dict(element.attrib) if element is not None else {}
+    return {}
 
 
 def _limit_of(v: Any, which: str) -> str | None:

@@ -277,9 +277,11 @@ def mapped_interface(iface: FmuInterface, mapping: Mapping[str, VariableMap]) ->
             variables[m.name] = dataclasses.replace(var, name=m.name, unit=m.unit, start=start,
                                                     description=f"{var.description} "
                                                                 f"(mapped: {m.describe()})".strip())
+    declared = {key: by_fmu[name].name if name in by_fmu else name for key, name in iface.declared.items()}
     return FmuInterface(path=iface.path, fmi_version=iface.fmi_version, model_name=iface.model_name,
                         model_identifier=iface.model_identifier, guid=iface.guid,
-                        generation_tool=iface.generation_tool, variables=MappingProxyType(variables))
+                        generation_tool=iface.generation_tool, variables=MappingProxyType(variables),
+                        declared=MappingProxyType(declared))
 
 
 def fmu_value(mapping: Mapping[str, VariableMap], name: str, value: Any) -> Any:

@@ -55,10 +55,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
 
-from maglev_shaft.arrays import Array
-
 from .errors import ScenarioError
 from .schema import check_keys, close_matches, type_name
+
+#: a real array of recorded samples (the runtime's own alias: it imports nothing of the shaft)
+Array = NDArray[np.float64]
 
 __all__ = ["METRICS_SETTABLE", "compute_metrics", "lag_by_cross_correlation", "transition_delays",
            "validate_metrics_spec", "write_metrics"]

@@ -8,7 +8,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from maglev_shaft.arrays import Array
+from .metrics import Array
 
 __all__ = ["PLOT_KINDS", "SAMPLED_MODELS", "SWEEP_METRICS", "fig4_limits", "held_columns", "metric_label",
            "pyplot", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep", "plot_timeseries",

@@ -583,7 +583,8 @@ def _parse_parameters(ctx: TableReader, inst: Mapping[str, Any], inst_name: str,
             params[pname] = coerce_value(var, pvalue, pwhere)
         except ScenarioError as exc:
             raise ctx.error(str(exc)) from None
-        problem = _sampling_period_problem(inst_name, var, params[pname], step_size)
+        problem = (_sampling_period_problem(inst_name, var, params[pname], step_size)
+                   if iface.declared.get("samplingPeriod") == pname else None)
         if problem:
             raise ctx.error(f"{pwhere}: {problem}")
     return params
@@ -851,21 +852,20 @@ def _check_kinds(ctx: TableReader, where: str, src: VariableRef, svar: VariableI
 
 def _sampling_period_problem(instance: str, var: VariableInfo, value: Value | None,
                              h: float) -> str | None:
-    """What is wrong with the sampling period ``Ta`` of an instance, or None.
-
-    Applies to a numeric parameter named ``Ta``: it must be a finite number > 0 and an
-    integer multiple of the communication step ``h`` (docs/design.md section 7).
+    """What is wrong with the sampling period of an instance (the numeric parameter ``var``
+    that its FMU declares as its ``samplingPeriod``), or None: it must be a finite number > 0
+    and an integer multiple of the communication step ``h`` (docs/design.md section 7).
     """
-    if (var.name != "Ta" or var.causality != "parameter" or var.kind not in ("float", "int")
+    if (var.causality != "parameter" or var.kind not in ("float", "int")
             or value is None or isinstance(value, (bool, str))):
         return None
-    ta = float(value)
+    ta, name = float(value), var.name
     if not (math.isfinite(ta) and ta > 0.0):
-        return f"the sampling period Ta = {ta!r} s of instance {instance} must be > 0"
+        return f"the sampling period {name} = {ta!r} s of instance {instance} must be > 0"
     n = on_grid(ta, h)
     if n is None or n < 1:
-        return (f"communication step h = {h!r} s does not divide Ta = {ta!r} s of instance "
-                f"{instance} (Ta/h = {ta / h!r}); choose step_size = Ta/N for an integer N >= 1")
+        return (f"communication step h = {h!r} s does not divide {name} = {ta!r} s of instance "
+                f"{instance} ({name}/h = {ta / h!r}); choose step_size = {name}/N for an integer N >= 1")
     return None
 
 
@@ -873,13 +873,15 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
     """Checks that need the FMUs of every instance (also run by the master before it starts).
 
     * the step grid: ``stop_time`` and every event time are multiples of ``step_size``;
-    * sampling periods: an instance with a parameter ``Ta`` (start value or the scenario's
-      value) needs ``Ta / step_size`` to be an integer (relative tolerance :data:`GRID_RTOL`);
-    * fingerprints: every FMU that declares a String local constant ``model_sha256`` must
-      declare the same value (FMUs in one process share one Python interpreter, so their
-      bundled model modules must be identical; docs/design.md section 10), and a Python
-      module bundled by several FMUs (their ``bundle_sha256``) must have the same SHA-256 in
-      each (:func:`orchestrator.fmu_build.embedding.bundle_mismatch`);
+    * sampling periods: an instance whose FMU declares a sampling period
+      (:attr:`FmuInterface.declared` ``samplingPeriod``, e.g. ``Ta``; start value or the
+      scenario's value) needs ``Ta / step_size`` to be an integer (relative tolerance
+      :data:`GRID_RTOL`);
+    * fingerprints: every FMU that declares a model fingerprint (``modelFingerprint``, a String
+      constant such as ``model_sha256``) must declare the same value (FMUs in one process share
+      one Python interpreter, so their bundled model modules must be identical; docs/design.md
+      section 10), and a Python module bundled by several FMUs (their ``bundleFingerprint``)
+      must have the same SHA-256 in each (:func:`orchestrator.fmu_build.embedding.bundle_mismatch`);
     * units: connected variables have the same unit (a mapping converts between units, :mod:`orchestrator.mapping`).
 
     Raises
@@ -895,21 +897,21 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
             raise ScenarioError(f"event {ev.variable} at step {ev.step} lies outside the run "
                                 f"(0..{scenario.n_steps})")
     for inst in scenario.instances:
-        var = interfaces[inst.name].variables.get("Ta")
+        var = interfaces[inst.name].declared_variable("samplingPeriod")
         if var is None:
             continue
-        problem = _sampling_period_problem(inst.name, var, inst.parameters.get("Ta", var.start_value()), h)
+        problem = _sampling_period_problem(inst.name, var, inst.parameters.get(var.name, var.start_value()), h)
         if problem:
             raise ScenarioError(problem)
-    hashes: dict[str, str] = {}
+    hashes: dict[str, tuple[str, str]] = {}
     for inst in scenario.instances:
-        var = interfaces[inst.name].variables.get("model_sha256")
-        if (var is not None and var.kind == "string" and var.causality == "local"
-                and var.variability == "constant" and var.start is not None):
-            hashes[inst.name] = var.start
-    if len(set(hashes.values())) > 1:
-        listing = ", ".join(f"{n} ({interfaces[n].path.name}): {v[:16]}" for n, v in hashes.items())
-        raise ScenarioError(f"the FMUs bundle different models (model_sha256 differs: {listing}); "
+        var = interfaces[inst.name].declared_variable("modelFingerprint")
+        if var is not None and var.kind == "string" and var.variability == "constant" and var.start is not None:
+            hashes[inst.name] = (var.name, var.start)
+    if len({v for _, v in hashes.values()}) > 1:
+        listing = ", ".join(f"{n} ({interfaces[n].path.name}): {v[:16]}" for n, (_, v) in hashes.items())
+        names = "/".join(sorted({name for name, _ in hashes.values()}))
+        raise ScenarioError(f"the FMUs bundle different models ({names} differs: {listing}); "
                             "FMUs in one process share one Python interpreter, so they must be "
                             "built from one checkout (run `orchestrate build`)")
     from maglev_fmi import parse_bundle_listing
@@ -918,7 +920,7 @@ def check_compatibility(scenario: Scenario, interfaces: Mapping[str, FmuInterfac
 
     bundles = {inst.name: (interfaces[inst.name].path.name, parse_bundle_listing(var.start))
                for inst in scenario.instances
-               if (var := interfaces[inst.name].variables.get("bundle_sha256")) is not None
+               if (var := interfaces[inst.name].declared_variable("bundleFingerprint")) is not None
                and var.kind == "string" and var.variability == "constant" and var.start}
     mismatch = bundle_mismatch(bundles)
     if mismatch:

@@ -172,3 +172,20 @@ def test_readme_commands_exist_and_stay_short() -> None:
     assert shown and shown <= verbs, shown - verbs
     for script in re.findall(r"python (examples/\S+\.py)", text):
         assert (ROOT / script).is_file(), script
+
+
+def test_the_interface_reference_is_generated_from_the_declarations() -> None:
+    """docs/interface.md is what ``python -m orchestrator.fmu_build.interface_doc`` writes, and
+    every port of every declaration is in it (a port added and not regenerated fails here)."""
+    from orchestrator.fmu_build.build import FMU_SPECS, slave_class
+    from orchestrator.fmu_build.interface_doc import render
+
+    text = (ROOT / "docs" / "interface.md").read_text(encoding="utf-8")
+    assert text == render(), ("docs/interface.md is stale: "
+                              "python -m orchestrator.fmu_build.interface_doc > docs/interface.md")
+    for spec in FMU_SPECS:
+        decl = slave_class(spec).interface_declaration()
+        assert decl.model_name == spec.model_name
+        section = text.split(f"## {spec.model_name}\n", 1)[1].split("\n## ", 1)[0]
+        for port in decl.ports:
+            assert f"| {port.causality} | `{port.name}` | {port.unit} |" in section

@@ -9,7 +9,6 @@ class ShaftControllerCurrent(ControllerSlaveBase):
     description = ("Discrete-time flatness-based controller (mean-value or quasi-continuous "
                    "discretization) with disturbance-extended complex observers for the levitated "
                    "shaft; coil currents out (von Loewis, Rudolph, Woittennek, sections 3-5)")
-    coil_output = ("i", "A", "current")
 
 
 pin_slave_module(__name__)  # PythonFMU 0.7 reference-count work-around (maglev_fmi)

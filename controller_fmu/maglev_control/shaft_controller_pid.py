@@ -17,7 +17,6 @@ class ShaftControllerPID(ControllerSlaveBase):
                    "sampled sensitivity per axis (ISO 14839-3) or by pole placement; coil currents out; same "
                    "interface as ShaftControllerCurrent (baseline for the flatness-based control of von Loewis, "
                    "Rudolph, Woittennek)")
-    coil_output = ("i", "A", "current")
     mode = "pid"
     s0: float       # FMI parameter (declared by the base class from the parameter table)
 

@@ -8,29 +8,22 @@ from maglev_control.controller import Measurement
 from maglev_control.slave import ControllerSlaveBase
 from maglev_control.voltage import VoltageFlatnessController
 from maglev_fmi import pin_slave_module
-from maglev_shaft import COILS
 
 
 class ShaftControllerVoltage(ControllerSlaveBase):
-    """Discrete flatness-based controller for the voltage-controlled shaft (paper section 6)."""
+    """Discrete flatness-based controller for the voltage-controlled shaft (paper section 6);
+    interface :func:`maglev_control.interface.controller_declaration` ``("voltage")``."""
 
     description = ("Discrete-time flatness-based controller with flux prediction and smooth bias "
                    "allocation for the voltage-controlled levitated shaft; coil voltages out "
                    "(von Loewis, Rudolph, Woittennek, section 6)")
-    coil_output = ("u", "V", "voltage")
     mode = "voltage"
-    nonfinite_inputs_ok = ControllerSlaveBase.nonfinite_inputs_ok | frozenset(f"i_{c}" for c in COILS)
 
-    def _declare_extra_inputs(self) -> None:
-        self._current_inputs = [f"i_{c}" for c in COILS]
-        for c in COILS:
-            self.declare(f"i_{c}", "input", "A", f"measured current of coil {c}", 0.0)
-        self._read_currents = operator.attrgetter(*self._current_inputs)
-
-    def _declare_extra_outputs(self) -> None:
-        self._wanted_names = [f"i_wanted_{c}" for c in COILS]
-        for c, name in zip(COILS, self._wanted_names, strict=True):
-            self.declare(name, "output", "A", f"current of coil {c} wanted at the end of the current period", 0.0)
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        decl = self._declaration
+        self._read_currents = operator.attrgetter(*decl.layout("current"))
+        self._wanted_names = decl.layout("wanted")
 
     def _measurement(self) -> Measurement:
         y = super()._measurement()

@@ -4,6 +4,8 @@ Every FMU of the project is a subclass of :class:`ModelSlave`.  The package, by 
 
 * :mod:`maglev_fmi.slave`: :class:`ModelSlave`, its hooks, the FMI entry points and how a
   refusal reaches the host (module docstring there);
+* :mod:`maglev_fmi.declaration`: an FMU's interface (parameters, ports, sampling period),
+  declared once;
 * :mod:`maglev_fmi.states`: the FMI state machine, declared once (also for the native wrapper);
 * :mod:`maglev_fmi.access`: ``fmi2Get*``/``fmi2Set*``, planned once per list of value references;
 * :mod:`maglev_fmi.fmu_state`: FMU states and the check of deserialized bytes;
@@ -16,6 +18,7 @@ Every FMU of the project is a subclass of :class:`ModelSlave`.  The package, by 
 from __future__ import annotations
 
 from .bundle import BUNDLE_FILE, bundle_listing, parse_bundle_listing, read_bundle
+from .declaration import ANNOTATION_ELEMENT, ANNOTATION_TOOL, FmuDeclaration, Port
 from .errors import (
     FmiCallError,
     FmiStateError,
@@ -31,7 +34,8 @@ from .slave import ModelSlave
 from .units import UNIT_DEFINITIONS
 from .variables import VariableDecl
 
-__all__ = ["ModelSlave", "VariableDecl", "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
+__all__ = ["ModelSlave", "FmuDeclaration", "Port", "ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "VariableDecl",
+           "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
            "FmiStateError", "VariableAccessError", "VariableTypeError", "StepSizeError",
            "InitializationError", "RestoreError", "BUNDLE_FILE", "fmi_log_escape", "read_bundle", "bundle_listing",
            "parse_bundle_listing"]

@@ -86,6 +86,7 @@ from pythonfmu.enums import Fmi2Status
 from . import states
 from .access import PlannedAccess
 from .bundle import bundle_listing, read_bundle
+from .declaration import FmuDeclaration
 from .errors import FmiCallError, FmiStateError, InitializationError, StepSizeError, fmi_log_escape, one_line
 from .fmu_state import FmuStates
 from .refcount import pin_slave_module
@@ -121,9 +122,6 @@ class ModelSlave(PlannedAccess, FmuStates):
 
     #: Set by subclasses: short description written to ``modelDescription.xml``.
     description: ClassVar[str] = ""
-    #: Real inputs that may be NaN/Inf (handled by the slave, e.g. a failed sensor);
-    #: every other non-finite input makes ``do_step`` refuse the step.
-    nonfinite_inputs_ok: ClassVar[frozenset[str]] = frozenset()
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=1.0e-3)
     author = "maglev-shaft-fmi contributors"
     license = "MIT"
@@ -143,6 +141,7 @@ class ModelSlave(PlannedAccess, FmuStates):
         self._accepted_step = math.nan             # last step size that passed the checks
         self._initial_build: Optional[tuple[tuple[Any, ...], Optional[str]]] = None
         self._describing = False                   # to_xml reads start values (allowed there)
+        self._sampling_period: Optional[str] = None
 
     # ------------------------------------------------------------------ declaration
     def declare(self, name: str, causality: str, unit: Optional[str], description: str,
@@ -150,8 +149,10 @@ class ModelSlave(PlannedAccess, FmuStates):
                 getter: Optional[Callable[[], Any]] = None,
                 setter: Optional[Callable[[Any], None]] = None,
                 enumeration: Optional[tuple[str, Sequence[tuple[str, str]]]] = None,
-                minimum: Optional[float] = None, maximum: Optional[float] = None) -> None:
-        """Declare one FMI variable held in the attribute ``name``.
+                minimum: Optional[float] = None, maximum: Optional[float] = None,
+                nonfinite_ok: bool = False) -> None:
+        """Declare one FMI variable held in the attribute ``name`` (the FMUs declare theirs with
+        :meth:`declare_interface`).
 
         Parameters
         ----------
@@ -178,6 +179,9 @@ class ModelSlave(PlannedAccess, FmuStates):
             The allowed range of a Real, Integer or Enumeration (an Enumeration defaults to its
             items' values): written as ``min``/``max`` into ``modelDescription.xml`` by the build;
             a set outside it is refused and changes nothing.
+        nonfinite_ok : bool
+            A Real input that may be NaN or Inf (handled by the model, e.g. a failed sensor);
+            every other non-finite Real input makes ``fmi2DoStep`` refuse the step.
         """
         if (kind == "Enumeration") != (enumeration is not None):
             raise ValueError(f"{name}: an Enumeration needs its items, and only an Enumeration has items")
@@ -208,8 +212,38 @@ class ModelSlave(PlannedAccess, FmuStates):
         cls = KIND_CLASS[kind]
         self.register_variable(cls(name, **var_kw))
         self.variable_decls[name] = VariableDecl(name, unit, causality, enum_info, minimum, maximum)
-        if causality == "input" and kind == "Real" and name not in self.nonfinite_inputs_ok:
+        if causality == "input" and kind == "Real" and not nonfinite_ok:
             self._input_names.append(name)
+
+    def declare_interface(self, declaration: FmuDeclaration) -> None:
+        """Declare the FMU's parameters, then its ports, in the order of ``declaration`` (the
+        order of the value references), and remember its sampling period
+        (:meth:`interface_annotation`)."""
+        for p in declaration.parameters:
+            self.declare(p.name, "parameter", p.unit, p.description, p.default, kind=p.kind,
+                         variability=p.variability, enumeration=p.enumeration, minimum=p.minimum,
+                         maximum=p.maximum)
+        for port in declaration.ports:
+            self.declare(port.name, port.causality, port.unit, port.description, port.start,
+                         nonfinite_ok=port.nonfinite_ok)
+        self._sampling_period = declaration.sampling_period
+
+    def interface_annotation(self) -> dict[str, str]:
+        """What the master checks of this FMU, by the names of the variables that carry it: the
+        build writes it into ``modelDescription.xml`` as the tool annotation
+        :data:`ANNOTATION_TOOL` (``orchestrator.fmu_interface`` reads it back).
+
+        * ``samplingPeriod``: the parameter ``Ta`` that the communication step must divide;
+        * ``modelFingerprint``, ``bundleFingerprint``: the fingerprints
+          (:meth:`declare_fingerprint`) that must agree between the FMUs of one process.
+        """
+        out = {}
+        if self._sampling_period is not None:
+            out["samplingPeriod"] = self._sampling_period
+        for key, name in (("modelFingerprint", "model_sha256"), ("bundleFingerprint", "bundle_sha256")):
+            if name in self.variable_decls:
+                out[key] = name
+        return out
 
     def declare_fingerprint(self, sha256: str) -> None:
         """Declare the fingerprints, String local constants; the master refuses to couple FMUs

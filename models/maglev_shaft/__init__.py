@@ -28,7 +28,7 @@ from . import (  # noqa: F401
     status,
 )
 from .contact import BACKUP_SPECS, BackupBearings
-from .geometry import POSITION_SENSORS, RADIAL_SENSORS, SENSOR_NAMES, SENSOR_UNITS
+from .geometry import POSITION_SENSORS, RADIAL_SENSORS, SENSOR_NAMES, SENSOR_SIGNALS, SENSOR_UNITS
 from .model import N_COILS, N_PAIRS, N_Q, Q_INDEX, ShaftModel
 from .parameters import COILS, PAIRS, PARAMETER_SPECS, ParameterError, ParameterSpec, ShaftParameters
 from .status import AirGapClosedError, SimulationError
@@ -49,6 +49,6 @@ MODEL_SHA256: str = _fingerprint()
 __all__ = [
     "AirGapClosedError", "BACKUP_SPECS", "BackupBearings", "COILS", "MODEL_SHA256", "N_COILS",
     "N_PAIRS", "N_Q", "PAIRS", "PARAMETER_SPECS", "POSITION_SENSORS", "ParameterError", "ParameterSpec",
-    "Q_INDEX", "RADIAL_SENSORS", "SENSOR_NAMES", "SENSOR_UNITS", "ShaftModel", "ShaftParameters",
+    "Q_INDEX", "RADIAL_SENSORS", "SENSOR_NAMES", "SENSOR_SIGNALS", "SENSOR_UNITS", "ShaftModel", "ShaftParameters",
     "SimulationError",
 ]

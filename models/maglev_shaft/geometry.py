@@ -13,15 +13,27 @@ from ._jit import njit
 from .arrays import Array
 from .layout import MODEL
 
-__all__ = ["POSITION_SENSORS", "RADIAL_SENSORS", "SENSOR_NAMES", "SENSOR_UNITS", "air_gap", "air_gaps",
+__all__ = ["POSITION_SENSORS", "RADIAL_SENSORS", "SENSOR_NAMES", "SENSOR_SIGNALS",
+           "SENSOR_UNITS", "air_gap", "air_gaps",
            "bearing_displacements", "bounded_air_gaps", "coil_displacements", "pair_displacements",
            "sensor_coordinates", "sensor_runout", "sensor_signals"]
 
-#: The measured signals: outputs of the plant FMUs and inputs of the controller FMUs of these
-#: names, in this order (axial position, the radial sensor signals (4), spin rate and angle).
-SENSOR_NAMES: tuple[str, ...] = ("X", "Y_mv", "Y_mh", "Z_mv", "Z_mh", "omega", "phi")
+#: The measured signals ``(name, unit, description)``: outputs of the plant FMUs and inputs of
+#: the controller FMUs of these names, in this order (axial position, the radial sensor signals
+#: (4), spin rate and angle).
+SENSOR_SIGNALS: tuple[tuple[str, str, str], ...] = (
+    ("X", "m", "measured axial position X"),
+    ("Y_mv", "m", "measured displacement in y at sensor plane v, Y_mv = Y + l_mv theta, eq. (4)"),
+    ("Y_mh", "m", "measured displacement in y at sensor plane h, Y_mh = Y - l_mh theta, eq. (4)"),
+    ("Z_mv", "m", "measured displacement in z at sensor plane v, Z_mv = Z - l_mv psi, eq. (4)"),
+    ("Z_mh", "m", "measured displacement in z at sensor plane h, Z_mh = Z + l_mh psi, eq. (4)"),
+    ("omega", "rad/s", "measured spin rate omega = phi'"),
+    ("phi", "rad", "measured spin angle phi"),
+)
+#: the names of :data:`SENSOR_SIGNALS`
+SENSOR_NAMES: tuple[str, ...] = tuple(name for name, _, _ in SENSOR_SIGNALS)
 #: the unit of each of :data:`SENSOR_NAMES`
-SENSOR_UNITS: tuple[str, ...] = ("m", "m", "m", "m", "m", "rad/s", "rad")
+SENSOR_UNITS: tuple[str, ...] = tuple(unit for _, unit, _ in SENSOR_SIGNALS)
 #: the position sensors of :data:`SENSOR_NAMES` (the first five)
 POSITION_SENSORS: tuple[str, ...] = SENSOR_NAMES[:5]
 #: the radial sensors of eq. (4), :func:`sensor_signals`

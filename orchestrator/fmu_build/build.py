@@ -36,7 +36,7 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
@@ -127,7 +127,8 @@ def _package_dir(name: str) -> Path:
     return Path(module.__file__).resolve().parent
 
 
-def _slave_class(spec: FmuSpec) -> type:
+def slave_class(spec: FmuSpec) -> Any:
+    """The slave class of ``spec`` (imported from this environment's packages)."""
     module = __import__(f"{spec.package}.{Path(spec.script).stem}", fromlist=["_"])
     return getattr(module, spec.model_name)
 
@@ -157,7 +158,7 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str,
     """
     from maglev_fmi import UNIT_DEFINITIONS, bundle_listing
 
-    slave = _slave_class(spec)(instance_name="build")
+    slave = slave_class(spec)(instance_name="build")
     units = {name: info.unit for name, info in slave.variable_decls.items()}
     enumerations = {name: info.enumeration for name, info in slave.variable_decls.items()
                     if info.enumeration is not None}
@@ -216,9 +217,25 @@ def _units_and_xml(spec: FmuSpec, xml_bytes: bytes, content_digest: str,
                 ET.SubElement(enum, "Item", name=item, value=str(value), description=description)
         root.insert(idx + 1, type_defs)
     _declare_dependencies(root, slave.initialization_dependencies())
+    _annotate(root, slave.interface_annotation())
     pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     # minidom leaves blank lines from the original pretty print; drop them
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
+
+
+def _annotate(root: ET.Element, attributes: Mapping[str, str]) -> None:
+    """Write what the master checks of the FMU (:meth:`maglev_fmi.ModelSlave.interface_annotation`)
+    as ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../></Tool>``, before
+    ``<ModelVariables>`` (fmi2ModelDescription.xsd order; a Tool holds one element)."""
+    from maglev_fmi import ANNOTATION_ELEMENT, ANNOTATION_TOOL
+
+    if not attributes:
+        return
+    annotations = ET.Element("VendorAnnotations")
+    tool = ET.SubElement(annotations, "Tool", name=ANNOTATION_TOOL)
+    ET.SubElement(tool, ANNOTATION_ELEMENT, dict(attributes))
+    idx = next(i for i, c in enumerate(root) if c.tag == "ModelVariables")
+    root.insert(idx, annotations)
 
 
 def _declare_dependencies(root: ET.Element, initial: Mapping[str, Sequence[str]]) -> None:

@@ -48,7 +48,8 @@ def fmi3_model_description(fmi2_xml: bytes) -> bytes:
     an independent variable ``time`` (FMI 3.0 requires one);
     ``<ModelStructure>``: ``<Outputs>``/``<InitialUnknowns>`` ``<Unknown index>`` ->
     ``<Output>``/``<InitialUnknown valueReference>``, dependencies as value references
-    (FMI 2.0 lists indices into ``<ModelVariables>``).
+    (FMI 2.0 lists indices into ``<ModelVariables>``); ``<VendorAnnotations>``' ``<Tool name>``
+    -> ``<Annotations>``' ``<Annotation type>``, with the same content.
 
     Raises
     ------
@@ -79,7 +80,7 @@ def fmi3_model_description(fmi2_xml: bytes) -> bytes:
         "hasEventMode": "false", "providesIntermediateUpdate": "false",
         "mightReturnEarlyFromDoStep": "false", "canReturnEarlyAfterIntermediateUpdate": "false"})
     known = {"CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
-             "DefaultExperiment", "ModelVariables", "ModelStructure"}
+             "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"}
     unknown = sorted({c.tag for c in root} - known)
     if unknown:
         raise ValueError(f"modelDescription.xml elements without an FMI 3.0 conversion: {unknown}")
@@ -128,6 +129,12 @@ def fmi3_model_description(fmi2_xml: bytes) -> bytes:
             if unknown_el.get("dependenciesKind") is not None:
                 attrs["dependenciesKind"] = unknown_el.get("dependenciesKind", "")
             ET.SubElement(structure, tag, attrs)
+    vendor = root.find("VendorAnnotations")
+    if vendor is not None:              # <Tool name> -> <Annotation type>, after <ModelStructure>
+        annotations = ET.SubElement(out, "Annotations")
+        for tool in vendor:
+            annotation = ET.SubElement(annotations, "Annotation", type=tool.get("name", ""))
+            annotation.extend(list(tool))
     pretty = minidom.parseString(ET.tostring(out, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
 

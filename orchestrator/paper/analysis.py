@@ -16,7 +16,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from ..clearance import clearance_warnings
 from ..errors import Interrupted, MasterError
 from ..master import run_scenario
 from ..metrics import compute_metrics, validate_metrics_spec, write_metrics
@@ -25,6 +24,7 @@ from ..results import ResultStage, failure_reason, writer_lock
 from ..run_result import RunResult
 from ..scenario import Scenario, load_scenario
 from ..status import RunStatus, classify_run
+from .clearance import clearance_warnings
 
 __all__ = ["AnalysedRun", "VARIANT_RUNS", "analyse_run", "load_run", "load_saved_run", "run_and_analyse",
            "run_into", "variant_overrides"]

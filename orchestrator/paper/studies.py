@@ -25,6 +25,7 @@ import numpy as np
 
 from ..plots import pyplot as _plt
 from ..sweep import SweepResult, load_sweep, run_sweep
+from .clearance import clearance_warnings
 
 __all__ = ["STUDY_SWEEPS", "StudyResults", "run_studies", "ta_section", "mismatch_section",
            "plot_ta_study", "plot_mismatch_study", "BREAKDOWN_FRACTION"]
@@ -380,7 +381,8 @@ def run_studies(out_dir: Path | str, fmu_dir: Path | str | None = None, *,
     for name in STUDY_SWEEPS:
         sw = load_sweep(name, fmu_dir, (overrides or {}).get(name))
         log.info("study %s: %d runs", name, len(sw.points))
-        results[name] = run_sweep(sw, folder, workers=workers, progress=progress, log_level=log_level)
+        results[name] = run_sweep(sw, folder, workers=workers, progress=progress, log_level=log_level,
+                                  checks=(clearance_warnings,))
     figures = {
         "ta-discretization": plot_ta_study(results["ta-discretization"].rows, folder / "ta-discretization.png"),
         "model-mismatch": plot_mismatch_study(results["model-mismatch"].rows, folder / "model-mismatch.png"),

@@ -38,12 +38,12 @@ import shutil
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,6 +51,9 @@ from ..errors import MasterError, SweepError
 from ..schema import one_line
 from .spec import RunPoint, Sweep, scenario_dict, sha256_hex
 from .table import Table, flatten_metrics, table_path
+
+if TYPE_CHECKING:
+    from ..master import PreRunCheck
 
 __all__ = ["SCHEDULER_TIMEOUT", "SweepResult", "check_scheduler", "execute_point", "run_sweep"]
 
@@ -74,16 +77,18 @@ class _Job:
     fmus: dict[str, _FmuFile]          # instance -> file
     summary: dict[str, tuple[str, str]]
     local: dict[str, str] = field(default_factory=dict)   # instance -> path on this worker
+    #: the master's pre-run checks of every run (module-level functions: they pickle by name)
+    checks: tuple[PreRunCheck, ...] = ()
 
 
-def _make_job(sweep: Sweep, ship: bool) -> _Job:
+def _make_job(sweep: Sweep, ship: bool, checks: Sequence[PreRunCheck] = ()) -> _Job:
     files: dict[str, _FmuFile] = {}
     for inst, path in sweep.fmus.items():
         data = Path(path).read_bytes()
         files[inst] = _FmuFile(str(path), sha256_hex(data), data if ship else None)
     return _Job(key=sweep.fingerprint[:16], base_raw=copy.deepcopy(dict(sweep.base_raw)),
                 base_dir=str(sweep.base.parent), label=sweep.base.name, fmus=files,
-                summary=dict(sweep.summary))
+                summary=dict(sweep.summary), checks=tuple(checks))
 
 
 #: Jobs known to this (worker) process, by key; runs in one process are serialized.
@@ -164,7 +169,6 @@ def execute_point(job: _Job, point: RunPoint) -> dict[str, Any]:
     dict
         The table row: fixed columns, variables, settings, summary and flattened metrics.
     """
-    from ..clearance import clearance_warnings
     from ..master import run_scenario
     from ..metrics import compute_metrics, validate_metrics_spec
     from ..scenario import scenario_from_dict
@@ -184,7 +188,7 @@ def execute_point(job: _Job, point: RunPoint) -> dict[str, Any]:
                 raw["fmus"][inst]["fmu"] = path
             scenario = scenario_from_dict(raw, base_dir=job.base_dir, label=job.label)
             try:
-                result = run_scenario(scenario, checks=(clearance_warnings,))
+                result = run_scenario(scenario, checks=job.checks)
             except MasterError as exc:
                 if exc.result is not None:
                     row["reached_time_s"] = _nan_to_none(exc.result.reached_time)
@@ -529,7 +533,7 @@ def _run_dask(job: _Job, points: list[RunPoint], scheduler: Any, on_row: RowCall
 def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
               scheduler: Any = None, retry_failed: bool = False, progress: bool = True,
               log_level: int | None = None,
-              on_row: RowCallback | None = None) -> SweepResult:
+              on_row: RowCallback | None = None, checks: Sequence[PreRunCheck] = ()) -> SweepResult:
     """Run the points of ``sweep`` not yet in its results table.
 
     Parameters
@@ -550,6 +554,10 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
         Logging level configured in local worker processes (``None``: not configured).
     on_row : callable, optional
         Called with every new row, after it is written.
+    checks : sequence of callables
+        The master's pre-run checks of every run (:data:`orchestrator.master.PreRunCheck`:
+        module-level functions, which reach worker processes by name); their warnings go to
+        the log.
 
     Returns
     -------
@@ -613,13 +621,13 @@ def run_sweep(sweep: Sweep, out_dir: Path | str, *, workers: int | None = None,
         if todo:
             log.info("sweep %s: %d run(s) on %s", sweep.name, len(todo), backend)
             if scheduler is not None:
-                _run_dask(_make_job(sweep, ship=True), todo, scheduler, record)
+                _run_dask(_make_job(sweep, True, checks), todo, scheduler, record)
             elif n_workers == 0:
-                job = _make_job(sweep, ship=False)
+                job = _make_job(sweep, False, checks)
                 for p in todo:
                     record(execute_point(job, p))
             else:
-                _run_pool(_make_job(sweep, ship=False), todo, n_workers, record, log_level)
+                _run_pool(_make_job(sweep, False, checks), todo, n_workers, record, log_level)
     finally:
         bar.close()
         table.compact(ids)

@@ -10,40 +10,18 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from maglev_fmi import ModelSlave
-from maglev_shaft import COILS, MODEL_SHA256, POSITION_SENSORS, SENSOR_NAMES, SENSOR_UNITS
+from maglev_fmi import FmuDeclaration, ModelSlave
+from maglev_shaft import MODEL_SHA256
 
-from .builder import INITIAL_STATE_SPECS, build_plant, plant_parameters
+from .builder import INITIAL_STATE_SPECS, build_plant
+from .interface import plant_declaration
 from .simulator import ShaftSimulator
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
 
-#: (name, unit, description) of the measured outputs, :data:`maglev_shaft.SENSOR_NAMES`
-_SENSOR_OUTPUTS = tuple(zip(SENSOR_NAMES, SENSOR_UNITS, (
-    "measured axial position X",
-    "measured displacement in y at sensor plane v, Y_mv = Y + l_mv theta, eq. (4)",
-    "measured displacement in y at sensor plane h, Y_mh = Y - l_mh theta, eq. (4)",
-    "measured displacement in z at sensor plane v, Z_mv = Z - l_mv psi, eq. (4)",
-    "measured displacement in z at sensor plane h, Z_mh = Z + l_mh psi, eq. (4)",
-    "measured spin rate omega = phi'",
-    "spin angle phi",
-), strict=True))
-_TRUTH_OUTPUTS = (
-    ("Y", "m", "true position Y of the centre of mass (diagnostics)"),
-    ("Z", "m", "true position Z of the centre of mass (diagnostics)"),
-    ("psi", "rad", "true tilt angle psi (diagnostics)"),
-    ("theta", "rad", "true tilt angle theta (diagnostics)"),
-    ("touchdown", "1", "1 while the shaft touches a backup bearing during the last step, else 0"),
-    ("P_loss", "W", "Joule losses sum_c R_c i_c^2 in the coils"),
-)
-
-
-#: the outputs _update_outputs writes, in its order
-_OUTPUT_ORDER = ("Y", "Z", "psi", "theta", "phi", "omega", *POSITION_SENSORS, "touchdown", "P_loss")
-
-
 class ShaftPlantBase(ModelSlave):
-    """Common FMI interface of both plant FMUs (docs/design.md section 8).
+    """Common FMI adapter of both plant FMUs; their interface is
+    :func:`maglev_plant.interface.plant_declaration` (docs/interface.md).
 
     Bound of the communication step: ``fmi2DoStep`` refuses a step longer than
     :attr:`max_substeps_per_step` Runge-Kutta sub-steps of ``h_max``, i.e. 0.1 s with the
@@ -57,39 +35,25 @@ class ShaftPlantBase(ModelSlave):
     sensor_dropout: int     # FMI input (declared in __init__)
     #: longest communication step in sub-steps ``h_max`` (see the class docstring)
     max_substeps_per_step: ClassVar[int] = 100
-    #: unit, symbol and meaning of the coil inputs
-    coil_input: ClassVar[tuple[str, str, str]] = ("i", "A", "current")
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.sim: ShaftSimulator | None = None
-        self._parameters = plant_parameters(self.mode)
-        for p in self._parameters:
-            self.declare(p.name, "parameter", p.unit, p.description, p.default, kind=p.kind,
-                         variability=p.variability, minimum=p.minimum,
-                         maximum=p.maximum)
-        sym, unit, what = self.coil_input
-        self._coil_inputs = [f"{sym}_{c}" for c in COILS]
-        for c, name in zip(COILS, self._coil_inputs, strict=True):
-            self.declare(name, "input", unit, f"coil {what} of coil {c}, held over the communication step", 0.0)
-        self.declare("D_phi", "input", "N.m", "motor torque D_phi about the spin axis, eq. (1f)", 0.0)
-        for axis in "xyz":
-            self.declare(f"F_dist_{axis}", "input", "N", f"external disturbance force at G along {axis}", 0.0)
-        for name, unit, desc in _SENSOR_OUTPUTS:
-            self.declare(name, "output", unit, desc, 0.0)
-        self._declare_extra_outputs()
-        for name, unit, desc in _TRUTH_OUTPUTS:
-            self.declare(name, "output", unit, desc, 0.0)
+        decl = self.interface_declaration()
+        self.declare_interface(decl)
         self.declare_fingerprint(MODEL_SHA256)
-        self._read_input_values = operator.attrgetter(*self._coil_inputs, "D_phi", "F_dist_x", "F_dist_y",
-                                                      "F_dist_z")
+        self._parameters = decl.parameters
+        self._coil_inputs = decl.layout("coil")
+        # the packed layouts: inputs (coil, torque, force) as ShaftSimulator.hold_inputs takes
+        # them; outputs as _update_outputs writes them
+        self._read_input_values = operator.attrgetter(*decl.layout("coil", "torque", "force"))
+        self._output_layout = decl.layout("truth", "sensor", "status")
+        self._current_outputs = decl.layout("current") if "current" in decl.groups else ()
 
-    # -- subclass extension points
-    def _declare_extra_outputs(self) -> None:
-        pass
-
-    def _update_extra_outputs(self, currents: np.ndarray) -> None:
-        """Outputs of a subclass; ``currents`` are the coil currents now [A]."""
+    @classmethod
+    def interface_declaration(cls) -> FmuDeclaration:
+        """The FMU's interface: :func:`maglev_plant.interface.plant_declaration` of its mode."""
+        return plant_declaration(cls.mode)
 
     # -- ModelSlave hooks
     def initialization_dependencies(self) -> dict[str, tuple[str, ...]]:
@@ -139,9 +103,11 @@ class ShaftPlantBase(ModelSlave):
         measured = true if dropout == 0 and self.sensors.ideal else (
             self.sensors.measure(np.array(true), dropout).tolist())
         currents = sim.coil_currents()
-        vars(self).update(zip(_OUTPUT_ORDER, [Y, Z, psi, theta, phi, float(sim.x[11])] + measured + [
+        # truth (Y, Z, psi, theta), sensor (X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi), status
+        vars(self).update(zip(self._output_layout, [Y, Z, psi, theta] + measured + [float(sim.x[11]), phi] + [
             1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)], strict=True))
-        self._update_extra_outputs(currents)
+        if self._current_outputs:                       # the voltage plant's currents, eq. (32)
+            vars(self).update(zip(self._current_outputs, currents.tolist(), strict=True))
 
     def _internal_state(self) -> dict[str, Any]:
         if self.sim is None:

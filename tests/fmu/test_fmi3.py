@@ -101,6 +101,13 @@ def test_fmi3_model_description_declares_what_the_twin_declares(
     assert structure(md3.outputs) == structure(md2.outputs) and md2.outputs
     assert all(deps == [] for _, deps in structure(md3.outputs))
     assert structure(md3.initialUnknowns) == structure(md2.initialUnknowns) and md2.initialUnknowns
+    # the tool annotation (what the master checks): FMI 2.0 <VendorAnnotations><Tool>, FMI 3.0
+    # <Annotations><Annotation>, read back alike
+    from orchestrator.fmu_interface import read_interface
+
+    declared = read_interface(fmu_paths[name]).declared
+    assert read_interface(fmi3_dir / f"{name}.fmu").declared == declared
+    assert declared["modelFingerprint"] == "model_sha256" and ("samplingPeriod" in declared) == ("Controller" in name)
 
 
 # ------------------------------------------------------------------ FMPy's simulate_fmu

@@ -117,3 +117,52 @@ def test_only_the_cli_reaches_into_the_paper_layer() -> None:
                if not m.startswith("orchestrator.paper") and m != "orchestrator.cli"}
     assert not {m: t for m, t in outside.items() if t}
     assert any(t.startswith("orchestrator.paper") for t in graph["orchestrator.cli"])
+
+
+def _external_imports(path: Path) -> set[str]:
+    """The top-level packages outside the orchestrator that a module imports (every kind of import)."""
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module.split(".")[0])
+        elif isinstance(node, ast.Import):
+            out.update(alias.name.split(".")[0] for alias in node.names)
+    return out
+
+
+#: the packages of the shaft, its plant and its controller
+_SHAFT = {"maglev_shaft", "maglev_plant", "maglev_control"}
+#: runtime modules allowed to import them, and why
+_SHAFT_ALLOWED = {
+    "orchestrator.cli": "offers the build and the paper's layer, and installs their hooks",
+    "orchestrator.ssp": "writes the controller's trajectory_preset next to its trajectory String "
+                        "(maglev_control.trajectory.preset_of) for hosts that apply no String",
+}
+
+
+def test_the_runtime_imports_nothing_of_the_shaft() -> None:
+    """The master and everything it runs on (``orchestrator/`` but the build chain and the
+    paper's layer) import nothing of the shaft: what the master checks comes from the FMUs'
+    declarations (``orchestrator.fmu_interface.FmuInterface.declared``) or from pre-run hooks
+    that the paper's layer installs (``orchestrator.paper.clearance``)."""
+    reach = {m: sorted(_external_imports(p) & _SHAFT) for m, p in _modules().items()
+             if not m.startswith(("orchestrator.paper", "orchestrator.fmu_build")) and m not in _SHAFT_ALLOWED}
+    assert {m: r for m, r in reach.items() if r} == {}
+    # the test sees what it forbids
+    assert _external_imports(PACKAGE / "paper" / "clearance.py") >= {"maglev_shaft", "maglev_control"}
+    assert "maglev_control" in _external_imports(PACKAGE / "ssp.py")
+
+
+def test_importing_the_master_loads_nothing_of_the_shaft() -> None:
+    """Transitively too: a fresh interpreter that imports the runtime has no module of the shaft
+    (nor numba) loaded; the FMUs bring theirs when they are instantiated."""
+    import subprocess
+    import sys
+
+    code = ("import sys, orchestrator.master, orchestrator.scenario, orchestrator.metrics, orchestrator.plots, "
+            "orchestrator.provenance, orchestrator.mapping, orchestrator.sweep\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in "
+            f"{sorted(_SHAFT | {'numba'})!r}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=PACKAGE.parent)
+    assert out.stdout.strip() == "[]", out.stdout

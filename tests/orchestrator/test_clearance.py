@@ -7,9 +7,9 @@ import logging
 
 import pytest
 
-from orchestrator.clearance import clearance_warnings
 from orchestrator.mapping import mapped_interface
 from orchestrator.master import run_scenario
+from orchestrator.paper.clearance import clearance_warnings
 from orchestrator.scenario import builtin_scenarios, load_scenario, read_interface
 
 

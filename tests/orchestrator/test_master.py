@@ -104,7 +104,25 @@ class MtForeign(Fmi2Slave):
 '''
 
 
-def _build_test_fmu(name: str, source: str, dest: Path) -> Path:
+def _annotate(fmu: Path, attributes: dict[str, str]) -> None:
+    """Give a PythonFMU-built FMU the tool annotation that declares what the master checks
+    (``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../>``), as a vendor would."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {i.filename: zf.read(i) for i in zf.infolist()}
+    root = ET.fromstring(entries["modelDescription.xml"])
+    vendor = ET.Element("VendorAnnotations")
+    ET.SubElement(ET.SubElement(vendor, "Tool", name="maglev-shaft-fmi"), "Interface", attributes)
+    root.insert(next(i for i, c in enumerate(root) if c.tag == "ModelVariables"), vendor)
+    entries["modelDescription.xml"] = ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+
+
+def _build_test_fmu(name: str, source: str, dest: Path, declared: dict[str, str] | None = None) -> Path:
     from pythonfmu.builder import FmuBuilder
 
     src_dir = dest / f"src_{name}"
@@ -113,18 +131,24 @@ def _build_test_fmu(name: str, source: str, dest: Path) -> Path:
     script.write_text(textwrap.dedent(source))
     saved = list(sys.path)
     try:
-        return Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[]))
+        fmu = Path(FmuBuilder.build_FMU(script, dest=dest, project_files=[]))
     finally:
         sys.path[:] = saved
         sys.modules.pop(script.stem, None)
+    if declared:
+        _annotate(fmu, declared)
+    return fmu
 
 
 @pytest.fixture(scope="session")
 def test_fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """``{"source": MtSource.fmu, "foreign": MtForeign.fmu}``."""
+    """``{"source": MtSource.fmu, "foreign": MtForeign.fmu, "undeclared": MtUndeclared.fmu}``;
+    the first two declare their sampling period ``Ta`` and model fingerprint, the third is
+    MtSource without the declaration."""
     out = tmp_path_factory.mktemp("test_fmus")
-    return {"source": _build_test_fmu("MtSource", _SOURCE, out),
-            "foreign": _build_test_fmu("MtForeign", _FOREIGN, out)}
+    return {"source": _build_test_fmu("MtSource", _SOURCE, out, {"samplingPeriod": "Ta"}),
+            "foreign": _build_test_fmu("MtForeign", _FOREIGN, out, {"modelFingerprint": "model_sha256"}),
+            "undeclared": _build_test_fmu("MtUndeclared", _SOURCE.replace("MtSource", "MtUndeclared"), out)}
 
 
 @pytest.fixture(scope="module")
@@ -517,6 +541,32 @@ def test_overrides_are_applied_before_validation(fmu_dir: Path, test_fmus: dict[
         load_scenario(path, fmu_dir, {"plnt.Y_0": "0"})
     with pytest.raises(ScenarioError, match="unknown built-in scenario 'plant-drp'.*plant-drop"):
         load_scenario("plant-drp", fmu_dir)
+
+
+def test_the_sampling_period_checked_is_the_one_the_fmu_declares(fmu_dir: Path, test_fmus: dict[str, Path],
+                                                                 tmp_path: Path) -> None:
+    """The master knows no parameter name: the same FMU with a parameter ``Ta`` is checked when
+    its model description declares ``Ta`` its sampling period, and not without the declaration."""
+    from orchestrator.fmu_interface import read_interface
+
+    declared, undeclared = read_interface(test_fmus["source"]), read_interface(test_fmus["undeclared"])
+    assert dict(declared.declared) == {"samplingPeriod": "Ta"} and not undeclared.declared
+    assert "Ta" in undeclared.variables
+    for name in ("ShaftControllerCurrent", "ShaftControllerVoltage", "ShaftControllerPID"):
+        period = read_interface(fmu_dir / f"{name}.fmu").declared_variable("samplingPeriod")
+        assert period is not None and period.name == "Ta"
+    assert "samplingPeriod" not in read_interface(fmu_dir / "ShaftPlantCurrent.fmu").declared
+    assert read_interface(fmu_dir / "ShaftPlantCurrent.fmu").declared["modelFingerprint"] == "model_sha256"
+    for which, fails in (("source", True), ("undeclared", False)):
+        raw = _plant_and_source(test_fmus, stop_time=0.003)
+        raw["fmus"]["source"]["fmu"] = str(test_fmus[which])
+        raw["fmus"]["source"]["parameters"]["Ta"] = 0.0025
+        if fails:
+            with pytest.raises(ScenarioError, match=r"does not divide Ta = 0\.0025 s of instance source"):
+                scenario_from_dict(raw, fmu_dir=fmu_dir, base_dir=tmp_path)
+        else:
+            assert scenario_from_dict(raw, fmu_dir=fmu_dir, base_dir=tmp_path).instance("source").parameters["Ta"] \
+                == 0.0025
 
 
 # ----------------------------------------------------------------------------- CLI

@@ -3,8 +3,9 @@
 The controller refuses a trajectory that closes an air gap of its model
 (:func:`maglev_control.builder.check_air_gaps`); it does not know the backup bearings, whose
 clearance (0.25 mm radial, 0.30 mm axial by default) is a parameter of the plant.  A scenario
-knows both, so before the first step the run (:func:`orchestrator.paper.analysis.run_into`, a sweep's
-point) has the master (``checks``, :data:`orchestrator.master.PreRunCheck`) ask
+knows both, so before the first step the run (:func:`orchestrator.paper.analysis.run_into`, the
+points of ``orchestrate sweep``) has the master (``checks``, :data:`orchestrator.master.PreRunCheck`:
+a pre-run hook that this layer installs; the master itself knows nothing of the shaft) ask
 :func:`clearance_warnings` whether a
 controller's trajectory leaves the clearance of a plant, evaluated at the bearing planes
 (eq. (3): ``X``, ``(y_v, z_v)``, ``(y_h, z_h)``) by the plant's own contact test
@@ -51,7 +52,7 @@ def clearance_warnings(scenario: Any, interfaces: Mapping[str, Any]) -> list[str
     from maglev_shaft import ShaftModel, ShaftParameters
     from maglev_shaft.contact import contact_margins
 
-    from .status import expected_outcomes
+    from ..status import expected_outcomes
 
     if "touchdown" in expected_outcomes(getattr(scenario, "metrics", {}) or {}):
         return []
