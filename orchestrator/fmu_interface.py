@@ -16,10 +16,18 @@ from typing import Any, TypeAlias
 from .errors import ScenarioError
 from .schema import close_matches, one_line, type_name
 
-__all__ = ["INT_RANGES", "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
+__all__ = ["ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "INT_RANGES", "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
 
 #: A start or event value as it comes from TOML (after type coercion for the variable).
 Value: TypeAlias = float | int | bool | str
+
+#: the tool name of the annotation in which an FMU declares what the master checks: FMI 2.0
+#: ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../></Tool>``, FMI 3.0
+#: ``<Annotations><Annotation type="maglev-shaft-fmi"><Interface .../></Annotation>``; our build
+#: writes the attributes of ``<Interface>`` from :meth:`maglev_fmi.ModelSlave.interface_annotation`
+ANNOTATION_TOOL = "maglev-shaft-fmi"
+#: the element inside the annotation
+ANNOTATION_ELEMENT = "Interface"
 
 _FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
 _INT_TYPES = frozenset({"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32",
@@ -112,7 +120,7 @@ class FmuInterface:
     declared : Mapping[str, str]
         What the FMU declares for the master to check, by the names of the variables that carry
         it: the attributes of its ``maglev-shaft-fmi`` tool annotation (FMI 2.0
-        ``<VendorAnnotations>``, FMI 3.0 ``<Annotations>``; :data:`maglev_fmi.ANNOTATION_TOOL`),
+        ``<VendorAnnotations>``, FMI 3.0 ``<Annotations>``; :data:`ANNOTATION_TOOL`),
         empty for an FMU without one.  Keys: ``samplingPeriod`` (the parameter the communication
         step must divide), ``modelFingerprint`` and ``bundleFingerprint`` (String constants that
         must agree between the FMUs of one process).
@@ -219,8 +227,6 @@ def _tool_annotation(path: Path) -> dict[str, str]:
     (after FMPy has read and validated it)."""
     import xml.etree.ElementTree as ET
     import zipfile
-
-    from maglev_fmi import ANNOTATION_ELEMENT, ANNOTATION_TOOL
 
     try:
         if path.is_dir():

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.polynomial import polynomial as npoly
 from numpy.typing import NDArray
 
-from maglev_shaft import N_COILS, N_PAIRS, PAIRS, POSITION_SENSORS, SENSOR_NAMES, ParameterError, ShaftModel
+from maglev_shaft import N_COILS, N_PAIRS, PAIRS, POSITION_SENSORS, SENSOR_NAMES, ParameterError, ShaftModel, magnetics
 from maglev_shaft.arrays import Array, CArray
 from maglev_shaft.parameters import param
 
@@ -122,10 +122,12 @@ def linearized_pair(k_p: float, k_n: float, sigma_p: float, sigma_n: float, i0: 
         stiffness ``dF/ds`` [N/m] there (docs/design.md section 4.6).
     """
     ip, i_n = i0 + di0, i0 - di0
-    F0 = k_p * ip * ip / sigma_p ** 2 - k_n * i_n * i_n / sigma_n ** 2
-    k_i = 2.0 * (k_p * ip / sigma_p ** 2 + k_n * i_n / sigma_n ** 2)
-    k_s = 2.0 * (k_p * ip * ip / sigma_p ** 3 + k_n * i_n * i_n / sigma_n ** 3)
-    return F0, k_i, k_s
+    F0 = magnetics.pair_force.py_func(magnetics.coil_force.py_func(k_p, ip, sigma_p),
+                                      magnetics.coil_force.py_func(k_n, i_n, sigma_n))
+    dp_di, dp_ds = magnetics.coil_force_gradients.py_func(k_p, ip, sigma_p)
+    dn_di, dn_ds = magnetics.coil_force_gradients.py_func(k_n, i_n, sigma_n)
+    # F = F_p(i0 + di, s) - F_n(i0 - di, -s), the pair at the gaps (3): both terms add
+    return F0, dp_di + dn_di, dp_ds + dn_ds
 
 
 def operating_current(k_p: float, k_n: float, sigma_p: float, sigma_n: float, i0: float,

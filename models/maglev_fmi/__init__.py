@@ -18,7 +18,7 @@ Every FMU of the project is a subclass of :class:`ModelSlave`.  The package, by 
 from __future__ import annotations
 
 from .bundle import BUNDLE_FILE, bundle_listing, parse_bundle_listing, read_bundle
-from .declaration import ANNOTATION_ELEMENT, ANNOTATION_TOOL, FmuDeclaration, Port
+from .declaration import FmuDeclaration, Port
 from .errors import (
     FmiCallError,
     FmiStateError,
@@ -34,7 +34,7 @@ from .slave import ModelSlave
 from .units import UNIT_DEFINITIONS
 from .variables import VariableDecl
 
-__all__ = ["ModelSlave", "FmuDeclaration", "Port", "ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "VariableDecl",
+__all__ = ["ModelSlave", "FmuDeclaration", "Port", "VariableDecl",
            "UNIT_DEFINITIONS", "pin_slave_module", "FmiCallError",
            "FmiStateError", "VariableAccessError", "VariableTypeError", "StepSizeError",
            "InitializationError", "RestoreError", "BUNDLE_FILE", "fmi_log_escape", "read_bundle", "bundle_listing",

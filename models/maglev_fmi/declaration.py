@@ -20,15 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Optional
 
-__all__ = ["Port", "FmuDeclaration", "CAUSALITIES", "ANNOTATION_TOOL", "ANNOTATION_ELEMENT"]
-
-#: the tool name of the FMUs' annotation in ``modelDescription.xml``: FMI 2.0
-#: ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../></Tool>``, FMI 3.0
-#: ``<Annotations><Annotation type="maglev-shaft-fmi"><Interface .../></Annotation>``; the
-#: attributes of ``<Interface>`` are :meth:`maglev_fmi.ModelSlave.interface_annotation`
-ANNOTATION_TOOL = "maglev-shaft-fmi"
-#: the element inside the annotation
-ANNOTATION_ELEMENT = "Interface"
+__all__ = ["Port", "FmuDeclaration", "CAUSALITIES"]
 
 #: the causalities of a port (parameters are declared by their own table)
 CAUSALITIES = ("input", "output")

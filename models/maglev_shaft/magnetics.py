@@ -12,7 +12,7 @@ from ._jit import njit
 from .arrays import Array
 from .layout import MODEL
 
-__all__ = ["MU0", "coil_force", "current_from_flux", "flux_decay_rate", "flux_from_current",
+__all__ = ["MU0", "coil_force", "coil_force_gradients", "current_from_flux", "flux_decay_rate", "flux_from_current",
            "flux_rate", "flux_transition_grid", "force_from_flux", "incremental_inductance", "pair_force",
            "pair_forces_from_currents", "pair_forces_from_flux", "ripple_mean_square",
            "saturation_current_factor", "saturation_force_factor", "turns_from_force_constant"]
@@ -28,6 +28,13 @@ _K = MODEL.at("k")
 def coil_force(k, i, gap):
     """Attractive force ``F = k i^2 / (sigma - s)^2`` [N] of one coil, eq. (2)."""
     return k * (i * i) / (gap * gap)
+
+
+@njit
+def coil_force_gradients(k, i, gap):
+    """The force law (2) of one coil differentiated at a current and a gap ``gap = sigma - s``:
+    ``(dF/di, dF/ds) = (2 k i/(sigma - s)^2 [N/A], 2 k i^2/(sigma - s)^3 [N/m])``."""
+    return 2.0 * k * i / gap ** 2, 2.0 * k * i * i / gap ** 3
 
 
 @njit

@@ -32,3 +32,18 @@ def test_joule_power(model: ShaftModel) -> None:
     i = np.arange(N_COILS, dtype=float)
     R = np.array([R_AXIAL] * 2 + [R_RADIAL] * 8)
     assert model.joule_power(i) == pytest.approx(float(np.sum(R * i ** 2)), rel=1e-15)
+
+
+def test_force_gradients_are_the_derivatives_of_the_force_law() -> None:
+    """``coil_force_gradients`` against central differences of ``coil_force`` (2): ``dF/di`` at
+    a held gap, ``dF/ds`` with ``gap = sigma - s`` (so ``d/ds = -d/d gap``)."""
+    from maglev_shaft.magnetics import coil_force, coil_force_gradients
+
+    force, gradients = coil_force.py_func, coil_force_gradients.py_func
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        k, i, gap = K_RADIAL * rng.uniform(0.5, 2.0), rng.uniform(-8.0, 8.0), rng.uniform(2e-4, 8e-4)
+        dF_di, dF_ds = gradients(k, i, gap)
+        hi, hs = 1e-6, 1e-10
+        assert dF_di == pytest.approx((force(k, i + hi, gap) - force(k, i - hi, gap)) / (2 * hi), rel=1e-7)
+        assert dF_ds == pytest.approx((force(k, i, gap - hs) - force(k, i, gap + hs)) / (2 * hs), rel=1e-6)
