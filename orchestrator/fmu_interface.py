@@ -16,7 +16,8 @@ from typing import Any, TypeAlias
 from .errors import ScenarioError
 from .schema import close_matches, one_line, type_name
 
-__all__ = ["ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "INT_RANGES", "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
+__all__ = ["ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "INT_RANGES",
+           "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
 
 #: A start or event value as it comes from TOML (after type coercion for the variable).
 Value: TypeAlias = float | int | bool | str
