@@ -44,6 +44,7 @@ def test_compiled_and_uncompiled_runs_agree() -> None:
     assert first[:, -1].max() == 1.0 and first[-1, -2] == 1.0   # touchdown; the failed sample counted
 
 
+@pytest.mark.slow      # compiles the plant and the controller kernels on a cold cache (about 30 s)
 @pytest.mark.parametrize("disc", [MEAN_VALUE, QUASI_CONTINUOUS])
 def test_closed_loop_through_every_branch_tracks(disc: int) -> None:
     rows = current_loop(FIG2, disc, steps=40)

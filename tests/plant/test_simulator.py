@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from maglev_plant import InitialState, PlantInputs, ShaftSimulator, SimulationError
+from maglev_plant import InitialState, PlantEffects, PlantInputs, ShaftSimulator, SimulationError
 from maglev_plant.simulator import Mode
-from maglev_shaft import COILS, N_COILS, BackupBearings, ParameterError, ShaftParameters
+from maglev_shaft import COILS, N_COILS, BackupBearings, ParameterError, ShaftModel, ShaftParameters
 
 G = 9.81
 M = 6.0
@@ -406,3 +406,79 @@ def test_dop853_tableau_equals_scipys() -> None:
     assert np.array_equal(full, DOP853.A[:t.N_STAGES, :t.N_STAGES])
     assert np.array_equal(np.array(t.B), DOP853.B)
     assert np.array_equal(np.array(t.C), DOP853.C[:t.N_STAGES])
+
+# -- the plant's integration of the model's dynamics and amplifiers (moved from tests/model:
+# -- they run the compiled plant)
+_P = ShaftParameters()
+_M = ShaftModel(_P)
+
+
+def test_amplifier_lag_is_the_exponential_of_the_held_command() -> None:
+    tau, dt = 2e-4, 1e-3
+    sim = ShaftSimulator(_P, effects=PlantEffects(amp_tau=tau))
+    cmd = _M.hover_currents()
+    sim.step(dt, PlantInputs(coil=cmd))
+    assert np.allclose(sim.i_amp, cmd * (1.0 - math.exp(-dt / tau)), rtol=1e-14, atol=0.0)
+    # with the current rising from 0 the shaft falls less than it would with no current at all
+    free = ShaftSimulator(_P)
+    free.step(dt, PlantInputs())
+    assert free.q[1] < sim.q[1] < 0.0
+
+
+def test_amplifier_limit_equals_clipped_commands() -> None:
+    coil = _M.hover_currents() * 1.3                       # the upper coils exceed 1.5 A
+    assert coil.max() > 1.5
+    limited = ShaftSimulator(_P, effects=PlantEffects(amp_i_max=1.5))
+    clipped = ShaftSimulator(_P)
+    for _ in range(5):
+        limited.step(1e-3, PlantInputs(coil=coil))
+        clipped.step(1e-3, PlantInputs(coil=np.clip(coil, -1.5, 1.5)))
+    assert np.array_equal(limited.x, clipped.x)
+    free = ShaftSimulator(_P)
+    for _ in range(5):
+        free.step(1e-3, PlantInputs(coil=coil))
+    assert np.abs(free.x - limited.x).max() > 1e-8             # the limit changed the motion
+    with pytest.raises(ValueError, match="non-finite"):
+        limited.step(1e-3, PlantInputs(coil=np.full(10, np.nan)))
+
+
+def test_energy_is_conserved_without_forces() -> None:
+    """No gravity, no currents, no contact: the kinetic energy of translation, tilt and spin is
+    constant (the gyroscopic terms of (1d)/(1e) do no work)."""
+    p = _P.with_values(g_y=0.0)
+    v0 = np.array([1e-3, -2e-3, 1.5e-3, 2e-3, -3e-3, 400.0])
+    sim = ShaftSimulator(p, initial=InitialState(v=v0))
+
+    def energy(v: np.ndarray) -> float:
+        return 0.5 * (p.m * (v[:3] @ v[:3]) + p.Theta2 * (v[3] ** 2 + v[4] ** 2) + p.Theta1 * v[5] ** 2)
+
+    e0 = energy(sim.v)
+    for _ in range(20):
+        sim.step(1e-3, PlantInputs())
+        assert not sim.touchdown
+    assert abs(energy(sim.v) - e0) <= 1e-12 * e0
+    assert np.abs(sim.v[3:5] - v0[3:5]).max() > 5e-4             # the tilt rates precessed
+
+
+@pytest.mark.parametrize("mode", ["current", "voltage"])
+def test_right_hand_side_is_the_rate_of_the_integrated_state(mode: Mode) -> None:
+    """Central finite differences of the integrated motion equal the right-hand side (with
+    unbalance, external force, torque, gyroscopic terms and, in voltage mode, the flux law)."""
+    v0 = np.array([1e-3, -2e-3, 1.5e-3, 0.02, -0.03, 400.0])
+    q0 = np.array([2e-5, -3e-5, 1e-5, 1e-4, -2e-4, 0.3])
+    init = InitialState(q=q0, v=v0, psi=np.full(10, 1e-3))
+    eff = PlantEffects(unbalance_e=2e-5, unbalance_angle=0.4)
+    coil = _M.hover_currents() * 1.1 if mode == "current" else np.linspace(-2.0, 3.0, 10)
+    inp = PlantInputs(coil=coil, D_phi=0.2, F_dist=np.array([1.0, -3.0, 2.0]))
+    sim = ShaftSimulator(_P, mode=mode, initial=init, effects=eff)
+    dx, touching = sim.rhs(sim.x, inp)
+    assert not touching
+    h = 1e-6
+    ahead = ShaftSimulator(_P, mode=mode, initial=init, effects=eff)
+    ahead.step(h, inp)
+    back = ShaftSimulator(_P, mode=mode, initial=init, effects=eff)
+    back.step(h, PlantInputs(coil=coil, D_phi=0.2, F_dist=inp.F_dist))    # forward twice: 2nd order
+    back.step(h, inp)
+    fd = (4.0 * ahead.x - back.x - 3.0 * sim.x) / (2.0 * h)                 # one-sided, O(h^2)
+    scale = np.maximum(np.abs(dx), 1e-12)
+    assert np.max(np.abs(fd - dx) / scale) < 1e-4
