@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 from scipy.linalg import expm
+from two_sided_loops import ALL_ON, HOLD, ORBIT, RUNOUT, W1000, fine_loop, short_loops
 
-from maglev_control import Measurement
 from maglev_control.builder import build_controller
 from maglev_control.controller import DiscreteFlatnessController
 from maglev_control.harmonic import mean_value_gain, sampled_precompensation
@@ -27,8 +27,6 @@ from maglev_control.observer import (
     observer_discretize,
     observer_predict,
 )
-from maglev_plant import PlantInputs
-from maglev_plant.builder import build_plant
 from maglev_shaft import ParameterError, ShaftParameters
 from orchestrator.paper.unbalance import synchronous_component
 
@@ -187,38 +185,6 @@ def test_sampled_precompensation_tracks_a_rotation_exactly_at_the_samples(n: int
 
 
 # ----------------------------------------------------------------------------- closed loop
-W1000 = 1000.0
-ORBIT = {"ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": W1000}, "spin": {"omega0": W1000}}
-ALL_ON = {"harmonic": 1, "harmonic_backward": 1, "sync_precomp": 2, "force_mean": 1}
-
-
-def fine_loop(traj, e, omega, ctl=None, plant=None, T=0.1, N=10):
-    """In-process loop recorded at Ta/N as the scenarios record (the controller samples at Ta,
-    the plant holds its inputs over each communication step): rows of time, v-plane sensors (with
-    runout), reference, bearing force at the true position, angle."""
-    sim, sensors = build_plant({"omega_0": omega, "unbalance_e": e, **(plant or {})}, "current")
-    c = build_controller({"trajectory": json.dumps(traj), **(ctl or {})}, "current")
-    Ta = c.settings.Ta
-    model = sim.model
-    out = c.initialize(0.0)
-    U, D = out.coil, out.D_phi
-    rows = []
-    for k in range(int(round(T / Ta))):
-        y = sensors.measure(np.asarray(sim.sensor_signals()))
-        nxt = c.step(k * Ta, Measurement(*y.tolist(), omega=float(sim.v[5]), phi=float(sim.q[5])))
-        for j in range(N):
-            t = k * Ta + j * Ta / N
-            q = sim.q.copy()
-            s = sim.sensor_signals()
-            r = c.reference.evaluate(t)[0]
-            F = model.pair_forces(model.coil_forces(U, model.air_gaps(q)))
-            rows.append([t, s[1], s[3], r[1], r[2], F[1] + F[2], F[3] + F[4], q[5]])
-            sim.step(Ta / N, PlantInputs(coil=U, D_phi=D))
-        out = nxt
-        U, D = out.coil, out.D_phi
-    return np.array(rows)
-
-
 def orbit_measures(rows, settle=0.05):
     """Steady orbit error (max, as the orbit metric) and its forward and backward synchronous
     parts (as orchestrator.paper.unbalance.orbit_whirl_parts) [m]."""
@@ -239,11 +205,6 @@ def test_two_sided_estimate_with_the_precompensations_reaches_the_orbit_bound():
     assert bw < 0.5e-6 and fw < 1e-6
 
 
-HOLD = {"spin": {"omega0": 500.0}}
-#: 2 um of 1x runout on every radial sensor, mixed phases (forward, backward whirl and tilt)
-RUNOUT = {**{f"runout1_{s}": 2e-6 for s in ("Y_mv", "Y_mh", "Z_mv", "Z_mh")},
-          "runout1_phase_Y_mv": 0.3, "runout1_phase_Y_mh": 1.9, "runout1_phase_Z_mv": -0.7,
-          "runout1_phase_Z_mh": 2.5}
 #: backward whirl only in p: Y ~ cos(phi), Z ~ -sin(phi)
 RUNOUT_BACK = {**{f"runout1_{s}": 2e-6 for s in ("Y_mv", "Y_mh", "Z_mv", "Z_mh")},
                "runout1_phase_Z_mv": math.pi / 2, "runout1_phase_Z_mh": math.pi / 2}
@@ -309,17 +270,12 @@ def test_bad_precompensation_mode_is_refused():
         build_controller({"sync_precomp": 3}, "current")
 
 
-def _short_loops() -> list[list[list[float]]]:
-    return [fine_loop(ORBIT, 2.5e-6, W1000, ALL_ON, T=0.012, N=1).tolist(),
-            fine_loop(HOLD, 5e-6, 500.0, {"harmonic": 2, "harmonic_backward": 1}, RUNOUT, T=0.012, N=1).tolist()]
-
-
 _UNCOMPILED = """
 import json, sys
 sys.path.insert(0, "tests/controller")
 from maglev_shaft._jit import JIT_ENABLED
-import test_two_sided as t
-print(json.dumps({"jit": JIT_ENABLED, "loops": t._short_loops()}))
+import two_sided_loops as t
+print(json.dumps({"jit": JIT_ENABLED, "loops": t.short_loops()}))
 """
 
 
@@ -337,7 +293,7 @@ def test_compiled_and_python_paths_agree():
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["jit"] is False
-    for a, b in zip(res["loops"], _short_loops(), strict=True):
+    for a, b in zip(res["loops"], short_loops(), strict=True):
         a, b = np.asarray(a), np.asarray(b)
         scale = np.abs(b).max(axis=0)
         live = scale > 1e-12 * scale.max()

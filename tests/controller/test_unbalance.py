@@ -12,47 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from unbalance_loops import HOLD, ORBIT, VOLT, loop, short_loops
 
-from maglev_control import Measurement
 from maglev_control.builder import build_controller
-from maglev_plant import PlantInputs
-from maglev_plant.builder import build_plant
 from maglev_shaft import ShaftParameters
 from orchestrator.paper.unbalance import bearing_force, force_spectrum, synchronous_component
 
 M = ShaftParameters().m
-ORBIT = {"ellipse": {"t_star": 0.04, "r_y": 5e-5, "r_z": 1e-4, "Omega": 500.0}, "spin": {"omega0": 500.0}}
-HOLD = {"spin": {"omega0": 500.0}}
-
-
-def loop(traj, e, harmonic=0, T=0.07, omega=500.0, mode="current", ctl=None, switches=()):
-    """In-process loop at the communication step Ta (docs/design.md section 7); rows at the
-    samples: time, v-plane sensors, reference, bearing force, spin angle, peak current, d."""
-    ctl_values = {"trajectory": json.dumps(traj), "harmonic": harmonic, **(ctl or {})}
-    sim, sensors = build_plant({"omega_0": omega, "unbalance_e": e}, mode)
-    c = build_controller(ctl_values, mode)
-    Ta = c.settings.Ta
-    model = sim.model
-    out = c.initialize(0.0)
-    U, D = out.coil, out.D_phi
-    rows = []
-    for k in range(int(round(T / Ta))):
-        for k_switch, m in switches:
-            if k == k_switch:
-                c.harmonic = m
-        q = sim.q.copy()
-        s = model.sensor_outputs(q)
-        r = c.reference.evaluate(k * Ta)[0]
-        cur = sim.measured_currents() if mode == "voltage" else U
-        F = model.pair_forces(model.coil_forces(cur, model.air_gaps(q)))
-        rows.append([k * Ta, s[0], s[2], r[1], r[2], F[1] + F[2], F[3] + F[4], q[5], np.max(cur),
-                     *out.sync_hat])
-        y = sensors.measure(np.concatenate(([q[0]], s)))
-        out = c.step(k * Ta, Measurement(*y.tolist(), omega=float(sim.v[5]), phi=float(q[5]),
-                                         currents=sim.measured_currents() if mode == "voltage" else None))
-        sim.step(Ta, PlantInputs(coil=U, D_phi=D))
-        U, D = out.coil, out.D_phi
-    return np.array(rows)
 
 
 def orbit_error(rows, start, stop=math.inf):
@@ -81,20 +47,12 @@ def test_compensation_reaches_the_bound_in_a_short_run():
     assert abs(complex(comp[-1, 9], comp[-1, 10])) == pytest.approx(5e-6 * 500.0 ** 2, rel=0.2)
 
 
-_VOLT = {"Ta": 5e-4, "s0": 600.0, "s_obs": 1500.0, "s_harm": 1500.0}
-
-
-def _short_loops() -> list[list[list[float]]]:
-    return [loop(ORBIT, 5e-6, harmonic=h, T=0.03, mode=mode, ctl=_VOLT if mode == "voltage" else None).tolist()
-            for mode in ("current", "voltage") for h in (1, 2)]
-
-
 _UNCOMPILED = """
 import json, sys
 sys.path.insert(0, "tests/controller")
 from maglev_shaft._jit import JIT_ENABLED
-import test_unbalance as t
-print(json.dumps({"jit": JIT_ENABLED, "loops": t._short_loops()}))
+import unbalance_loops as t
+print(json.dumps({"jit": JIT_ENABLED, "loops": t.short_loops()}))
 """
 
 
@@ -107,7 +65,7 @@ def test_compiled_and_python_paths_agree():
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout.strip().splitlines()[-1])
     assert res["jit"] is False
-    for a, b in zip(res["loops"], _short_loops(), strict=True):
+    for a, b in zip(res["loops"], short_loops(), strict=True):
         a, b = np.asarray(a), np.asarray(b)
         scale = np.abs(b).max(axis=0)
         live = scale > 1e-12 * scale.max()
@@ -157,9 +115,9 @@ def test_inactive_below_the_minimum_speed_is_the_paper_observer():
 
 
 def test_voltage_controller_compensates_too():
-    balanced = loop(ORBIT, 0.0, ctl=_VOLT, mode="voltage")
-    unbalanced = loop(ORBIT, 5e-6, ctl=_VOLT, mode="voltage")
-    comp = loop(ORBIT, 5e-6, harmonic=1, ctl=_VOLT, mode="voltage")
+    balanced = loop(ORBIT, 0.0, ctl=VOLT, mode="voltage")
+    unbalanced = loop(ORBIT, 5e-6, ctl=VOLT, mode="voltage")
+    comp = loop(ORBIT, 5e-6, harmonic=1, ctl=VOLT, mode="voltage")
     e_bal, e_unb, e_comp = (orbit_error(r, 0.05) for r in (balanced, unbalanced, comp))
     assert e_unb > 2.5 * e_bal
     assert e_comp <= 1.3 * e_bal
