@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 from scipy.linalg import expm
-from two_sided_loops import ALL_ON, HOLD, ORBIT, RUNOUT, W1000, fine_loop, short_loops
+from sync_loops import ALL_ON, HOLD, ORBIT_1000 as ORBIT, RUNOUT, W1000, fine_loop, two_sided_short_loops as short_loops
 
 from maglev_control.builder import build_controller
 from maglev_control.controller import DiscreteFlatnessController
@@ -274,8 +274,8 @@ _UNCOMPILED = """
 import json, sys
 sys.path.insert(0, "tests/controller")
 from maglev_shaft._jit import JIT_ENABLED
-import two_sided_loops as t
-print(json.dumps({"jit": JIT_ENABLED, "loops": t.short_loops()}))
+import sync_loops as t
+print(json.dumps({"jit": JIT_ENABLED, "loops": t.two_sided_short_loops()}))
 """
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from unbalance_loops import HOLD, ORBIT, VOLT, loop, short_loops
+from sync_loops import HOLD, ORBIT, VOLT, loop, unbalance_short_loops as short_loops
 
 from maglev_control.builder import build_controller
 from maglev_shaft import ShaftParameters
@@ -51,8 +51,8 @@ _UNCOMPILED = """
 import json, sys
 sys.path.insert(0, "tests/controller")
 from maglev_shaft._jit import JIT_ENABLED
-import unbalance_loops as t
-print(json.dumps({"jit": JIT_ENABLED, "loops": t.short_loops()}))
+import sync_loops as t
+print(json.dumps({"jit": JIT_ENABLED, "loops": t.unbalance_short_loops()}))
 """
 
 
