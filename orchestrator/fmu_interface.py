@@ -15,20 +15,12 @@ from typing import Any, TypeAlias
 
 from .errors import ScenarioError
 from .schema import close_matches, one_line, type_name
+from .version import ANNOTATION_ELEMENT, ANNOTATION_TOOL
 
-__all__ = ["ANNOTATION_TOOL", "ANNOTATION_ELEMENT", "INT_RANGES",
-           "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
+__all__ = ["INT_RANGES", "Value", "VariableInfo", "FmuInterface", "read_interface", "coerce_value"]
 
 #: A start or event value as it comes from TOML (after type coercion for the variable).
 Value: TypeAlias = float | int | bool | str
-
-#: the tool name of the annotation in which an FMU declares what the master checks: FMI 2.0
-#: ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../></Tool>``, FMI 3.0
-#: ``<Annotations><Annotation type="maglev-shaft-fmi"><Interface .../></Annotation>``; our build
-#: writes the attributes of ``<Interface>`` from :meth:`maglev_fmi.ModelSlave.interface_annotation`
-ANNOTATION_TOOL = "maglev-shaft-fmi"
-#: the element inside the annotation
-ANNOTATION_ELEMENT = "Interface"
 
 _FLOAT_TYPES = frozenset({"Real", "Float64", "Float32"})
 _INT_TYPES = frozenset({"Integer", "Enumeration", "Int8", "UInt8", "Int16", "UInt16", "Int32",

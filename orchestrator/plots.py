@@ -7,14 +7,13 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
-
-from .metrics import Array
+from numpy.typing import NDArray
 
 __all__ = ["PLOT_KINDS", "SAMPLED_MODELS", "SWEEP_METRICS", "fig4_limits", "held_columns", "metric_label",
            "pyplot", "plot_fig2", "plot_fig3", "plot_fig4", "plot_run", "plot_sweep", "plot_timeseries",
            "sweep_axis_labels", "sweep_metric_columns", "validate_plot_spec"]
 
-Data = Mapping[str, Array]
+Data = Mapping[str, NDArray[np.float64]]
 UM = 1e6
 
 

@@ -10,6 +10,14 @@ __all__ = ["DISTRIBUTION", "project_version", "git_revision", "version_text"]
 
 #: Name of the distribution (``pip``/``importlib.metadata``) of this project.
 DISTRIBUTION = "maglev-shaft-fmi"
+#: the tool name of the annotation in which an FMU declares what the master checks (the
+#: project's name): FMI 2.0 ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../>
+#: </Tool>``, FMI 3.0 ``<Annotations><Annotation type="maglev-shaft-fmi"><Interface .../>
+#: </Annotation>``.  The build writes the attributes of ``<Interface>`` from
+#: ``maglev_fmi.ModelSlave.interface_annotation``; ``orchestrator.fmu_interface`` reads them.
+ANNOTATION_TOOL = DISTRIBUTION
+#: the element inside the annotation
+ANNOTATION_ELEMENT = "Interface"
 
 
 def project_version() -> str:

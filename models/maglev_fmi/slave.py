@@ -231,7 +231,7 @@ class ModelSlave(PlannedAccess, FmuStates):
     def interface_annotation(self) -> dict[str, str]:
         """What the master checks of this FMU, by the names of the variables that carry it: the
         build writes it into ``modelDescription.xml`` as the tool annotation
-        :data:`orchestrator.fmu_interface.ANNOTATION_TOOL` (the master reads it back).
+        :data:`orchestrator.version.ANNOTATION_TOOL` (the master reads it back).
 
         * ``samplingPeriod``: the parameter ``Ta`` that the communication step must divide;
         * ``modelFingerprint``, ``bundleFingerprint``: the fingerprints

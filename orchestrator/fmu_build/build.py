@@ -227,7 +227,7 @@ def _annotate(root: ET.Element, attributes: Mapping[str, str]) -> None:
     """Write what the master checks of the FMU (:meth:`maglev_fmi.ModelSlave.interface_annotation`)
     as ``<VendorAnnotations><Tool name="maglev-shaft-fmi"><Interface .../></Tool>``, before
     ``<ModelVariables>`` (fmi2ModelDescription.xsd order; a Tool holds one element)."""
-    from ..fmu_interface import ANNOTATION_ELEMENT, ANNOTATION_TOOL
+    from ..version import ANNOTATION_ELEMENT, ANNOTATION_TOOL
 
     if not attributes:
         return
