@@ -30,8 +30,9 @@ logged error; every instance is terminated and freed in ``finally``, and the rec
 :mod:`orchestrator.pythonfmu_quirks`.
 
 Before anything is instantiated the scenario is re-checked against the FMUs
-(:func:`~orchestrator.scenario.check_compatibility`: step grid, ``Ta`` divisibility,
-``model_sha256`` fingerprints), and the caller's pre-run checks run (``checks``: e.g.
+(:func:`~orchestrator.scenario.check_compatibility`: step grid, and what each FMU declares in
+its tool annotation: its sampling period divisible by the step, its fingerprints equal to the
+others'), and the caller's pre-run checks run (``checks``: e.g.
 :func:`orchestrator.paper.clearance.clearance_warnings`, which the run-and-analyse layer passes;
 warnings only).  Each FMU file is extracted once into a temporary folder
 that is removed at the end.  FMU log messages go to the :mod:`logging` logger

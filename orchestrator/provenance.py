@@ -17,7 +17,8 @@ Next to ``<name>.csv`` and ``<name>.mat`` the master writes (:func:`write_run_fi
     git checkout), Python and library versions, the scenario's source and the settings that
     differ from it (``overrides``), each FMU's file name, path, SHA-256, GUID,
     ``model_sha256`` and ``bundle_sha256`` (``{module: sha256}`` of its bundled Python
-    modules), the columns with their units, and the names of the other files.
+    modules; the fingerprints the FMU declares, ``null`` for an FMU that declares none), the
+    columns with their units, and the names of the other files.
     ``<name>.metrics.json`` refers to it (``run.provenance``).
 
 :func:`find_run` reads a result folder back (``orchestrate plot RUN_DIR``).
@@ -324,9 +325,11 @@ def _file_sha256(path: Path, size: int, mtime_ns: int) -> str:
 def _fmu_entry(iface: "FmuInterface") -> dict[str, Any]:
     path = Path(iface.path)
     st = path.stat()
-    var = iface.variables.get("model_sha256")
+    # the fingerprints the FMU declares (FmuInterface.declared); the keys of the file keep
+    # the names our FMUs give them
+    var = iface.declared_variable("modelFingerprint")
     model_hash = var.start if var is not None and var.kind == "string" else None
-    bundle = iface.variables.get("bundle_sha256")
+    bundle = iface.declared_variable("bundleFingerprint")
     from maglev_fmi import parse_bundle_listing
 
     bundled = (parse_bundle_listing(bundle.start) if bundle is not None and bundle.kind == "string"
