@@ -537,6 +537,10 @@ class DiscreteFlatnessController:
             raise_for_status(status)
         # a sample with a failed signal counts in n_missing
         if self.state[_N_MISSING] != n_missing or self._missing:
-            flags = self.state[_MISSING].tolist()
-            self._missing = tuple(n for n, f in zip(SENSOR_NAMES, flags, strict=True) if f)
+            self.note_missing()
         return self._output(t_k + self.settings.Ta, out)
+
+    def note_missing(self) -> None:
+        """Read :attr:`missing` from the flags of the last sample (``state[missing]``)."""
+        flags = self.state[_MISSING].tolist()
+        self._missing = tuple(n for n, f in zip(SENSOR_NAMES, flags, strict=True) if f)

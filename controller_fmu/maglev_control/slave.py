@@ -11,20 +11,28 @@ logging; estimates and inputs stay at their sample values).
 from __future__ import annotations
 
 import operator
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from maglev_fmi import FmuDeclaration, ModelSlave
-from maglev_shaft import MODEL_SHA256
+from maglev_fmi.compiled import DONE, EVENT, FAILED, CompiledStep
+from maglev_shaft import MODEL_SHA256, SENSOR_NAMES
+from maglev_shaft.status import raise_for_status
 
 from .builder import build_controller
 from .controller import ControllerOutput, DiscreteFlatnessController, Measurement
+from .estimation import SAMPLES
+from .fmi_step import CLOCK, CURRENT_ENTRY, VOLTAGE_ENTRY, current_fmi_step, show, voltage_fmi_step
+from .harmonic import check_harmonic_mode
 from .interface import controller_declaration
 from .pid import PidController
+from .voltage import VoltageFlatnessController
 
 __all__ = ["ControllerSlaveBase"]
+
+_C_DISC, _C_LEV, _C_HARM = CLOCK.offsets("discretization", "levitation", "harmonic")
 
 class ControllerSlaveBase(ModelSlave):
     """Common FMI adapter of the controller FMUs; their interface is
@@ -40,20 +48,29 @@ class ControllerSlaveBase(ModelSlave):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self.ctl: DiscreteFlatnessController | PidController | None = None
-        self._pending: ControllerOutput | None = None     # (an FMU state may be taken before
-        self._pending_k = -1                               # the initialization)
+        self._pending: ControllerOutput | None = None     # the PID's pending result (an FMU
+        self._pending_k = -1                               # state may be taken before the initialization)
         self._start_time = 0.0
         decl = self._declaration = self.interface_declaration()
         self.declare_interface(decl)
         self.declare_fingerprint(MODEL_SHA256)
         self._parameters = decl.parameters
         # the packed layouts: the sensors and the excitation as the law reads them, the
-        # outputs as _show writes them
+        # outputs as maglev_control.fmi_step.show writes them (SHOWN)
         self._read_sensors = operator.attrgetter(*decl.layout("sensor"))
         self._exc_inputs = decl.layout("excitation")
         self._reference_names = decl.layout("reference")
-        self._shown_names = decl.layout("coil", "torque", "reference", "estimate", "rate", "disturbance",
-                                        "observer_input", "counter", "sync", "sync_back", "force_law", "force_demand")
+        self._input_names_packed = decl.inputs
+        self._output_names_packed = decl.outputs
+        self._read_packed_inputs = operator.attrgetter(*decl.inputs)
+        self._read_packed_outputs = operator.attrgetter(*decl.outputs)
+        #: the kernel's arrays (maglev_control.fmi_step): Real inputs and outputs, the clock, samples
+        self._io_in = np.zeros(len(decl.inputs))
+        self._io_out = np.zeros(len(decl.outputs))
+        self._clock = np.zeros(CLOCK.size)
+        self._y = np.zeros(SAMPLES.size if self.mode == "voltage" else len(SENSOR_NAMES))
+        #: the step kernel (maglev_control.fmi_step) of the flatness-based controllers
+        self._kernel: Callable[..., int] = voltage_fmi_step if self.mode == "voltage" else current_fmi_step
 
     @classmethod
     def interface_declaration(cls) -> FmuDeclaration:
@@ -71,11 +88,80 @@ class ControllerSlaveBase(ModelSlave):
         ctl = self.ctl = build_controller({p.name: getattr(self, p.name) for p in self._parameters}, self.mode)
         self._pending = None
         self._pending_k = -1
-        self._show(ctl.initialize(self._start_time))
+        first = ctl.initialize(self._start_time)
+        if isinstance(ctl, PidController):
+            self._show(first)
+            return
+        self._clock[:] = 0.0
+        self._clock[CLOCK.at("start")] = self._start_time
+        show(ctl.state, ctl._out, self._io_out)             # U_0 and the initial estimate
+        self._unpack_outputs()
+
+    def _pack_step_state(self) -> None:
+        """The tunable parameters into the clock (:data:`maglev_control.fmi_step.CLOCK`)."""
+        clock = self._clock
+        clock[_C_DISC] = float(int(self.discretization))
+        clock[_C_LEV] = 1.0 if self.levitation else 0.0
+        check_harmonic_mode(int(self.harmonic))
+        clock[_C_HARM] = float(int(self.harmonic))
+
+    def _unpack_outputs(self) -> None:
+        vars(self).update(zip(self._output_names_packed, self._io_out.tolist(), strict=True))
+
+    def _kernel_arrays(self) -> tuple[Any, ...]:
+        """The arrays of :func:`maglev_control.fmi_step.current_fmi_step` (or ``voltage_``), in order."""
+        ctl = self.ctl
+        assert isinstance(ctl, DiscreteFlatnessController)
+        grid = (ctl.grid,) if isinstance(ctl, VoltageFlatnessController) else ()
+        return (ctl.packed, ctl.law, ctl.sub, ctl.state, ctl.obs, *grid, self._io_in, self._io_out, self._clock,
+                ctl._out, self._y)
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
+        if isinstance(self.ctl, PidController):
+            self._pid_step(current_time, step_size)
+            return
+        self._io_in[:] = self._read_packed_inputs(self)
+        self._io_out[:] = self._read_packed_outputs(self)      # the step changes only some
+        self._pack_step_state()
+        code = self._kernel(*self._kernel_arrays(), float(current_time), float(step_size))
+        self._unpack_outputs()
+        if code != DONE:
+            self._compiled_report(current_time, step_size, code)
+
+    def _compiled_path(self) -> CompiledStep | str:
+        if isinstance(self.ctl, PidController):
+            return "the PID baseline's sample runs in Python"
+        entry = (VOLTAGE_ENTRY if self.mode == "voltage" else CURRENT_ENTRY).address()
+        if entry is None:
+            return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
+        return self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed,
+                                  self._output_names_packed)
+
+    def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
+        """A sample whose set of failed sensors changed (warning), or that failed (raises)."""
         ctl = self.ctl
-        assert ctl is not None
+        assert isinstance(ctl, DiscreteFlatnessController)
+        if code >= FAILED:
+            raise_for_status(code - FAILED)
+        if code != EVENT:
+            raise RuntimeError(f"the compiled step failed (code {code}; numba printed the exception to stderr)")
+        Ta = ctl.settings.Ta
+        ctl.note_missing()
+        self._log_missing(self._start_time + round((current_time - self._start_time) / Ta) * Ta, ctl.missing)
+
+    def _log_missing(self, t: float, missing: tuple[str, ...]) -> None:
+        """The warning of a sample at ``t`` whose set of failed sensors changed to ``missing``."""
+        if missing:
+            self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: non-finite "
+                     f"measurement of {', '.join(missing)}; predicting with the observer", Fmi2Status.warning)
+        else:
+            self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: "
+                     "measurements finite again; observer corrected", Fmi2Status.warning)
+
+    def _pid_step(self, current_time: float, step_size: float) -> None:
+        """The PID baseline's step: its sample in Python, the timing of the module docstring."""
+        ctl = self.ctl
+        assert isinstance(ctl, PidController)
         Ta = ctl.settings.Ta
         rel = (current_time - self._start_time) / Ta
         k = round(rel)
@@ -88,14 +174,7 @@ class ControllerSlaveBase(ModelSlave):
             self._pending = ctl.step(self._start_time + k * Ta, self._measurement())
             self._pending_k = k + 1
             if ctl.missing != before:
-                t = self._start_time + k * Ta
-                if ctl.missing:
-                    self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: non-finite "
-                             f"measurement of {', '.join(ctl.missing)}; predicting with the observer",
-                             Fmi2Status.warning)
-                else:
-                    self.log(f"{self.modelName} '{self.instance_name}' at t = {t:.9g} s: "
-                             "measurements finite again; observer corrected", Fmi2Status.warning)
+                self._log_missing(self._start_time + k * Ta, ctl.missing)
         end = (current_time + step_size - self._start_time) / Ta
         if self._pending is not None and abs(end - self._pending_k) < 1e-6:
             self._show(self._pending)
@@ -121,7 +200,7 @@ class ControllerSlaveBase(ModelSlave):
                   + [float(self.ctl.n_saturated), float(self.ctl.n_missing), float(self.ctl.n_both_on)]
                   + out.sync_hat.tolist() + out.sync_back_hat.tolist() + out.F_ctl.tolist()
                   + (out.F_ctl + out.exc).tolist())
-        vars(self).update(zip(self._shown_names, values, strict=True))
+        vars(self).update(zip(self._output_names_packed, values, strict=True))
 
     def _show_reference(self, t: float) -> None:
         """References at every communication point (the law itself uses them at ``t_k``)."""
@@ -132,7 +211,7 @@ class ControllerSlaveBase(ModelSlave):
     def _internal_state(self) -> dict[str, Any]:
         import copy
         return {"ctl": copy.deepcopy(self.ctl), "pending": copy.deepcopy(self._pending),
-                "pending_k": self._pending_k}
+                "pending_k": self._pending_k, "clock": self._clock.tolist()}
 
     def _restored_state_problem(self, values: dict[str, Any], internal: Any, initialized: bool) -> str | None:
         """A deserialized state: only one taken before the initialization (the controller's
@@ -148,3 +227,4 @@ class ControllerSlaveBase(ModelSlave):
             self.ctl = copy.deepcopy(state["ctl"])
             self._pending = copy.deepcopy(state["pending"])
             self._pending_k = int(state["pending_k"])
+            self._clock[:] = state["clock"]

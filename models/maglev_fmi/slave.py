@@ -86,6 +86,7 @@ from pythonfmu.enums import Fmi2Status
 from . import states
 from .access import PlannedAccess
 from .bundle import bundle_listing, read_bundle
+from .compiled import CompiledStep
 from .declaration import FmuDeclaration
 from .errors import FmiCallError, FmiStateError, InitializationError, StepSizeError, fmi_log_escape, one_line
 from .fmu_state import FmuStates
@@ -142,6 +143,8 @@ class ModelSlave(PlannedAccess, FmuStates):
         self._initial_build: Optional[tuple[tuple[Any, ...], Optional[str]]] = None
         self._describing = False                   # to_xml reads start values (allowed there)
         self._sampling_period: Optional[str] = None
+        self._compiled: Optional[CompiledStep] = None     # the compiled step path (native wrapper)
+        self._compiled_reported = False
 
     # ------------------------------------------------------------------ declaration
     def declare(self, name: str, causality: str, unit: Optional[str], description: str,
@@ -398,9 +401,13 @@ class ModelSlave(PlannedAccess, FmuStates):
         try:
             return self._guarded_step(current_time, step_size)
         except Exception as exc:  # noqa: BLE001 - no exception may reach PythonFMU (fmi2Fatal)
-            self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
-                     f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
+            self._report_step_failure(current_time, exc)
             return False
+
+    def _report_step_failure(self, current_time: float, exc: Exception) -> None:
+        """Log a step the model could not complete (``fmi2Discard`` follows), with the traceback."""
+        self.log(f"{self.modelName} '{self.instance_name}' at t = {current_time:.9g} s: "
+                 f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", Fmi2Status.error)
 
     def _step_problem(self, step_size: float) -> Optional[tuple[str, type[FmiCallError]]]:
         """Why ``fmi2DoStep`` with ``step_size`` is refused in the current state, or ``None``."""
@@ -433,6 +440,82 @@ class ModelSlave(PlannedAccess, FmuStates):
                      "step refused, state kept", Fmi2Status.error)
             return False
         self._step_impl(current_time, step_size)
+        return True
+
+    # ------------------------------------------------------------------ the compiled step path
+    def _compiled_path(self) -> CompiledStep | str:
+        """Hook: the slave's :class:`~maglev_fmi.compiled.CompiledStep`, built after a successful
+        initialization, or why it has none (the default: the slave steps in Python)."""
+        return "this FMU steps in Python only"
+
+    def _pack_step_state(self) -> None:
+        """Hook: the values of variables that a step reads (tunable parameters) into the arrays
+        of the step; called before every Python step and after every Python call while the
+        compiled step path is on (:meth:`_compiled_push`)."""
+
+    def compiled_step(self, entry: int, arrays: Callable[[], Sequence[Any]], inputs: Any, outputs: Any,
+                      input_names: Sequence[str], output_names: Sequence[str]) -> CompiledStep:
+        """A :class:`~maglev_fmi.compiled.CompiledStep` of this slave's variables (for
+        :meth:`_compiled_path`)."""
+        vr_of = {var.name: vr for vr, var in self.vars.items()}
+        return CompiledStep(entry, arrays, inputs, outputs, input_names, output_names,
+                            [vr_of[n] for n in input_names], [vr_of[n] for n in output_names])
+
+    def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
+        """Hook: what a compiled step that returned ``code`` (not ``DONE``/``DEFER``) reports:
+        log an event, or raise for a step the model could not complete (the default)."""
+        raise RuntimeError(f"the compiled step returned code {code}")
+
+    def _compiled_step(self) -> Optional[tuple[Any, ...]]:
+        """Called by the native wrapper after ``fmi2ExitInitializationMode``: the compiled step
+        (:meth:`~maglev_fmi.compiled.CompiledStep.native`), or ``None`` after logging once
+        why the steps take the Python path (docs/native_wrapper.md)."""
+        self._compiled = None
+        why: Optional[str] = None
+        if not self._initialized:
+            why = "not initialized"
+        else:
+            try:
+                path = self._compiled_path()
+            except Exception as exc:  # noqa: BLE001 - the Python path is always there
+                path = f"{type(exc).__name__}: {one_line(str(exc))}"
+            if isinstance(path, str):
+                why = path
+            else:
+                self._compiled = path
+                self._pack_step_state()
+                path.push(self)
+        if why is not None and not self._compiled_reported:
+            self._compiled_reported = True
+            self.log(f"{self.modelName} '{self.instance_name}': fmi2DoStep takes the Python path: {why}",
+                     Fmi2Status.ok)
+        return None if self._compiled is None else self._compiled.native()
+
+    def _compiled_pull(self) -> None:
+        """Called by the native wrapper before a Python call: the compiled step's buffers into
+        the variables."""
+        if self._compiled is not None:
+            self._compiled.pull(self)
+
+    def _compiled_push(self) -> bool:
+        """Called by the native wrapper after a Python call: the variables into the compiled
+        step's buffers; ``False`` if the compiled step cannot go on (the wrapper drops it)."""
+        if self._compiled is None or not self._initialized:
+            self._compiled = None
+            return False
+        self._pack_step_state()
+        self._compiled.push(self)
+        return True
+
+    def _compiled_event(self, current_time: float, step_size: float, code: int) -> bool:
+        """Called by the native wrapper (after :meth:`_compiled_pull`) for a compiled step that
+        returned ``code``: ``True`` (``fmi2OK``) once its event is reported, ``False``
+        (``fmi2Discard``) after logging why the model could not complete it, as ``do_step``."""
+        try:
+            self._compiled_report(current_time, step_size, code)
+        except Exception as exc:  # noqa: BLE001 - reported like a failed Python step
+            self._report_step_failure(current_time, exc)
+            return False
         return True
 
     # ------------------------------------------------------------------ outputs in Initialization Mode

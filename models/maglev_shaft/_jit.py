@@ -51,9 +51,9 @@ from typing import Any, Callable, TypeVar, cast
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-__all__ = ["CACHE_FOLDER", "JIT_ENABLED", "MANIFEST", "cache_stats", "content_key", "file_sha256",
-           "loaded_cache_files", "njit", "register_cache_root", "shipped_cache_roots", "unsafe_folder",
-           "user_cache_root"]
+__all__ = ["CACHE_FOLDER", "ENTRY_SIGNATURE", "EntryPoint", "JIT_ENABLED", "MANIFEST", "cache_stats", "content_key",
+           "entry_point", "file_sha256", "loaded_cache_files", "njit", "register_cache_root", "shipped_cache_roots",
+           "unsafe_folder", "user_cache_root"]
 
 log = logging.getLogger(__name__)
 
@@ -530,6 +530,46 @@ def njit(fn: F) -> F:
     except Exception as exc:  # noqa: BLE001 - still correct, only slower to start
         _warn_once("cache", "compiled kernels are not cached (%s)", exc)
     return cast(F, disp)              # the dispatcher is called like the function it compiles
+
+
+#: the C signature of an :func:`entry_point`: ``int64 entry(double t, double h, void **arrays,
+#: int64 *sizes)`` (what the native FMI wrapper calls, docs/native_wrapper.md)
+ENTRY_SIGNATURE = "int64(float64, float64, CPointer(voidptr), CPointer(int64))"
+
+
+class EntryPoint:
+    """A Python function of :data:`ENTRY_SIGNATURE` that is compiled into a C function (a numba
+    ``cfunc``) when its :meth:`address` is first asked for, its machine code found and kept like
+    that of :func:`njit` kernels (shipped caches first, then the checked per-user cache)."""
+
+    def __init__(self, fn: Callable[..., Any]) -> None:
+        _relative_file_name(fn)
+        self.py_func = fn
+        self._cfunc: Any = None
+
+    def address(self) -> int | None:
+        """The C function's address; ``None`` where the kernels are not compiled (no numba, or
+        ``MAGLEV_JIT=0``)."""
+        if _numba is None:
+            return None
+        if self._cfunc is None:
+            from numba.core import sigutils
+            from numba.core.ccallback import CFunc
+
+            cf = CFunc(self.py_func, sigutils.normalize_signature(ENTRY_SIGNATURE), locals={},
+                       options={"nopython": True})
+            try:
+                cf._cache = MaglevFunctionCache(self.py_func)  # pyright: ignore[reportAttributeAccessIssue]
+            except Exception as exc:  # noqa: BLE001 - still correct, only slower to start
+                _warn_once("cache", "compiled kernels are not cached (%s)", exc)
+            cf.compile()
+            self._cfunc = cf
+        return int(self._cfunc.address)
+
+
+def entry_point(fn: Callable[..., Any]) -> EntryPoint:
+    """Decorator: ``fn`` as an :class:`EntryPoint` (compiled on first use, see there)."""
+    return EntryPoint(fn)
 
 
 _package_digest(_BASE_PACKAGE)      # now, while the sources surely exist

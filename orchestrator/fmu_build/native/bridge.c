@@ -93,12 +93,37 @@
 /* ------------------------------------------------------------------ the slave's methods */
 enum {
     M_SETUP, M_ENTER, M_EXIT, M_STEP, M_TERMINATE, M_GET_R, M_GET_I, M_GET_B, M_GET_S, M_SET_R,
-    M_SET_I, M_SET_B, M_SET_S, M_GET_STATE, M_SET_STATE, N_METHODS
+    M_SET_I, M_SET_B, M_SET_S, M_GET_STATE, M_SET_STATE, M_C_STEP, M_C_PULL, M_C_PUSH, M_C_EVENT,
+    N_METHODS
 };
 static const char *const METHOD_NAMES[N_METHODS] = {
     "setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
     "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
-    "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state"};
+    "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state",
+    "_compiled_step", "_compiled_pull", "_compiled_push", "_compiled_event"};
+
+/* The compiled step path (docs/native_wrapper.md, maglev_fmi/compiled.py).  After a successful
+ * fmi2ExitInitializationMode the slave may hand over a C entry compiled from its step kernel,
+ * the table of the arrays it works on, and two float64 buffers holding its Real inputs and
+ * outputs.  Then fmi2SetReal of inputs only, fmi2GetReal of inputs and outputs only and
+ * fmi2DoStep with the step size the Python do_step last accepted are served here without the
+ * interpreter; every other call takes the Python path, with the buffers copied into the
+ * slave's variables first (_compiled_pull, when a fast call has changed them) and back after
+ * it (_compiled_push, which may end the compiled path).  MAGLEV_FMI_COMPILED=0 in the
+ * environment keeps every call on the Python path. */
+typedef int64_t (*CompiledEntry)(double t, double h, void **arrays, int64_t *sizes);
+enum { C_DONE = 1, C_DEFER = 2 };   /* maglev_fmi.compiled: DONE, DEFER; others: _compiled_event */
+typedef struct {
+    int active;
+    int behind;          /* the buffers are newer than the slave's variables */
+    CompiledEntry entry;
+    void **table;
+    int64_t *sizes;
+    double *in, *out;
+    int32_t *slot;       /* value reference -> i >= 0: input i; -2 - j: output j; -1: neither */
+    size_t n_slot;
+    double h_ok;         /* the step size the Python do_step last accepted (NaN: none yet) */
+} Compiled;
 
 /* Value-reference lists are built once per distinct list and reused: a master asks for the
  * same references at every step.  (The slave must not modify the list it is given; PythonFMU's
@@ -148,6 +173,8 @@ typedef struct {
                                     * fmi3Get/SetInt64; every other integer is an Int32) */
     size_t n_enum;
     long long time_vr;   /* FMI 3.0: value reference of the independent variable time, or -1 */
+    Compiled fast;       /* the compiled step path (above) */
+    int fast_reported;   /* MAGLEV_FMI_COMPILED=0 was logged */
 } Instance;
 
 #define STATE_MAGIC 0x4d475332u
@@ -557,7 +584,10 @@ static PyObject *find_slave_class(PyObject *module) {
     return best;
 }
 
+static void compiled_off(Instance *in);
+
 static void clear_python_instance(Instance *in) {
+    compiled_off(in);                   /* the buffers belong to the Python instance */
     for (int m = 0; m < N_METHODS; m++) Py_CLEAR(in->methods[m]);
     for (int k = 0; k < N_KINDS; k++)
         for (int j = 0; j < VR_CACHE; j++) {
@@ -646,6 +676,138 @@ static PyObject *call_method(Instance *in, int m, PyObject *const *args, size_t 
     return PyObject_Vectorcall(method, args, n, NULL);
 }
 
+/* ------------------------------------------------------------------ the compiled step path */
+static void compiled_off(Instance *in) {
+    free(in->fast.slot);
+    memset(&in->fast, 0, sizeof in->fast);
+    in->fast.h_ok = NAN;
+}
+
+static int compiled_switched_off(void) {
+    const char *v = getenv("MAGLEV_FMI_COMPILED");
+    return v != NULL && strcmp(v, "0") == 0;
+}
+
+/* Fill the slot table from the lists of input and output value references; -1 with an
+ * exception set. */
+static int compiled_slots(Instance *in, PyObject *in_vrs, PyObject *out_vrs) {
+    PyObject *lists[2] = {PySequence_Fast(in_vrs, "input value references"),
+                          PySequence_Fast(out_vrs, "output value references")};
+    int rc = -1;
+    if (lists[0] == NULL || lists[1] == NULL) goto done;
+    size_t top = 0;
+    for (int l = 0; l < 2; l++)
+        for (Py_ssize_t i = 0; i < PySequence_Fast_GET_SIZE(lists[l]); i++) {
+            unsigned long v = PyLong_AsUnsignedLong(PySequence_Fast_GET_ITEM(lists[l], i));
+            if (PyErr_Occurred()) goto done;
+            if (v + 1 > top) top = v + 1;
+        }
+    in->fast.slot = malloc((top ? top : 1) * sizeof *in->fast.slot);
+    if (in->fast.slot == NULL) { PyErr_NoMemory(); goto done; }
+    for (size_t i = 0; i < top; i++) in->fast.slot[i] = -1;
+    in->fast.n_slot = top;
+    for (int l = 0; l < 2; l++)
+        for (Py_ssize_t i = 0; i < PySequence_Fast_GET_SIZE(lists[l]); i++) {
+            unsigned long v = PyLong_AsUnsignedLong(PySequence_Fast_GET_ITEM(lists[l], i));
+            in->fast.slot[v] = l == 0 ? (int32_t)i : (int32_t)(-2 - i);
+        }
+    rc = 0;
+done:
+    Py_XDECREF(lists[0]);
+    Py_XDECREF(lists[1]);
+    return rc;
+}
+
+/* After a successful fmi2ExitInitializationMode (GIL held): take the slave's compiled step, if
+ * it has one.  A failure here only leaves the Python path (logged as a warning). */
+static void compiled_on(Instance *in) {
+    compiled_off(in);
+    if (compiled_switched_off()) {
+        if (!in->fast_reported)
+            log_status(in, fmi2OK, NULL, "MAGLEV_FMI_COMPILED=0: every fmi2DoStep takes the Python path");
+        in->fast_reported = 1;
+        return;
+    }
+    if (in->methods[M_C_STEP] == NULL) return;     /* not a maglev_fmi slave: Python only */
+    PyObject *r = call_method(in, M_C_STEP, NULL, 0);
+    unsigned long long entry = 0, table = 0, sizes = 0, inb = 0, outb = 0;
+    PyObject *in_vrs = NULL, *out_vrs = NULL;
+    if (r != NULL && r != Py_None &&
+        PyArg_ParseTuple(r, "KKKKOKO", &entry, &table, &sizes, &inb, &in_vrs, &outb, &out_vrs) &&
+        compiled_slots(in, in_vrs, out_vrs) == 0 && entry && table && sizes && inb && outb) {
+        in->fast.entry = (CompiledEntry)(uintptr_t)entry;
+        in->fast.table = (void **)(uintptr_t)table;
+        in->fast.sizes = (int64_t *)(uintptr_t)sizes;
+        in->fast.in = (double *)(uintptr_t)inb;
+        in->fast.out = (double *)(uintptr_t)outb;
+        in->fast.active = 1;
+    } else if (PyErr_Occurred()) {
+        char *text = format_exception();
+        logf_status(in, fmi2Warning, "fmi2ExitInitializationMode: the compiled step path is not "
+                    "available, fmi2DoStep takes the Python path: %s", text ? text : "(no message)");
+        free(text);
+        compiled_off(in);
+    }
+    Py_XDECREF(r);
+}
+
+/* Before a Python call: the buffers into the slave's variables, if a fast call changed them.
+ * -1 (logged, the compiled path ended) if that failed. */
+static int compiled_pull(Instance *in, const char *function) {
+    if (!in->fast.active || !in->fast.behind) return 0;
+    PyObject *r = call_method(in, M_C_PULL, NULL, 0);
+    if (r == NULL) {
+        python_error(in, function);
+        compiled_off(in);
+        return -1;
+    }
+    Py_DECREF(r);
+    in->fast.behind = 0;
+    return 0;
+}
+
+/* After a Python call that may change variables: the variables into the buffers (the slave
+ * may end the compiled path: False, or an exception, which is logged). */
+static void compiled_push(Instance *in, const char *function) {
+    if (!in->fast.active) return;
+    PyObject *r = call_method(in, M_C_PUSH, NULL, 0);
+    int go_on = r ? PyObject_IsTrue(r) : -1;
+    Py_XDECREF(r);
+    if (go_on < 0) {
+        char *text = format_exception();
+        logf_status(in, fmi2Warning, "%s: the compiled step path ended, fmi2DoStep takes the "
+                    "Python path: %s", function, text ? text : "(no message)");
+        free(text);
+    }
+    if (go_on != 1) compiled_off(in);
+}
+
+/* fmi2GetReal from the buffers: 1 if every vr is a buffered input or output (values read). */
+static int compiled_get(const Instance *in, const fmi2ValueReference vr[], size_t nvr,
+                        fmi2Real value[]) {
+    const Compiled *f = &in->fast;
+    if (!f->active) return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= f->n_slot || f->slot[vr[i]] == -1) return 0;
+    for (size_t i = 0; i < nvr; i++) {
+        int32_t k = f->slot[vr[i]];
+        value[i] = k >= 0 ? f->in[k] : f->out[-2 - k];
+    }
+    return 1;
+}
+
+/* fmi2SetReal into the buffer: 1 if every vr is a buffered input (values written). */
+static int compiled_set(Instance *in, const fmi2ValueReference vr[], size_t nvr,
+                        const fmi2Real value[]) {
+    Compiled *f = &in->fast;
+    if (!f->active) return 0;
+    for (size_t i = 0; i < nvr; i++)
+        if (vr[i] >= f->n_slot || f->slot[vr[i]] < 0) return 0;
+    for (size_t i = 0; i < nvr; i++) f->in[f->slot[vr[i]]] = value[i];
+    if (nvr) f->behind = 1;
+    return 1;
+}
+
 /* The value-reference list for (kind, vr[]): cached, borrowed reference; NULL on error. */
 static PyObject *vr_list(Instance *in, int kind, const fmi2ValueReference *vr, size_t n) {
     VrEntry *entries = in->cache[kind];
@@ -712,10 +874,11 @@ static int python_gone(void) { return !Py_IsInitialized(); }
     if (in == NULL) return fmi2Error;                                      \
     if (!allowed(in, (op), (fn))) return fmi2Error;                      \
     if (python_gone()) return fmi2Error;                                   \
-    PyGILState_STATE gil = PyGILState_Ensure()
+    PyGILState_STATE gil = PyGILState_Ensure();                            \
+    if (compiled_pull(in, (fn)) != 0) { PyGILState_Release(gil); return fmi2Error; }
 
 /* A getter or setter with nvr > 0 needs both arrays (FMI 2.0 allows NULL only for nvr == 0). */
-#define ENTER_ARRAYS(fn, op, vr, values, nvr)                            \
+#define CHECK_ARRAYS(fn, op, vr, values, nvr)                            \
     Instance *in = checked(c);                                             \
     if (in == NULL) return fmi2Error;                                      \
     if ((nvr) > 0 && ((vr) == NULL || (values) == NULL)) {                 \
@@ -724,9 +887,14 @@ static int python_gone(void) { return !Py_IsInitialized(); }
                     "the value array", (size_t)(nvr));                     \
         return fmi2Error;                                                  \
     }                                                                      \
-    if (!allowed(in, (op), (fn))) return fmi2Error;                      \
+    if (!allowed(in, (op), (fn))) return fmi2Error
+#define ENTER_PYTHON(fn)                                                   \
     if (python_gone()) return fmi2Error;                                   \
-    PyGILState_STATE gil = PyGILState_Ensure()
+    PyGILState_STATE gil = PyGILState_Ensure();                            \
+    if (compiled_pull(in, (fn)) != 0) { PyGILState_Release(gil); return fmi2Error; }
+#define ENTER_ARRAYS(fn, op, vr, values, nvr)                            \
+    CHECK_ARRAYS(fn, op, vr, values, nvr);                                 \
+    ENTER_PYTHON(fn)
 
 /* A NULL pointer argument the call needs: one log line, fmi2Error, nothing changed. */
 static fmi2Status null_argument(Instance *in, const char *function, const char *what) {
@@ -735,8 +903,12 @@ static fmi2Status null_argument(Instance *in, const char *function, const char *
 }
 
 #define LEAVE(status) do { drain_log(in); PyGILState_Release(gil); return (status); } while (0)
-#define FAIL(fn) do { fmi2Status st_ = python_error(in, (fn)); PyGILState_Release(gil); return st_; } while (0)
-#define FAIL_STATE(fn) do { fmi2Status st_ = python_error_state(in, (fn)); PyGILState_Release(gil); return st_; } while (0)
+/* LEAVE after a call that may have changed the slave's variables (the compiled path's buffers) */
+#define LEAVE_PUSH(fn, status) do { compiled_push(in, (fn)); LEAVE(status); } while (0)
+#define FAIL(fn) do { fmi2Status st_ = python_error(in, (fn)); compiled_push(in, (fn)); drain_log(in); \
+                      PyGILState_Release(gil); return st_; } while (0)
+#define FAIL_STATE(fn) do { fmi2Status st_ = python_error_state(in, (fn)); compiled_off(in); \
+                            PyGILState_Release(gil); return st_; } while (0)
 
 /* ------------------------------------------------------------------ FMI: lifecycle */
 static Instance *new_instance(const char *instanceName, int visible, int loggingOn) {
@@ -748,10 +920,12 @@ static Instance *new_instance(const char *instanceName, int visible, int logging
     in->logging_on = loggingOn;
     in->state = ST_INSTANTIATED;
     in->time_vr = -1;
+    in->fast.h_ok = NAN;
     return in;
 }
 
 static void free_c_instance(Instance *in) {
+    compiled_off(in);
     in->magic = 0;
     free(in->name);
     free(in->resources);
@@ -1018,6 +1192,7 @@ static fmi2Status b_exit_initialization_mode(fmi2Component c) {
         in->first_step = 1;
         in->last_successful = in->start_time;
         in->wants_terminate = 0;
+        compiled_on(in);
     }
     LEAVE(st);
 }
@@ -1026,7 +1201,7 @@ static fmi2Status b_terminate(fmi2Component c) {
     ENTER("fmi2Terminate", OP_TERMINATE);
     fmi2Status st = simple_call(in, M_TERMINATE, "fmi2Terminate");
     if (st == fmi2OK) in->state = STATE_AFTER[OP_TERMINATE];
-    LEAVE(st);
+    LEAVE_PUSH("fmi2Terminate", st);
 }
 
 static fmi2Status b_reset(fmi2Component c) {
@@ -1045,7 +1220,9 @@ static fmi2Status b_reset(fmi2Component c) {
 /* ------------------------------------------------------------------ FMI: getters */
 static fmi2Status b_get_real(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                              fmi2Real value[]) {
-    ENTER_ARRAYS("fmi2GetReal", OP_GET, vr, value, nvr);
+    CHECK_ARRAYS("fmi2GetReal", OP_GET, vr, value, nvr);
+    if (compiled_get(in, vr, nvr, value)) return fmi2OK;
+    ENTER_PYTHON("fmi2GetReal");
     PyObject *args[2] = {NULL, vr_list(in, K_GET_R, vr, nvr)};
     PyObject *r = args[1] ? call_method(in, M_GET_R, args + 1, 1 | PY_VECTORCALL_ARGUMENTS_OFFSET) : NULL;
     PyObject *seq = r ? as_values(r, nvr, "fmi2GetReal") : NULL;
@@ -1163,9 +1340,16 @@ static fmi2Status set_values(Instance *in, int kind, int m, const fmi2ValueRefer
                             const ctype value[]) {                                          \
         ENTER_ARRAYS(label, OP_SET, vr, value, nvr);                                       \
         fmi2Status st = set_values(in, kind, method, vr, nvr, value, convert, label);       \
-        LEAVE(st);                                                                          \
+        LEAVE_PUSH(label, st);                                                              \
     }
-SETTER(b_set_real, fmi2Real, K_SET_R, M_SET_R, real_to_py, "fmi2SetReal")
+static fmi2Status b_set_real(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                             const fmi2Real value[]) {
+    CHECK_ARRAYS("fmi2SetReal", OP_SET, vr, value, nvr);
+    if (compiled_set(in, vr, nvr, value)) return fmi2OK;
+    ENTER_PYTHON("fmi2SetReal");
+    fmi2Status st = set_values(in, K_SET_R, M_SET_R, vr, nvr, value, real_to_py, "fmi2SetReal");
+    LEAVE_PUSH("fmi2SetReal", st);
+}
 SETTER(b_set_integer, fmi2Integer, K_SET_I, M_SET_I, int_to_py, "fmi2SetInteger")
 SETTER(b_set_boolean, fmi2Boolean, K_SET_B, M_SET_B, bool_to_py, "fmi2SetBoolean")
 SETTER(b_set_string, fmi2String, K_SET_S, M_SET_S, str_to_py, "fmi2SetString")
@@ -1193,17 +1377,38 @@ static fmi2Status b_do_step(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean
             return fmi2Error;
         }
     }
+    int64_t code = C_DEFER;
+    if (in->fast.active && h == in->fast.h_ok) {
+        code = in->fast.entry(t, h, in->fast.table, in->fast.sizes);   /* no interpreter */
+        if (code != C_DEFER) in->fast.behind = 1;
+        if (code == C_DONE) {
+            in->next_point = t + h;
+            in->check_point = 1;
+            in->first_step = 0;
+            in->last_successful = t + h;
+            in->wants_terminate = 0;
+            return fmi2OK;
+        }
+    }
     if (python_gone()) return fmi2Error;
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *args[3] = {NULL, PyFloat_FromDouble(t), PyFloat_FromDouble(h)};
-    PyObject *r = (args[1] && args[2])
-                      ? call_method(in, M_STEP, args + 1, 2 | PY_VECTORCALL_ARGUMENTS_OFFSET)
+    if (compiled_pull(in, "fmi2DoStep") != 0) { PyGILState_Release(gil); return fmi2Error; }
+    /* the Python step, or (an event or a failure of the compiled step) the slave's report */
+    int event = code != C_DEFER;
+    PyObject *args[4] = {NULL, PyFloat_FromDouble(t), PyFloat_FromDouble(h),
+                         event ? PyLong_FromLongLong(code) : NULL};
+    PyObject *r = (args[1] && args[2] && (!event || args[3]))
+                      ? call_method(in, event ? M_C_EVENT : M_STEP, args + 1,
+                                    (event ? 3 : 2) | PY_VECTORCALL_ARGUMENTS_OFFSET)
                       : NULL;
     Py_XDECREF(args[1]);
     Py_XDECREF(args[2]);
+    Py_XDECREF(args[3]);
     int ok = r ? PyObject_IsTrue(r) : -1;
     Py_XDECREF(r);
     if (ok < 0) FAIL_STATE("fmi2DoStep");
+    if (ok && !event) in->fast.h_ok = h;   /* the Python step accepted this step size */
+    compiled_push(in, "fmi2DoStep");
     if (ok) {
         in->next_point = t + h;
         in->check_point = 1;
@@ -1363,7 +1568,8 @@ static fmi2Status b_set_fmu_state(fmi2Component c, fmi2FMUstate state) {
     in->next_point = st->next_point;
     in->first_step = 0;
     in->wants_terminate = st->machine == ST_STEP_FAILED;
-    LEAVE(fmi2OK);
+    in->fast.h_ok = NAN;                /* the restored slave checks the next step size again */
+    LEAVE_PUSH("fmi2SetFMUstate", fmi2OK);
 }
 
 static fmi2Status b_free_fmu_state(fmi2Component c, fmi2FMUstate *state) {
