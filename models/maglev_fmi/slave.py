@@ -485,10 +485,12 @@ class ModelSlave(PlannedAccess, FmuStates):
                 self._compiled = path
                 self._pack_step_state()
                 path.push(self)
-        if why is not None and not self._compiled_reported:
+        if not self._compiled_reported:          # once per instance
             self._compiled_reported = True
-            self.log(f"{self.modelName} '{self.instance_name}': fmi2DoStep takes the Python path: {why}",
-                     Fmi2Status.ok)
+            self.log(f"{self.modelName} '{self.instance_name}': " + (
+                f"fmi2DoStep takes the Python path: {why}" if why is not None else
+                "fmi2DoStep, fmi2SetReal of inputs and fmi2GetReal of inputs and outputs take the compiled path"),
+                Fmi2Status.ok)
         return None if self._compiled is None else self._compiled.native()
 
     def _compiled_pull(self) -> None:

@@ -404,13 +404,39 @@ class ShaftSimulator:
         self.steps += int(out[_STAGES])
         status = int(out[_STATUS])
         if status != OK:
-            detail = ""
-            if status == GAP_CLOSED:
-                gaps = self.model.air_gaps(self.q)
-                detail = f"smallest gap {gaps.min():.3e} m at the step's start, coil {int(np.argmin(gaps))}"
-            raise_for_status(status, detail)
+            self.raise_step_status(status)
         self.x = x
         self.touchdown = bool(out[_TOUCHDOWN])
+
+    def raise_step_status(self, status: int) -> None:
+        """Raise the error of a step that ended with ``status`` (the state is the step's start)."""
+        detail = ""
+        if status == GAP_CLOSED:
+            gaps = self.model.air_gaps(self.q)
+            detail = f"smallest gap {gaps.min():.3e} m at the step's start, coil {int(np.argmin(gaps))}"
+        raise_for_status(status, detail)
+
+    # ------------------------------------------------------------------ packed arrays of the FMU's step
+    @property
+    def inputs(self) -> Array:
+        """The packed inputs the step holds (layout :data:`maglev_shaft.dynamics.INPUTS`; the array
+        itself, for :func:`maglev_plant.fmi_step.plant_fmi_step`)."""
+        return self._u
+
+    @property
+    def step_results(self) -> Array:
+        """The results of the last step (layout :data:`maglev_plant.integrator.STEP`; the array itself)."""
+        return self._out
+
+    @property
+    def has_runout(self) -> bool:
+        """Whether a radial sensor has runout (its signal depends on the rotor angle)."""
+        return self._has_runout
+
+    @property
+    def saturation(self) -> bool:
+        """Whether the iron saturates (the currents of eq. (32) have the saturation knee)."""
+        return self._sat_psi is not None
 
     # ------------------------------------------------------------------ state save/restore
     def get_state(self) -> dict[str, Any]:

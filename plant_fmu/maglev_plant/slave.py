@@ -11,11 +11,17 @@ from typing import Any, ClassVar
 import numpy as np
 
 from maglev_fmi import FmuDeclaration, ModelSlave
+from maglev_fmi.compiled import DONE, FAILED, CompiledStep
 from maglev_shaft import MODEL_SHA256
+from maglev_shaft.arrays import Array
 
 from .builder import INITIAL_STATE_SPECS, build_plant
+from .fmi_step import PLANT_ENTRY, PSTATE, plant_fmi_step, plant_outputs
 from .interface import plant_declaration
 from .simulator import ShaftSimulator
+
+_P_DROPOUT, _P_STEPS, _P_TOUCH, _P_RUNOUT, _P_SAT = PSTATE.offsets("dropout", "steps", "touchdown", "runout",
+                                                                   "saturation")
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
 
@@ -44,11 +50,19 @@ class ShaftPlantBase(ModelSlave):
         self.declare_fingerprint(MODEL_SHA256)
         self._parameters = decl.parameters
         self._coil_inputs = decl.layout("coil")
-        # the packed layouts: inputs (coil, torque, force) as ShaftSimulator.hold_inputs takes
-        # them; outputs as _update_outputs writes them
-        self._read_input_values = operator.attrgetter(*decl.layout("coil", "torque", "force"))
-        self._output_layout = decl.layout("truth", "sensor", "status")
-        self._current_outputs = decl.layout("current") if "current" in decl.groups else ()
+        # the packed layouts of maglev_plant.fmi_step: inputs (coil, torque, force) as
+        # ShaftSimulator.hold_inputs takes them; outputs in declared order (sensor, current, truth,
+        # status), the position sensors first
+        self._input_names_packed = decl.inputs
+        self._output_names_packed = decl.outputs
+        assert decl.inputs == decl.layout("coil", "torque", "force")
+        assert decl.outputs == decl.layout("sensor", "current", "truth", "status") if "current" in decl.groups \
+            else decl.outputs == decl.layout("sensor", "truth", "status")
+        self._read_packed_inputs = operator.attrgetter(*decl.inputs)
+        self._read_packed_outputs = operator.attrgetter(*decl.outputs)
+        self._io_in = np.zeros(len(decl.inputs))
+        self._io_out = np.zeros(len(decl.outputs))
+        self._pstate = np.zeros(PSTATE.size)
 
     @classmethod
     def interface_declaration(cls) -> FmuDeclaration:
@@ -63,12 +77,22 @@ class ShaftPlantBase(ModelSlave):
         return {"P_loss": tuple(self._coil_inputs)} if self.mode == "current" else {}
 
     def _initialize(self) -> None:
-        self.sim, self.sensors = build_plant({p.name: getattr(self, p.name) for p in self._parameters},
-                                             self.mode)
-        self._read_inputs()
-        self.sim.settle()
-        self._last_step = 0.0
-        self._update_outputs()
+        sim, self.sensors = build_plant({p.name: getattr(self, p.name) for p in self._parameters}, self.mode)
+        self.sim = sim
+        self._io_in[:] = self._read_packed_inputs(self)
+        sim.hold_inputs(self._io_in.tolist())
+        sim.settle()
+        self._pstate[:] = 0.0
+        self._pstate[_P_RUNOUT] = 1.0 if sim.has_runout else 0.0
+        self._pstate[_P_SAT] = 1.0 if sim.saturation else 0.0
+        self._pack_step_state()
+        plant_outputs(sim.packed, sim.x, sim.inputs, self._pstate, self._io_out)
+        self._noisy_outputs(0.0)
+        self._unpack_outputs()
+
+    def _pack_step_state(self) -> None:
+        """The tunable ``sensor_dropout`` into the step's state (:data:`maglev_plant.fmi_step.PSTATE`)."""
+        self._pstate[_P_DROPOUT] = float(int(self.sensor_dropout))
 
     def _step_size_problem(self, step_size: float) -> str | None:
         assert self.sim is not None
@@ -79,39 +103,73 @@ class ShaftPlantBase(ModelSlave):
                     "cost grows with its step; use several steps)")
         return None
 
-    def _read_inputs(self) -> None:
-        assert self.sim is not None
-        self.sim.hold_inputs(self._read_input_values(self))
-
-    def _step_impl(self, current_time: float, step_size: float) -> None:
-        self._read_inputs()
-        assert self.sim is not None
-        if self.sim.filtered and self.sensors.noise_density > 0.0:      # noise into the filter
-            self.sim.hold_noise(self.sensors.density_samples(step_size))
-        self.sim.step(step_size)
-        self._last_step = step_size
-        self._update_outputs()
-
-    def _update_outputs(self) -> None:
+    def _kernel_arrays(self) -> tuple[Any, ...]:
+        """The arrays of :func:`maglev_plant.fmi_step.plant_fmi_step`, in order."""
         sim = self.sim
         assert sim is not None
-        Y, Z, psi, theta, phi = sim.x[1:6].tolist()
-        true = sim.sensor_signals()                                          # eq. (4), runout
-        if not sim.filtered and self.sensors.noise_density > 0.0 and self._last_step > 0.0:
-            true = (np.array(true) + self.sensors.density_samples(self._last_step)).tolist()
+        return (sim.packed, sim.x, sim.inputs, self._io_in, self._io_out, self._pstate, sim.step_results)
+
+    def _step_impl(self, current_time: float, step_size: float) -> None:
+        sim = self.sim
+        assert sim is not None
+        self._io_in[:] = self._read_packed_inputs(self)
+        self._io_out[:] = self._read_packed_outputs(self)
+        self._pack_step_state()
+        if sim.filtered and self.sensors.noise_density > 0.0:      # noise into the filter
+            sim.hold_noise(self.sensors.density_samples(step_size))
+        m, x, u, inputs, outputs, pstate, out = self._kernel_arrays()
+        code = plant_fmi_step(m, x, u, inputs, outputs, pstate, out, float(current_time), float(step_size))
+        if code != DONE:
+            self._compiled_report(current_time, step_size, code)
+        self._noisy_outputs(step_size)
+        self._unpack_outputs()
+
+    def _noisy_outputs(self, step_size: float) -> None:
+        """The sensor noise and quantization (numpy's generator, Python only) on the outputs of
+        the kernel, as :class:`~maglev_plant.sensors.SensorChain` draws them."""
+        sim, sensors = self.sim, self.sensors
+        assert sim is not None
+        if sensors.ideal and not (not sim.filtered and sensors.noise_density > 0.0 and step_size > 0.0):
+            return
         dropout = int(self.sensor_dropout)
-        measured = true if dropout == 0 and self.sensors.ideal else (
-            self.sensors.measure(np.array(true), dropout).tolist())
-        currents = sim.coil_currents()
-        # truth (Y, Z, psi, theta), sensor (X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi), status
-        vars(self).update(zip(self._output_layout, [Y, Z, psi, theta] + measured + [float(sim.x[11]), phi] + [
-            1.0 if sim.touchdown else 0.0, sim.model.joule_power(currents)], strict=True))
-        if self._current_outputs:                       # the voltage plant's currents, eq. (32)
-            vars(self).update(zip(self._current_outputs, currents.tolist(), strict=True))
+        true = np.array(self._io_out[:5]) if dropout == 0 else self._true_sensor_signals()
+        if not sim.filtered and sensors.noise_density > 0.0 and step_size > 0.0:
+            true = true + sensors.density_samples(step_size)
+        self._io_out[:5] = true if dropout == 0 and sensors.ideal else sensors.measure(true, dropout)
+
+    def _true_sensor_signals(self) -> Array:
+        """The sensor signals without the failed sensor (the kernel wrote NaN there)."""
+        sim = self.sim
+        assert sim is not None
+        return np.array(sim.sensor_signals())
+
+    def _unpack_outputs(self) -> None:
+        vars(self).update(zip(self._output_names_packed, self._io_out.tolist(), strict=True))
+
+    def _compiled_path(self) -> CompiledStep | str:
+        sim, sensors = self.sim, self.sensors
+        assert sim is not None
+        if not sensors.ideal or sensors.noise_density > 0.0:
+            return "sensor noise and quantization are drawn by numpy's generator in Python"
+        entry = PLANT_ENTRY.address()
+        if entry is None:
+            return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
+        return self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed,
+                                  self._output_names_packed)
+
+    def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
+        """A step the model could not complete: the simulator's error (state unchanged)."""
+        sim = self.sim
+        assert sim is not None
+        if code < FAILED:
+            raise RuntimeError(f"the compiled step failed (code {code}; numba printed the exception to stderr)")
+        sim.raise_step_status(code - FAILED)
 
     def _internal_state(self) -> dict[str, Any]:
         if self.sim is None:
             return {"sim": None}
+        self.sim.steps = int(self._pstate[_P_STEPS])        # the kernel counts in its state
+        self.sim.touchdown = bool(self._pstate[_P_TOUCH])
         return {"sim": self.sim.get_state(), "sensors": self.sensors.get_state()}
 
     def _restored_state_problem(self, values: dict[str, Any], internal: Any, initialized: bool) -> str | None:
@@ -131,3 +189,5 @@ class ShaftPlantBase(ModelSlave):
         if state.get("sim") is not None and self.sim is not None:
             self.sim.set_state(state["sim"])
             self.sensors.set_state(state["sensors"])
+            self._pstate[_P_STEPS] = float(self.sim.steps)
+            self._pstate[_P_TOUCH] = 1.0 if self.sim.touchdown else 0.0
