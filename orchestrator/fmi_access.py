@@ -178,6 +178,9 @@ class Block:
     def __init__(self, inst: "FmuInstance", suffix: str, ctype: Any,
                  variables: Sequence[VariableInfo]) -> None:
         n = len(variables)
+        #: the FMI type of the block's functions (``Real``, ``Integer``, ..., FMI 3.0's ``Float64``, ...)
+        self.suffix = suffix
+        self.n = n
         self.names = [v.name for v in variables]
         self.index = {v.name: i for i, v in enumerate(variables)}
         vrs = (ctypes.c_uint * n)(*[v.value_reference for v in variables])
@@ -192,7 +195,8 @@ class Block:
             fget, fset = getattr(fmu, f"fmi2Get{suffix}"), getattr(fmu, f"fmi2Set{suffix}")
             self.get = lambda: fget(comp, vrs, n, buf)
             self.set = lambda: fset(comp, vrs, n, buf)
-        self._keep = (vrs, buf)
+        #: the value references and the buffer the FMI calls take (also the master's C loop)
+        self.vrs, self.buf = vrs, buf
 
 
 def blocks(inst: "FmuInstance", variables: Sequence[VariableInfo]) -> dict[str, Block]:

@@ -57,6 +57,7 @@ from .errors import Interrupted, MasterError
 from .fmi_access import Block, FmuInstance, blocks, call_error, fmi2_callbacks
 from .fmu_interface import Value, VariableInfo, read_interface
 from .mapping import connection_transform, fmu_value, mapped_interface
+from .native_loop import NativeLoop, library
 from .provenance import column_units, write_run_files
 from .pythonfmu_quirks import remove_resources_from_sys_path
 from .recorder import Recorder
@@ -96,6 +97,10 @@ class Master:
         :func:`orchestrator.paper.analysis.run_into`); instead of ``out_dir``.
     checks : sequence of PreRunCheck
         Run before the first step; their lines are logged as warnings (see :data:`PreRunCheck`).
+    native : bool
+        Run the communication points that allow it in the C loop of
+        :mod:`orchestrator.native_loop` (default): the same FMI calls on the same buffers, at
+        the cost of the calls; ``False`` (or ``MAGLEV_MASTER_LOOP=python``): all in Python.
 
     With ``out_dir`` the files are written into a temporary folder next to
     ``<out_dir>/<name>`` and moved there when the run is complete
@@ -108,8 +113,11 @@ class Master:
                  timing: bool = False, step_samples: bool = False,
                  folder: Path | str | None = None,
                  signals: Mapping[str, NDArray[np.float64]] | None = None,
-                 checks: Sequence[PreRunCheck] = ()) -> None:
+                 checks: Sequence[PreRunCheck] = (), native: bool = True) -> None:
         self.scenario = scenario
+        #: run the steps the C loop may run there (:mod:`orchestrator.native_loop`); ``False``:
+        #: every step in Python
+        self.native = native
         self.checks = tuple(checks)
         #: ``{"instance.input": values at t_0, ..., t_K}``: written into an unconnected input,
         #: added to a connected one (module docstring, step 3)
@@ -351,6 +359,32 @@ class Master:
             value = fmu_value(maps[inst.name], ev.variable.name, ev.value)
             self._events.setdefault(ev.step, []).append((inst, var(ev.variable), value))
 
+    def _native_loop(self, instances: list[FmuInstance], row: NDArray[np.float64]) -> NativeLoop | None:
+        """The C loop (:mod:`orchestrator.native_loop`) where this run allows it, else ``None``."""
+        if not self.native or self._xroutes or self._xgathers or self._signal_adds or self._signal_sets:
+            return None
+        for inst in instances:
+            if inst.fmi3 or getattr(inst.fmu, "fmiCallLogger", None) is not None:
+                return None
+            if any(b.suffix != "Real" for b in inst.out_blocks + inst.in_blocks + inst.post_blocks):
+                return None
+        lib = library()
+        if lib is None:
+            return None
+        return NativeLoop(lib, [(i, b) for i in instances for b in i.out_blocks], self._routes,
+                          [(i, b) for i in instances for b in i.in_blocks],
+                          [(i, b) for i in instances for b in i.post_blocks], self._gathers, row, instances,
+                          chunk=1000, timing=self.timing)
+
+    def _native_timings(self, native: NativeLoop, instances: list[FmuInstance], n_steps: int) -> None:
+        """The doStep times the C loop measured, as the Python loop's timers add them up."""
+        assert native.step_seconds is not None and native.samples is not None
+        for j, inst in enumerate(instances):
+            key = f"doStep.{inst.name}"
+            self.timings[key] = self.timings.get(key, 0.0) + float(native.step_seconds[j])
+            if self.step_samples is not None:
+                self.step_samples.setdefault(inst.name, []).extend(native.samples[:n_steps, j].tolist())
+
     def _loop(self, instances: list[FmuInstance], recorder: Recorder) -> None:
         from fmpy.fmi1 import FMICallException
 
@@ -385,11 +419,35 @@ class Master:
             for signum in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[signum] = signal.signal(
                     signum, lambda signum, frame: interrupted.append(signum))
+        native = self._native_loop(instances, row)
+        event_steps = sorted(events)
         try:
-            for k in range(K + 1):
+            k = 0
+            while k <= K:
                 if interrupted:
                     raise Interrupted(interrupted[0])
                 t = k * h
+                if native is not None and k < K and k not in events:
+                    # the steps up to the next event (at most a chunk) in C: the same calls
+                    nxt = next((e for e in event_steps if e > k), K)
+                    k_end = min(nxt, K, k + native.chunk)
+                    phase = "in the compiled loop"
+                    n_rows, failed, status, k_at = native.run(k, k_end, h)
+                    for j in range(n_rows):
+                        recorder.record(float(native.times[j]), native.rows[j])
+                    if n_rows:
+                        self._last_time = float(native.times[n_rows - 1])
+                    if self.timing:
+                        self._native_timings(native, instances, n_rows if failed is None else k_at - k)
+                    if failed is not None:
+                        cur, phase, t = native.instances[failed], native.phases[failed], k_at * h
+                        self._steps_done = k_at
+                        raise FMICallException(function=native.functions[failed], status=status)
+                    k = k_end
+                    self._steps_done = k
+                    if progress is not None:
+                        progress(k, K)
+                    continue
                 phase = "reading outputs"
                 for cur, calls in readers:  # noqa: B007 - cur names the instance of a failing call (except below)
                     for call in calls:
@@ -431,6 +489,7 @@ class Master:
                 self._steps_done = k + 1
                 if progress is not None:
                     progress(k + 1, K)
+                k += 1
         except FMICallException as exc:
             raise call_error(cur, exc, f"{phase} at t = {t:.9g} s", t) from None
         finally:
