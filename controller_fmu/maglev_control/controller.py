@@ -508,11 +508,17 @@ class DiscreteFlatnessController:
 
     def initialize(self, t0: float = 0.0) -> ControllerOutput:
         """Initial estimate = reference at ``t0`` (at rest, no disturbance); returns ``U_0``."""
+        out = self.prepare_initialization()
+        raise_for_status(self._sample(*self._start_args(), np.zeros(SAMPLES.size), float(t0), out))
+        return self._output(t0, out)
+
+    def prepare_initialization(self) -> Array:
+        """What :meth:`initialize` sets before its sample: no failed sensor, the flag of the
+        initial sample in the state, a new result buffer (returned)."""
         self._missing = ()
         self.state[_START] = 1.0
         out = self._out = np.zeros(OUT.size)
-        raise_for_status(self._sample(*self._start_args(), np.zeros(SAMPLES.size), float(t0), out))
-        return self._output(t0, out)
+        return out
 
     def _pack_measurement(self, y: Measurement) -> Array:
         return np.array(y.signals())

@@ -47,10 +47,11 @@ SHOWN = Layout("shown", [("coil", 10), ("torque", 1), ("reference", 6), ("estima
                          ("force_law", 5), ("force_demand", 5), ("wanted", 10)])
 #: what the step carries besides the law's state: the start time of the experiment, the sample
 #: whose result is pending (``pending_k``, ``pending`` 0/1), the tunable parameters
-#: ``discretization``, ``levitation``, ``harmonic``, and the missing-sensor flags before the
-#: last sample
+#: ``discretization``, ``levitation``, ``harmonic``, the missing-sensor flags before the
+#: last sample, and the flag ``initialize``: the next call (of any ``t``, ``h``) is the
+#: initialization instead of a step (:func:`_initialize`)
 CLOCK = Layout("clock", [("start", 1), ("pending_k", 1), ("pending", 1), ("discretization", 1), ("levitation", 1),
-                         ("harmonic", 1), ("missing_before", len(SENSOR_NAMES))])
+                         ("harmonic", 1), ("missing_before", len(SENSOR_NAMES)), ("initialize", 1)])
 
 _N_SENSORS = len(SENSOR_NAMES)
 _TA = LAW.at("Ta")
@@ -62,8 +63,9 @@ _QUASI, _ENABLED, _HARMONIC, _EXC, _MISSING, _N_SAT, _N_MISSING, _N_BOTH = STATE
 (_S_COIL, _S_D, _S_REF, _S_EST, _S_RATE, _S_DIST, _S_NU, _S_COUNT, _S_SYNC, _S_SYNC_BACK, _S_FLAW, _S_FCMD,
  _S_WANTED) = SHOWN.offsets("coil", "torque", "reference", "estimate", "rate", "disturbance", "observer_input",
                             "counter", "sync", "sync_back", "force_law", "force_demand", "wanted")
-_C_START, _C_PENDING_K, _C_PENDING, _C_DISC, _C_LEV, _C_HARM, _C_MISSING = CLOCK.offsets(
-    "start", "pending_k", "pending", "discretization", "levitation", "harmonic", "missing_before")
+_C_START, _C_PENDING_K, _C_PENDING, _C_DISC, _C_LEV, _C_HARM, _C_MISSING, _C_INIT = CLOCK.offsets(
+    "start", "pending_k", "pending", "discretization", "levitation", "harmonic", "missing_before", "initialize")
+_START = STATE.at("start")
 
 
 @njit
@@ -152,11 +154,27 @@ def _excitation_finite(inputs: Array) -> bool:
 
 
 @njit
+def _initialized(state: Array, out: Array, outputs: Array, clock: Array, status: int) -> int:
+    """After the initial sample (``state[start]`` set, :meth:`DiscreteFlatnessController.initialize`):
+    ``U_0`` and the initial estimate shown."""
+    clock[_C_INIT] = 0.0
+    if status != OK:
+        return FAILED + status
+    show(state, out, outputs)
+    return DONE
+
+
+@njit
 def current_fmi_step(m: Array, law: Array, sub: Array, state: Array, obs: CArray, inputs: Array, outputs: Array,
                      clock: Array, out: Array, y: Array, t: float, h: float) -> int:
-    """One ``fmi2DoStep(t, h)`` of the current controller FMU (see the module docstring);
-    returns a code of :mod:`maglev_fmi.compiled` (:data:`~maglev_fmi.compiled.DEFER`, nothing
+    """One ``fmi2DoStep(t, h)`` of the current controller FMU (see the module docstring), or with
+    ``clock[initialize]`` its initialization (the initial sample at ``clock[start]``).
+
+    Returns a code of :mod:`maglev_fmi.compiled` (:data:`~maglev_fmi.compiled.DEFER`, nothing
     changed, for a non-finite excitation: the slave's Python step refuses it with its message)."""
+    if clock[_C_INIT] != 0.0:             # the initialization: U_0 from the reference at the start
+        return _initialized(state, out, outputs, clock,
+                            current_sample(m, law, sub, state, obs, y, clock[_C_START], out))
     if not _excitation_finite(inputs):
         return DEFER
     k = _begin(law, state, inputs, clock, y, t)
@@ -170,6 +188,9 @@ def current_fmi_step(m: Array, law: Array, sub: Array, state: Array, obs: CArray
 def voltage_fmi_step(m: Array, law: Array, sub: Array, state: Array, obs: CArray, grid: Array, inputs: Array,
                      outputs: Array, clock: Array, out: Array, y: Array, t: float, h: float) -> int:
     """One ``fmi2DoStep(t, h)`` of the voltage controller FMU (see :func:`current_fmi_step`)."""
+    if clock[_C_INIT] != 0.0:
+        return _initialized(state, out, outputs, clock,
+                            voltage_sample(m, law, sub, state, obs, grid, y, clock[_C_START], out))
     if not _excitation_finite(inputs):
         return DEFER
     k = _begin(law, state, inputs, clock, y, t)

@@ -24,7 +24,7 @@ from maglev_shaft.status import raise_for_status
 from .builder import build_controller
 from .controller import ControllerOutput, DiscreteFlatnessController, Measurement
 from .estimation import SAMPLES
-from .fmi_step import CLOCK, CURRENT_ENTRY, VOLTAGE_ENTRY, current_fmi_step, show, voltage_fmi_step
+from .fmi_step import CLOCK, CURRENT_ENTRY, VOLTAGE_ENTRY, current_fmi_step, voltage_fmi_step
 from .harmonic import check_harmonic_mode
 from .interface import controller_declaration
 from .pid import PidController
@@ -68,6 +68,7 @@ class ControllerSlaveBase(ModelSlave):
         self._io_in = np.zeros(len(decl.inputs))
         self._io_out = np.zeros(len(decl.outputs))
         self._clock = np.zeros(CLOCK.size)
+        self._entry_step: CompiledStep | None = None       # the C entry of the kernel (_initialize)
         self._y = np.zeros(SAMPLES.size if self.mode == "voltage" else len(SENSOR_NAMES))
         #: the step kernel (maglev_control.fmi_step) of the flatness-based controllers
         self._kernel: Callable[..., int] = voltage_fmi_step if self.mode == "voltage" else current_fmi_step
@@ -88,13 +89,27 @@ class ControllerSlaveBase(ModelSlave):
         ctl = self.ctl = build_controller({p.name: getattr(self, p.name) for p in self._parameters}, self.mode)
         self._pending = None
         self._pending_k = -1
-        first = ctl.initialize(self._start_time)
+        self._entry_step = None
         if isinstance(ctl, PidController):
-            self._show(first)
+            self._show(ctl.initialize(self._start_time))
             return
+        ctl.prepare_initialization()
         self._clock[:] = 0.0
         self._clock[CLOCK.at("start")] = self._start_time
-        show(ctl.state, ctl._out, self._io_out)             # U_0 and the initial estimate
+        self._clock[CLOCK.at("initialize")] = 1.0
+        self._y[:] = 0.0
+        self._pack_step_state()
+        # the initial sample and its outputs through the step kernel: its C entry where there is
+        # one (so that a process loads that machine code alone), else the kernel from Python
+        entry = (VOLTAGE_ENTRY if self.mode == "voltage" else CURRENT_ENTRY).address()
+        if entry is not None:
+            self._entry_step = self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out,
+                                                  self._input_names_packed, self._output_names_packed)
+            code = self._entry_step.step(self._start_time, 0.0)
+        else:
+            code = self._kernel(*self._kernel_arrays(), self._start_time, 0.0)
+        if code != DONE:
+            raise_for_status(code - FAILED)
         self._unpack_outputs()
 
     def _pack_step_state(self) -> None:
@@ -123,7 +138,9 @@ class ControllerSlaveBase(ModelSlave):
         self._io_in[:] = self._read_packed_inputs(self)
         self._io_out[:] = self._read_packed_outputs(self)      # the step changes only some
         self._pack_step_state()
-        code = self._kernel(*self._kernel_arrays(), float(current_time), float(step_size))
+        compiled = self._compiled
+        code = (compiled.step(float(current_time), float(step_size)) if compiled is not None else
+                self._kernel(*self._kernel_arrays(), float(current_time), float(step_size)))
         self._unpack_outputs()
         if code != DONE:
             self._compiled_report(current_time, step_size, code)
@@ -131,11 +148,9 @@ class ControllerSlaveBase(ModelSlave):
     def _compiled_path(self) -> CompiledStep | str:
         if isinstance(self.ctl, PidController):
             return "the PID baseline's sample runs in Python"
-        entry = (VOLTAGE_ENTRY if self.mode == "voltage" else CURRENT_ENTRY).address()
-        if entry is None:
+        if self._entry_step is None:
             return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
-        return self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed,
-                                  self._output_names_packed)
+        return self._entry_step
 
     def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
         """A sample whose set of failed sensors changed (warning), or that failed (raises)."""

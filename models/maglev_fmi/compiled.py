@@ -17,6 +17,7 @@ is a failure of the compiled code, reported by the slave.
 """
 from __future__ import annotations
 
+import ctypes
 import operator
 from typing import Any, Callable, Sequence
 
@@ -33,6 +34,10 @@ DEFER = 2
 EVENT = 3
 #: ``FAILED + status``: the model could not complete the step (status of ``maglev_shaft.status``)
 FAILED = 16
+
+
+#: the C type of an entry (:data:`maglev_shaft._jit.ENTRY_SIGNATURE`)
+ENTRY_TYPE = ctypes.CFUNCTYPE(ctypes.c_int64, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p)
 
 
 class CompiledStep:
@@ -60,6 +65,7 @@ class CompiledStep:
         if inputs.shape != (len(input_names),) or outputs.shape != (len(output_names),):
             raise ValueError("the buffers of a compiled step must hold one float per input and output")
         self.entry = int(entry)
+        self._call = ENTRY_TYPE(self.entry)
         self._arrays = arrays
         self.inputs, self.outputs = inputs, outputs
         self.input_names, self.output_names = tuple(input_names), tuple(output_names)
@@ -83,6 +89,11 @@ class CompiledStep:
         self.sizes[:] = [n for a in held for n in (a.shape or (1,))]
         self.table[:] = [a.ctypes.data for a in held]
         self._held = held                  # alive as long as the table points at them
+
+    def step(self, t: float, h: float) -> int:
+        """Call the entry from Python (the slave's Python ``do_step`` while the compiled path is
+        on: the same machine code as the native wrapper's calls, and no second copy of it loaded)."""
+        return int(self._call(t, h, int(self.table.ctypes.data), int(self.sizes.ctypes.data)))
 
     def native(self) -> tuple[Any, ...]:
         """What the native wrapper takes: ``(entry, table, sizes, inputs, input_vrs, outputs,

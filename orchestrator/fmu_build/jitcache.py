@@ -42,6 +42,9 @@ __all__ = ["EXERCISE_GROUPS", "EXERCISE_SCENARIOS", "FMU_GROUPS", "RECORD", "ent
 
 log = logging.getLogger(__name__)
 
+#: the key of an exercise's overrides that runs it with ``MAGLEV_FMI_COMPILED=0`` (every step on the
+#: FMUs' Python path, which calls the step kernels from Python: PythonFMU's binary, the switch)
+PYTHON_PATH = "@python_path"
 #: (built-in scenario, overrides) run at build time, per pair of FMUs; together they call every
 #: kernel signature the FMUs of that pair call
 EXERCISE_GROUPS: dict[str, tuple[tuple[str, Mapping[str, str]], ...]] = {
@@ -49,9 +52,11 @@ EXERCISE_GROUPS: dict[str, tuple[tuple[str, Mapping[str, str]], ...]] = {
                 ("mismatch-nobeta", {}), ("mismatch", {}), ("drop", {}), ("plant-drop", {}),
                 ("dropout", {}), ("noise", {}), ("unbalance", {}), ("impulse", {}),
                 # the plant options (docs/design.md section 3.1): runout read from Python, the lags settled
-                ("fig3-runout", {"scenario.stop_time": "0.002"}), ("fig2-all", {"scenario.stop_time": "0.002"})),
+                ("fig3-runout", {"scenario.stop_time": "0.002"}), ("fig2-all", {"scenario.stop_time": "0.002"}),
+                # the step kernels called from Python, as without the native wrapper's compiled path
+                ("fig2-mean", {"scenario.stop_time": "0.003", PYTHON_PATH: "1"})),
     "voltage": (("fig4", {}), ("fig4", {"controller.end_state": "1", "controller.flux_prediction": "1"}),
-                ("fig4", {"controller.n_sub": "2"})),
+                ("fig4", {"controller.n_sub": "2"}), ("fig4", {"scenario.stop_time": "0.003", PYTHON_PATH: "1"})),
     "pid": (("fig2-pid", {}), ("fig3-pid", {})),
 }
 EXERCISE_SCENARIOS = tuple(sc for group in EXERCISE_GROUPS.values() for sc in group)
@@ -64,13 +69,18 @@ FMU_GROUPS = {"ShaftPlantCurrent": "current", "ShaftControllerCurrent": "current
 RECORD = "complete.json"
 
 _EXERCISE = r"""
-import json, sys
+import json, os, sys
 from pathlib import Path
 from orchestrator.master import Master
 from orchestrator.scenario import load_scenario
 fmu_dir = Path(sys.argv[1])
 for name, over in json.loads(sys.argv[2]):
-    Master(load_scenario(name, fmu_dir, dict(over)), None).run()
+    over = dict(over)
+    if over.pop("@python_path", None):
+        os.environ["MAGLEV_FMI_COMPILED"] = "0"          # read at fmi2ExitInitializationMode
+    else:
+        os.environ.pop("MAGLEV_FMI_COMPILED", None)
+    Master(load_scenario(name, fmu_dir, over), None).run()
 from maglev_shaft._jit import cache_stats, loaded_cache_files
 print(json.dumps({"stats": cache_stats(), "loaded": loaded_cache_files()}))
 """

@@ -115,8 +115,18 @@ def _controller_bench(fmu_dir: Path, name: str, mode: str, n_sub: int, samples: 
     master = Master(sc, None, timing=True, step_samples=True)
     master.run()
     assert master.step_samples is not None              # asked for by step_samples=True
+    # the steps between samples (step Ta/10): the FMU's scaffolding and the reference (9) alone,
+    # a bound of what the FMI layer adds to a sample's doStep
+    n = 10
+    sc = load_scenario(name, fmu_dir, {"controller.n_sub": str(n_sub), "scenario.step_size": repr(Ta / n),
+                                       "scenario.stop_time": repr(stop)})
+    between = Master(sc, None, timing=True, step_samples=True)
+    between.run()
+    assert between.step_samples is not None
+    off_sample = [dt for k, dt in enumerate(between.step_samples["controller"]) if k % n]
     return {"scenario": name, "Ta_s": Ta, "n_sub": n_sub, "compute": _stats(compute),
-            "fmu_doStep": _stats(master.step_samples["controller"])}
+            "fmu_doStep": _stats(master.step_samples["controller"]),
+            "fmu_doStep_between_samples": _stats(off_sample)}
 
 
 def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
@@ -164,7 +174,8 @@ def _plant_bench(fmu_dir: Path, samples: int) -> dict[str, Any]:
             "position_error_vs_reference_m": err, "reference": "DOP853 rtol=1e-12 atol=1e-15, fig2-mean, 100 ms"}
 
 
-def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats: int) -> dict[str, Any]:
+def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats: int,
+                native: bool = True) -> dict[str, Any]:
     from ..master import Master
     from ..scenario import load_scenario
 
@@ -176,7 +187,7 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
     sc = load_scenario(name, fmu_dir, over)
     best: dict[str, Any] | None = None
     for _ in range(repeats):
-        master = Master(sc, None, timing=True)
+        master = Master(sc, None, timing=True, native=native)
         master.run()
         tm = dict(master.timings)
         if best is None or tm["loop"] < best["loop"]:
@@ -188,7 +199,8 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
     in_proc = min(in_process_loop(plant, ctl, mode, sim_time)[0] for _ in range(repeats))
     n_steps = sc.n_steps
     master_s = loop * (1.0 - sum(fmu_share.values()))
-    return {"scenario": name, "step_size_s": sc.step_size, "simulated_s": sim_time,
+    return {"scenario": name, "master_loop": "C" if native else "Python", "step_size_s": sc.step_size,
+            "simulated_s": sim_time,
             # per communication step: the FMI loop, its master part (getReal/setReal of every
             # instance, connections, recording) and the in-process loop
             "per_step_us": {"fmi_loop": loop / n_steps * 1e6, "master": master_s / n_steps * 1e6,
@@ -199,6 +211,140 @@ def _loop_bench(fmu_dir: Path, name: str, mode: str, stop: float | None, repeats
                       "master (FMI get/set, recording)": 1.0 - sum(fmu_share.values())},
             "in_process_wall_s": in_proc, "in_process_real_time_factor": sim_time / in_proc,
             "fmi_over_in_process": loop / in_proc}
+
+
+def _fmi_pair(fmu_dir: Path, name: str) -> tuple[Any, dict[str, dict[str, Any]], float]:
+    """The scenario ``name``, its two instances' parameters, and ``Ta``."""
+    sc, plant, ctl = _scenario_parts(name, fmu_dir, {})
+    return sc, {"plant": plant, "controller": ctl}, float(ctl.get("Ta", 1e-3))
+
+
+def _set_start_values(s: Any, variables: Mapping[str, Any], values: Mapping[str, Any]) -> None:
+    """Set parameters by their FMI types through FMPy (``fmi2Set*`` in Initialization Mode)."""
+    for n, value in values.items():
+        v = variables[n]
+        if v.type == "Real":
+            s.setReal([v.valueReference], [float(value)])
+        elif v.type in ("Integer", "Enumeration"):
+            s.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            s.setBoolean([v.valueReference], [bool(value)])
+        else:
+            s.setString([v.valueReference], [str(value)])
+
+
+def fmpy_loop(fmu_dir: Path, name: str, steps: int, compiled: bool) -> dict[str, Any]:
+    """A closed loop as a user writes it with plain FMPy (``FMU2Slave``: ``getReal`` and
+    ``setReal`` of the connected variables by name, ``doStep`` of both, step ``Ta``), the
+    FMUs' compiled path or (``compiled=False``) ``MAGLEV_FMI_COMPILED=0``; wall time per step
+    over ``steps`` steps after :data:`WARMUP`."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    sc, params, Ta = _fmi_pair(fmu_dir, name)
+    saved = os.environ.get("MAGLEV_FMI_COMPILED")
+    os.environ["MAGLEV_FMI_COMPILED"] = "1" if compiled else "0"      # read at fmi2ExitInitializationMode
+    work = Path(tempfile.mkdtemp(prefix="maglev-bench-"))
+    slaves = {}
+    try:
+        for role in ("plant", "controller"):
+            fmu = sc.instance(role).fmu
+            md = read_model_description(str(fmu))
+            assert md.coSimulation is not None                  # our FMUs are co-simulation FMUs
+            s = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu), str(work / role)),
+                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName=role)
+            s.instantiate()
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            variables = {v.name: v for v in md.modelVariables}
+            _set_start_values(s, variables, params[role])
+            s.exitInitializationMode()
+            slaves[role] = (s, variables)
+        (p, pv), (c, cv) = slaves["plant"], slaves["controller"]
+        p2c = [(pv[n].valueReference, cv[n].valueReference) for n, v in pv.items()
+               if v.causality == "output" and n in cv and cv[n].causality == "input"]
+        c2p = [(cv[n].valueReference, pv[n].valueReference) for n, v in cv.items()
+               if v.causality == "output" and n in pv and pv[n].causality == "input"]
+        p_out, c_in = [a for a, _ in p2c], [b for _, b in p2c]
+        c_out, p_in = [a for a, _ in c2p], [b for _, b in c2p]
+        for k in range(WARMUP + steps):
+            if k == WARMUP:
+                t0 = _clock()
+            c.setReal(c_in, p.getReal(p_out))
+            p.setReal(p_in, c.getReal(c_out))
+            c.doStep(k * Ta, Ta)
+            p.doStep(k * Ta, Ta)
+        per_step = (_clock() - t0) / steps
+        for s, _ in slaves.values():
+            s.terminate()
+            s.freeInstance()
+    finally:
+        if saved is None:
+            os.environ.pop("MAGLEV_FMI_COMPILED", None)
+        else:
+            os.environ["MAGLEV_FMI_COMPILED"] = saved
+        shutil.rmtree(work, ignore_errors=True)
+    return {"scenario": name, "Ta_s": Ta, "compiled_path": compiled, "per_step_us": per_step * 1e6,
+            "steps": steps, "connections": len(p2c) + len(c2p)}
+
+
+def _host_env(work: Path) -> dict[str, str]:
+    """The C host's environment: ours without the settings of this process (Python, numba,
+    ours), the interpreter of this environment first on ``PATH`` (the FMUs' runtime: the one
+    with numpy, as a user's activated environment), an empty kernel cache."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "MAGLEV_"))
+           and k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
+    env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])
+    env["MAGLEV_NUMBA_CACHE_DIR"] = str(work / "cache")
+    return env
+
+
+def c_host_loop(exe: Path, fmu_dir: Path, name: str, steps: int, compiled: bool) -> dict[str, Any]:
+    """The closed loop ``name`` (its parameters, step ``Ta``) in the C host ``tests/c_host/fmu_host.c``
+    (one ``fmi2GetReal``/``fmi2SetReal`` per connection, as that host does), the FMUs'
+    compiled path or ``MAGLEV_FMI_COMPILED=0``: the host's own wall time per step (its
+    ``#loop`` line: the steps after its first ten)."""
+    from ..scenario import read_interface
+
+    sc, params, Ta = _fmi_pair(fmu_dir, name)
+    work = Path(tempfile.mkdtemp(prefix="maglev-bench-"))
+    try:
+        lines, ifaces = [], {}
+        for role in ("plant", "controller"):
+            fmu = sc.instance(role).fmu
+            iface = ifaces[role] = read_interface(fmu)
+            with zipfile.ZipFile(fmu) as z:
+                z.extractall(work / role)
+            lines.append(f"fmu {role} {work / role} {iface.model_identifier} {iface.guid}")
+        for role in ("plant", "controller"):
+            for n, value in params[role].items():
+                v = ifaces[role].variables[n]
+                kind = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "String": "string"}.get(v.type)
+                if kind is None:
+                    raise ValueError(f"the C host sets no {v.type} parameter ({role}.{n})")
+                lines.append(f"{kind} {role} {v.value_reference} {' '.join(str(value).split())}")
+        pv, cv = ifaces["plant"].variables, ifaces["controller"].variables
+        for src, dst, sv, dv in (("plant", "controller", pv, cv), ("controller", "plant", cv, pv)):
+            for n, v in sv.items():
+                if v.causality == "output" and n in dv and dv[n].causality == "input" and v.kind == "float":
+                    lines.append(f"connect {src} {v.value_reference} {dst} {dv[n].value_reference}")
+        lines.append(f"record plant {pv['Y'].value_reference}")
+        lines.append(f"run {steps + 10} {Ta!r}")
+        plan = work / "plan.txt"
+        plan.write_text("\n".join(lines) + "\n")
+        env = _host_env(work)
+        if not compiled:
+            env["MAGLEV_FMI_COMPILED"] = "0"
+        done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=env, timeout=900,
+                              check=False)
+        loop = [r for r in done.stdout.splitlines() if r.startswith("#loop,")]
+        if done.returncode != 0 or not loop:
+            raise RuntimeError(f"C host failed (exit status {done.returncode}): {done.stderr.strip()[-2000:]}")
+        _, n, seconds = loop[0].split(",")
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return {"scenario": name, "Ta_s": Ta, "compiled_path": compiled, "per_step_us": float(seconds) / int(n) * 1e6,
+            "steps": int(n)}
 
 
 #: a fresh process: plain FMPy, plant + controller, initialize, 10 steps of Ta (argv: plant, controller)
@@ -325,9 +471,7 @@ def _c_host_cold(exe: Path, plant: Path, controller: Path, work: Path) -> dict[s
     lines.append(f"run 10 {Ta!r}")
     plan = work / "plan.txt"
     plan.write_text("\n".join(lines) + "\n")
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("NUMBA_", "MAGLEV_"))
-           and k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
-    env["MAGLEV_NUMBA_CACHE_DIR"] = str(work / "cache")
+    env = _host_env(work)
     t0 = _clock()
     done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=env, timeout=900,
                           check=False)
@@ -399,8 +543,32 @@ def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
     # 1 s of simulated time (the scenarios' own 0.1 s / 15 ms are too short to time reliably;
     # after the moves the loop keeps hovering under the same controller)
     for name, mode, stop in (("fig2-mean", "current", loop_seconds), ("fig4", "voltage", loop_seconds)):
-        say(f"closed loop {name}")
-        res["closed_loop"].append(_loop_bench(fmu_dir, name, mode, stop, repeats))
+        for native in (True, False):
+            say(f"closed loop {name} ({'C' if native else 'Python'} master loop)")
+            res["closed_loop"].append(_loop_bench(fmu_dir, name, mode, stop, repeats, native))
+    # the FMUs where users call them: a plain FMPy loop and the C host, compiled path and Python path
+    steps = int(round(loop_seconds / 1e-3))
+    paths: dict[str, Any] = {"fmpy": [], "c_host": []}
+    res["fmi_paths"] = paths
+    for name in ("fig2-mean", "fig4"):
+        for compiled in (True, False):
+            say(f"plain FMPy loop {name} ({'compiled' if compiled else 'Python'} path)")
+            paths["fmpy"].append(fmpy_loop(fmu_dir, name, steps, compiled))
+    work = Path(tempfile.mkdtemp(prefix="maglev-bench-"))
+    try:
+        exe = _c_host_exe(work)
+        if exe is None:
+            paths["c_host_error"] = "no C compiler (cc) or tests/c_host/fmu_host.c not found"
+        else:
+            for name in ("fig2-mean", "fig4"):
+                for compiled in (True, False):
+                    say(f"C host loop {name} ({'compiled' if compiled else 'Python'} path)")
+                    try:
+                        paths["c_host"].append(c_host_loop(exe, fmu_dir, name, steps, compiled))
+                    except RuntimeError as exc:
+                        paths["c_host_error"] = str(exc)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
     return res
 
 
@@ -408,31 +576,51 @@ def format_table(res: Mapping[str, Any]) -> str:
     """The benchmark as a plain-text table."""
     L = [f"machine: {res['machine']['platform']}, Python {res['machine']['python']}, "
          f"compiled kernels: {'on' if res.get('compiled_kernels') else 'off (MAGLEV_JIT=0 or no numba)'}", ""]
-    L.append("controller at a sample            compute median/p99/max [us]   FMU doStep median/p99/max [us]   p99/Ta")
+    L.append("controller at a sample            compute median/p99/max [us]   FMU doStep median/p99/max [us]   p99/Ta"
+             "   doStep between samples median/p99 [us]")
     for c in res["controller"]:
         a, b = c["compute"], c["fmu_doStep"]
+        off = c.get("fmu_doStep_between_samples")
         L.append(f"  {c['mode']:<7} Ta={c['Ta_s'] * 1e3:.1f} ms n_sub={c['n_sub']:<3}     "
                  f"{a['median_us']:7.1f} {a['p99_us']:7.1f} {a['max_us']:8.1f}      "
                  f"{b['median_us']:7.1f} {b['p99_us']:7.1f} {b['max_us']:8.1f}        "
-                 f"{b['p99_us'] * 1e-6 / c['Ta_s'] * 100:5.1f} %")
+                 f"{b['p99_us'] * 1e-6 / c['Ta_s'] * 100:5.1f} %"
+                 + (f"        {off['median_us']:5.1f} {off['p99_us']:6.1f}" if off else ""))
+    L.append("  (compute: DiscreteFlatnessController.step in process, Python around the compiled sample)")
     p = res["plant"]
     s = p["per_1ms_of_simulated_time"]
     L.append("")
     L.append(f"plant doStep per 1 ms simulated: median {s['median_us']:.1f} us, p99 {s['p99_us']:.1f} us; "
              f"position error vs reference {p['position_error_vs_reference_m']:.2e} m")
     L.append("")
-    L.append("closed loop (step = Ta)   wall/sim s   real-time factor   in-process RTF   FMI/in-process   shares")
+    L.append("closed loop (step = Ta)   master loop   wall/sim s   real-time factor   in-process RTF   FMI/in-process"
+             "   shares")
     for c in res["closed_loop"]:
         shares = ", ".join(f"{k} {v * 100:.0f} %" for k, v in c["share"].items())
-        L.append(f"  {c['scenario']:<10}              {c['wall_per_simulated_s']:7.3f}      "
+        L.append(f"  {c['scenario']:<10}              {c.get('master_loop', 'Python'):<6}   "
+                 f"{c['wall_per_simulated_s']:7.3f}      "
                  f"{c['real_time_factor']:8.1f}x          {c['in_process_real_time_factor']:6.1f}x          "
                  f"{c['fmi_over_in_process']:5.2f}   {shares}")
     for c in res["closed_loop"]:
         ps = c.get("per_step_us")
         if ps:
-            L.append(f"  {c['scenario']:<10} per step: FMI loop {ps['fmi_loop']:.0f} us, of which master "
-                     f"{ps['master']:.0f} us; in process {ps['in_process']:.0f} us (FMI/in-process <= 1.25 "
-                     f"leaves {0.25 * ps['in_process']:.0f} us for all FMI calls and adapters)")
+            L.append(f"  {c['scenario']:<10} ({c.get('master_loop', 'Python')} master loop) per step: FMI loop "
+                     f"{ps['fmi_loop']:.1f} us, of which master {ps['master']:.1f} us; in process "
+                     f"{ps['in_process']:.1f} us")
+    paths = res.get("fmi_paths")
+    if paths:
+        L.append("")
+        L.append("the FMUs' own loops, plant + controller, step Ta [us per step]   compiled path   Python path"
+                 " (MAGLEV_FMI_COMPILED=0)   ratio")
+        for host, label in (("fmpy", "plain FMPy FMU2Slave"), ("c_host", "C host tests/c_host")):
+            by = {(r["scenario"], r["compiled_path"]): r["per_step_us"] for r in paths.get(host, [])}
+            for name in dict.fromkeys(n for n, _ in by):
+                fast, slow = by.get((name, True)), by.get((name, False))
+                if fast is not None and slow is not None:
+                    L.append(f"  {label:<22} {name:<10}                        {fast:8.1f}      {slow:8.1f}"
+                             f"                          {slow / fast:5.1f}x")
+        if paths.get("c_host_error"):
+            L.append(f"  C host: {paths['c_host_error'].splitlines()[0]}")
     cold = res.get("cold_start")
     if cold:
         L.append("")

@@ -41,9 +41,11 @@ __all__ = ["PLANT_ENTRY", "PSTATE", "plant_fmi_step", "plant_outputs"]
 
 #: what the step carries besides the simulator's arrays: the failed sensor (0 = none, the
 #: tunable ``sensor_dropout``), the Runge-Kutta stages so far, touchdown in the last step, and
-#: flags of the simulator's options: sensor runout, saturation of the iron
+#: flags of the simulator's options: sensor runout, saturation of the iron; ``outputs_only``: the
+#: next call (of any ``t``, ``h``) computes the outputs of the present state only (the
+#: initialization)
 PSTATE = Layout("plant_step_state", [("dropout", 1), ("steps", 1), ("touchdown", 1), ("runout", 1),
-                                     ("saturation", 1)])
+                                     ("saturation", 1), ("outputs_only", 1)])
 
 _N_HELD = INPUTS.at("i_amp")          # coil, D_phi, F_dist come first
 _N_INPUTS = INPUTS.size
@@ -51,8 +53,8 @@ _COIL, _I_AMP = INPUTS.offsets("coil", "i_amp")
 _ST_STATUS, _ST_TOUCH, _ST_STAGES = STEP.offsets("status", "touchdown", "stages")
 _K, _R, _L_MV, _L_MH, _VOLTAGE, _X_AMP, _X_AAF, _AAF_ORDER, _AMP_TAU, _AMP_I_MAX, _SAT_N, _SAT_PSI = MODEL.offsets(
     "k", "R", "l_mv", "l_mh", "voltage", "x_amp", "x_aaf", "aaf_order", "amp_tau", "amp_i_max", "sat_n", "sat_psi")
-_P_DROPOUT, _P_STEPS, _P_TOUCH, _P_RUNOUT, _P_SAT = PSTATE.offsets("dropout", "steps", "touchdown", "runout",
-                                                                   "saturation")
+_P_DROPOUT, _P_STEPS, _P_TOUCH, _P_RUNOUT, _P_SAT, _P_ONLY = PSTATE.offsets(
+    "dropout", "steps", "touchdown", "runout", "saturation", "outputs_only")
 _N_SENSOR = 7                          # X, Y_mv, Y_mh, Z_mv, Z_mh, omega, phi
 
 
@@ -114,7 +116,12 @@ def plant_fmi_step(m: Array, x: Array, u: Array, inputs: Array, outputs: Array, 
     """One ``fmi2DoStep(t, h)`` of the plant FMUs (see the module docstring); returns a code of
     :mod:`maglev_fmi.compiled`: :data:`~maglev_fmi.compiled.DEFER` (nothing changed) for a
     non-finite input, which the slave's Python step refuses with its message; ``FAILED +
-    status`` (the state unchanged) where the model cannot complete the step."""
+    status`` (the state unchanged) where the model cannot complete the step.  With
+    ``pstate[outputs_only]`` only the outputs of the present state (the initialization)."""
+    if pstate[_P_ONLY] != 0.0:
+        pstate[_P_ONLY] = 0.0
+        plant_outputs(m, x, u, pstate, outputs)
+        return DONE
     for j in range(inputs.size):
         if not np.isfinite(inputs[j]):
             return DEFER

@@ -16,12 +16,12 @@ from maglev_shaft import MODEL_SHA256
 from maglev_shaft.arrays import Array
 
 from .builder import INITIAL_STATE_SPECS, build_plant
-from .fmi_step import PLANT_ENTRY, PSTATE, plant_fmi_step, plant_outputs
+from .fmi_step import PLANT_ENTRY, PSTATE, plant_fmi_step
 from .interface import plant_declaration
 from .simulator import ShaftSimulator
 
-_P_DROPOUT, _P_STEPS, _P_TOUCH, _P_RUNOUT, _P_SAT = PSTATE.offsets("dropout", "steps", "touchdown", "runout",
-                                                                   "saturation")
+_P_DROPOUT, _P_STEPS, _P_TOUCH, _P_RUNOUT, _P_SAT, _P_ONLY = PSTATE.offsets(
+    "dropout", "steps", "touchdown", "runout", "saturation", "outputs_only")
 
 __all__ = ["ShaftPlantBase", "INITIAL_STATE_SPECS"]
 
@@ -63,6 +63,7 @@ class ShaftPlantBase(ModelSlave):
         self._io_in = np.zeros(len(decl.inputs))
         self._io_out = np.zeros(len(decl.outputs))
         self._pstate = np.zeros(PSTATE.size)
+        self._entry_step: CompiledStep | None = None       # the C entry of the kernel (_initialize)
 
     @classmethod
     def interface_declaration(cls) -> FmuDeclaration:
@@ -86,7 +87,17 @@ class ShaftPlantBase(ModelSlave):
         self._pstate[_P_RUNOUT] = 1.0 if sim.has_runout else 0.0
         self._pstate[_P_SAT] = 1.0 if sim.saturation else 0.0
         self._pack_step_state()
-        plant_outputs(sim.packed, sim.x, sim.inputs, self._pstate, self._io_out)
+        # the outputs of the initial state through the step kernel: its C entry where there is one
+        # (so that a process loads that machine code alone), else the kernel from Python
+        self._pstate[_P_ONLY] = 1.0
+        entry = PLANT_ENTRY.address()
+        self._entry_step = None if entry is None else self.compiled_step(
+            entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed, self._output_names_packed)
+        if self._entry_step is not None:
+            self._entry_step.step(0.0, 0.0)
+        else:
+            plant_fmi_step(sim.packed, sim.x, sim.inputs, self._io_in, self._io_out, self._pstate, sim.step_results,
+                           0.0, 0.0)
         self._noisy_outputs(0.0)
         self._unpack_outputs()
 
@@ -117,8 +128,12 @@ class ShaftPlantBase(ModelSlave):
         self._pack_step_state()
         if sim.filtered and self.sensors.noise_density > 0.0:      # noise into the filter
             sim.hold_noise(self.sensors.density_samples(step_size))
-        m, x, u, inputs, outputs, pstate, out = self._kernel_arrays()
-        code = plant_fmi_step(m, x, u, inputs, outputs, pstate, out, float(current_time), float(step_size))
+        compiled = self._compiled
+        if compiled is not None:           # the compiled path's entry (module docstring of maglev_fmi.compiled)
+            code = compiled.step(float(current_time), float(step_size))
+        else:
+            m, x, u, inputs, outputs, pstate, out = self._kernel_arrays()
+            code = plant_fmi_step(m, x, u, inputs, outputs, pstate, out, float(current_time), float(step_size))
         if code != DONE:
             self._compiled_report(current_time, step_size, code)
         self._noisy_outputs(step_size)
@@ -151,11 +166,9 @@ class ShaftPlantBase(ModelSlave):
         assert sim is not None
         if not sensors.ideal or sensors.noise_density > 0.0:
             return "sensor noise and quantization are drawn by numpy's generator in Python"
-        entry = PLANT_ENTRY.address()
-        if entry is None:
+        if self._entry_step is None:
             return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
-        return self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed,
-                                  self._output_names_packed)
+        return self._entry_step
 
     def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
         """A step the model could not complete: the simulator's error (state unchanged)."""

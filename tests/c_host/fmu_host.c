@@ -21,8 +21,10 @@
  *                                              and printed as a line "#init,NAME,VR,VALUE"
  *   run N_STEPS STEP_SIZE                      last line: n steps of h seconds
  *
- * Lines starting with '#' on stdout are not rows ("#init,..." above; "#freed" once every
- * instance is terminated and freed, before the libraries are unloaded).
+ * Lines starting with '#' on stdout are not rows ("#init,..." above; "#loop,N,SECONDS": the wall
+ * time of the last N communication points, each from its fmi2GetReal to its last fmi2DoStep,
+ * the first ten left out (they load compiled code); "#freed" once every instance is
+ * terminated and freed, before the libraries are unloaded).
  *
  * Exit status: 0 on success, 2 for a bad plan, 3 if a library or symbol cannot be loaded,
  * 4 if an FMI call returns a status worse than fmi2Warning.
@@ -33,6 +35,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 /* ---- the FMI 2.0 types this host needs (FMI 2.0 standard, fmi2FunctionTypes.h) ---- */
 typedef void *fmi2Component;
@@ -276,8 +279,11 @@ int main(int argc, char **argv) {
 
     static double link_values[MAX_ITEMS];
     static double row[MAX_ITEMS];
+    const long timed_from = n_steps > 20 ? 10 : 0;
+    struct timespec t_start = {0, 0}, t_end = {0, 0};
     for (long k = 0; k <= n_steps; k++) {
         const double t = (double)k * h;
+        if (k == timed_from) clock_gettime(CLOCK_MONOTONIC, &t_start);
         for (int j = 0; j < n_links; j++) {
             Fmu *f = &fmus[links[j].src];
             check(f->get_real(f->c, &links[j].svr, 1, &link_values[j]), "fmi2GetReal", f);
@@ -297,6 +303,9 @@ int main(int argc, char **argv) {
         for (int i = 0; i < n_fmus; i++)
             check(fmus[i].do_step(fmus[i].c, t, h, 1), "fmi2DoStep", &fmus[i]);
     }
+    clock_gettime(CLOCK_MONOTONIC, &t_end);
+    printf("#loop,%ld,%.9f\n", n_steps - timed_from, (double)(t_end.tv_sec - t_start.tv_sec) +
+           1e-9 * (double)(t_end.tv_nsec - t_start.tv_nsec));
     for (int i = n_fmus - 1; i >= 0; i--) {
         check(fmus[i].terminate(fmus[i].c), "fmi2Terminate", &fmus[i]);
         fmus[i].free_instance(fmus[i].c);
