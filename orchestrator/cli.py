@@ -200,17 +200,22 @@ class _VersionAction(argparse.Action):
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .paper.bench import format_table, run_benchmarks, write_json
+    from .errors import ScenarioError
+    from .paper.bench import README_BEGIN, format_table, run_benchmarks, update_readme, write_json
     from .results import check_writable_file
 
     if args.json:  # before the benchmark, not after it
         check_writable_file(Path(args.json), "--json")
+    if args.readme and README_BEGIN not in (Path(args.readme).read_text() if Path(args.readme).is_file() else ""):
+        raise ScenarioError(f"--readme {args.readme}: no line {README_BEGIN!r} to write the table after")
     fmu_dir = _ensure_fmus(args.fmu_dir)
     res = run_benchmarks(fmu_dir, samples=args.samples, repeats=args.repeats,
                          progress=lambda what: log.info("benchmark: %s", what))
     print(format_table(res))
     if args.json:
         print(write_json(res, Path(args.json)))
+    if args.readme:
+        print(update_readme(res, Path(args.readme)))
     return 0
 
 
@@ -418,6 +423,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", help="also write the results to this JSON file")
     p.add_argument("--samples", type=int, default=2000, help="controller samples per case (default 2000)")
     p.add_argument("--repeats", type=int, default=3, help="closed-loop repetitions, best kept (default 3)")
+    p.add_argument("--readme", default=None, metavar="README.md",
+                   help="write the summary table into this file, between its lines "
+                        "'<!-- orchestrate bench --readme: begin ... -->' and '... end -->' (the README's table)")
     p.add_argument("--fmu-dir", default=None,
                    help="folder of the .fmu files (default: the checkout's build/fmu or the user cache, "
                         "(re)built there if needed)")

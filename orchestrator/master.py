@@ -21,7 +21,10 @@ With ``h = step_size`` and ``K = n_steps``, for ``k = 0, 1, ..., K`` at ``t_k = 
 5. if ``k < K``: ``doStep(t_k, h)`` on every instance, in scenario order.
 
 So every input sees the outputs of the previous communication point (Jacobi), as the
-timing contract of docs/design.md section 7 needs.  The run ends at ``t_K = K * h`` exactly,
+timing contract of docs/design.md section 7 needs.  Where a run allows it (FMI 2.0 Real
+blocks, no mapping, no signal, no call logger) the steps without an event run this loop in C
+(:mod:`orchestrator.native_loop`: the same calls in the same order on the same buffers, so the
+same results; ``native=False`` or ``MAGLEV_MASTER_LOOP=python`` keep Python).  The run ends at ``t_K = K * h`` exactly,
 after recording it.  Any FMI call returning a status worse than ``warning`` raises
 :class:`~orchestrator.errors.FmuCallError` naming the instance, the time and the FMU's last
 logged error; every instance is terminated and freed in ``finally``, and the recorder closed
@@ -374,7 +377,7 @@ class Master:
         return NativeLoop(lib, [(i, b) for i in instances for b in i.out_blocks], self._routes,
                           [(i, b) for i in instances for b in i.in_blocks],
                           [(i, b) for i in instances for b in i.post_blocks], self._gathers, row, instances,
-                          chunk=1000, timing=self.timing)
+                          chunk=200, timing=self.timing)
 
     def _native_timings(self, native: NativeLoop, instances: list[FmuInstance], n_steps: int) -> None:
         """The doStep times the C loop measured, as the Python loop's timers add them up."""

@@ -17,7 +17,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from maglev_fmi import FmuDeclaration, ModelSlave
-from maglev_fmi.compiled import DONE, EVENT, FAILED, CompiledStep
+from maglev_fmi.compiled import DONE, EVENT, FAILED
 from maglev_shaft import MODEL_SHA256, SENSOR_NAMES
 from maglev_shaft.status import raise_for_status
 
@@ -60,15 +60,8 @@ class ControllerSlaveBase(ModelSlave):
         self._read_sensors = operator.attrgetter(*decl.layout("sensor"))
         self._exc_inputs = decl.layout("excitation")
         self._reference_names = decl.layout("reference")
-        self._input_names_packed = decl.inputs
-        self._output_names_packed = decl.outputs
-        self._read_packed_inputs = operator.attrgetter(*decl.inputs)
-        self._read_packed_outputs = operator.attrgetter(*decl.outputs)
-        #: the kernel's arrays (maglev_control.fmi_step): Real inputs and outputs, the clock, samples
-        self._io_in = np.zeros(len(decl.inputs))
-        self._io_out = np.zeros(len(decl.outputs))
+        #: the kernel's arrays (maglev_control.fmi_step) besides the ports (io_in, io_out): the clock, samples
         self._clock = np.zeros(CLOCK.size)
-        self._entry_step: CompiledStep | None = None       # the C entry of the kernel (_initialize)
         self._y = np.zeros(SAMPLES.size if self.mode == "voltage" else len(SENSOR_NAMES))
         #: the step kernel (maglev_control.fmi_step) of the flatness-based controllers
         self._kernel: Callable[..., int] = voltage_fmi_step if self.mode == "voltage" else current_fmi_step
@@ -91,6 +84,7 @@ class ControllerSlaveBase(ModelSlave):
         self._pending_k = -1
         self._entry_step = None
         if isinstance(ctl, PidController):
+            self._no_entry = "the PID baseline's sample runs in Python"
             self._show(ctl.initialize(self._start_time))
             return
         ctl.prepare_initialization()
@@ -101,16 +95,13 @@ class ControllerSlaveBase(ModelSlave):
         self._pack_step_state()
         # the initial sample and its outputs through the step kernel: its C entry where there is
         # one (so that a process loads that machine code alone), else the kernel from Python
-        entry = (VOLTAGE_ENTRY if self.mode == "voltage" else CURRENT_ENTRY).address()
-        if entry is not None:
-            self._entry_step = self.compiled_step(entry, self._kernel_arrays, self._io_in, self._io_out,
-                                                  self._input_names_packed, self._output_names_packed)
-            code = self._entry_step.step(self._start_time, 0.0)
-        else:
-            code = self._kernel(*self._kernel_arrays(), self._start_time, 0.0)
+        entry = self.use_entry((VOLTAGE_ENTRY if self.mode == "voltage" else CURRENT_ENTRY).address(),
+                               self._kernel_arrays)
+        code = (entry.step(self._start_time, 0.0) if entry is not None else
+                self._kernel(*self._kernel_arrays(), self._start_time, 0.0))
         if code != DONE:
             raise_for_status(code - FAILED)
-        self._unpack_outputs()
+        self.unpack_outputs()
 
     def _pack_step_state(self) -> None:
         """The tunable parameters into the clock (:data:`maglev_control.fmi_step.CLOCK`)."""
@@ -120,37 +111,26 @@ class ControllerSlaveBase(ModelSlave):
         check_harmonic_mode(int(self.harmonic))
         clock[_C_HARM] = float(int(self.harmonic))
 
-    def _unpack_outputs(self) -> None:
-        vars(self).update(zip(self._output_names_packed, self._io_out.tolist(), strict=True))
-
     def _kernel_arrays(self) -> tuple[Any, ...]:
         """The arrays of :func:`maglev_control.fmi_step.current_fmi_step` (or ``voltage_``), in order."""
         ctl = self.ctl
         assert isinstance(ctl, DiscreteFlatnessController)
         grid = (ctl.grid,) if isinstance(ctl, VoltageFlatnessController) else ()
-        return (ctl.packed, ctl.law, ctl.sub, ctl.state, ctl.obs, *grid, self._io_in, self._io_out, self._clock,
+        return (ctl.packed, ctl.law, ctl.sub, ctl.state, ctl.obs, *grid, self.io_in, self.io_out, self._clock,
                 ctl._out, self._y)
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         if isinstance(self.ctl, PidController):
             self._pid_step(current_time, step_size)
             return
-        self._io_in[:] = self._read_packed_inputs(self)
-        self._io_out[:] = self._read_packed_outputs(self)      # the step changes only some
+        self.pack_ports()                                # (the outputs: the step changes only some)
         self._pack_step_state()
         compiled = self._compiled
         code = (compiled.step(float(current_time), float(step_size)) if compiled is not None else
                 self._kernel(*self._kernel_arrays(), float(current_time), float(step_size)))
-        self._unpack_outputs()
+        self.unpack_outputs()
         if code != DONE:
             self._compiled_report(current_time, step_size, code)
-
-    def _compiled_path(self) -> CompiledStep | str:
-        if isinstance(self.ctl, PidController):
-            return "the PID baseline's sample runs in Python"
-        if self._entry_step is None:
-            return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
-        return self._entry_step
 
     def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
         """A sample whose set of failed sensors changed (warning), or that failed (raises)."""
@@ -215,7 +195,7 @@ class ControllerSlaveBase(ModelSlave):
                   + [float(self.ctl.n_saturated), float(self.ctl.n_missing), float(self.ctl.n_both_on)]
                   + out.sync_hat.tolist() + out.sync_back_hat.tolist() + out.F_ctl.tolist()
                   + (out.F_ctl + out.exc).tolist())
-        vars(self).update(zip(self._output_names_packed, values, strict=True))
+        vars(self).update(zip(self._packed_outputs, values, strict=True))
 
     def _show_reference(self, t: float) -> None:
         """References at every communication point (the law itself uses them at ``t_k``)."""

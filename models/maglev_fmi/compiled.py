@@ -23,7 +23,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["CompiledStep", "DEFER", "DONE", "EVENT", "FAILED"]
+__all__ = ["CompiledStep", "DEFER", "DONE", "EVENT", "FAILED", "packed_buffer"]
 
 #: the step is done; nothing to report
 DONE = 1
@@ -34,6 +34,11 @@ DEFER = 2
 EVENT = 3
 #: ``FAILED + status``: the model could not complete the step (status of ``maglev_shaft.status``)
 FAILED = 16
+
+
+def packed_buffer(n: int) -> np.ndarray:
+    """A buffer of ``n`` Real ports (``float64``, zeros)."""
+    return np.zeros(n)
 
 
 #: the C type of an entry (:data:`maglev_shaft._jit.ENTRY_SIGNATURE`)

@@ -86,7 +86,7 @@ from pythonfmu.enums import Fmi2Status
 from . import states
 from .access import PlannedAccess
 from .bundle import bundle_listing, read_bundle
-from .compiled import CompiledStep
+from .compiled import CompiledStep, packed_buffer
 from .declaration import FmuDeclaration
 from .errors import FmiCallError, FmiStateError, InitializationError, StepSizeError, fmi_log_escape, one_line
 from .fmu_state import FmuStates
@@ -145,6 +145,10 @@ class ModelSlave(PlannedAccess, FmuStates):
         self._sampling_period: Optional[str] = None
         self._compiled: Optional[CompiledStep] = None     # the compiled step path (native wrapper)
         self._compiled_reported = False
+        self._entry_step: Optional[CompiledStep] = None   # the step kernel's C entry (use_entry)
+        self._no_entry = "this FMU steps in Python only"
+        self._packed_inputs: tuple[str, ...] = ()
+        self._packed_outputs: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ declaration
     def declare(self, name: str, causality: str, unit: Optional[str], description: str,
@@ -230,6 +234,33 @@ class ModelSlave(PlannedAccess, FmuStates):
             self.declare(port.name, port.causality, port.unit, port.description, port.start,
                          nonfinite_ok=port.nonfinite_ok)
         self._sampling_period = declaration.sampling_period
+        # the ports packed in declared order, as a step kernel reads and writes them (pack_ports)
+        self._packed_inputs, self._packed_outputs = declaration.inputs, declaration.outputs
+        self._read_inputs = operator.attrgetter(*self._packed_inputs) if self._packed_inputs else (lambda o: ())
+        self._read_outputs = operator.attrgetter(*self._packed_outputs) if self._packed_outputs else (lambda o: ())
+        self.io_in = packed_buffer(len(self._packed_inputs))
+        self.io_out = packed_buffer(len(self._packed_outputs))
+
+    def pack_ports(self) -> None:
+        """The declared inputs and outputs into :attr:`io_in` and :attr:`io_out` (the buffers a
+        step kernel reads and writes, in declared order)."""
+        self.io_in[:] = self._read_inputs(self)
+        self.io_out[:] = self._read_outputs(self)
+
+    def unpack_outputs(self) -> None:
+        """:attr:`io_out` into the declared outputs."""
+        vars(self).update(zip(self._packed_outputs, self.io_out.tolist(), strict=True))
+
+    def use_entry(self, entry: Optional[int], arrays: Callable[[], Sequence[Any]]) -> Optional[CompiledStep]:
+        """The step kernel's C entry (address, ``None`` where the kernels are not compiled) over
+        ``arrays`` (with :attr:`io_in`, :attr:`io_out` among them): what :meth:`_compiled_path`
+        hands the native wrapper, and what the Python path calls where it can (one copy of the
+        machine code per process)."""
+        self._entry_step = None if entry is None else self.compiled_step(
+            entry, arrays, self.io_in, self.io_out, self._packed_inputs, self._packed_outputs)
+        if entry is None:
+            self._no_entry = "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
+        return self._entry_step
 
     def interface_annotation(self) -> dict[str, str]:
         """What the master checks of this FMU, by the names of the variables that carry it: the
@@ -445,8 +476,8 @@ class ModelSlave(PlannedAccess, FmuStates):
     # ------------------------------------------------------------------ the compiled step path
     def _compiled_path(self) -> CompiledStep | str:
         """Hook: the slave's :class:`~maglev_fmi.compiled.CompiledStep`, built after a successful
-        initialization, or why it has none (the default: the slave steps in Python)."""
-        return "this FMU steps in Python only"
+        initialization, or why it has none.  The default: the entry of :meth:`use_entry`, if any."""
+        return self._entry_step if self._entry_step is not None else self._no_entry
 
     def _pack_step_state(self) -> None:
         """Hook: the values of variables that a step reads (tunable parameters) into the arrays

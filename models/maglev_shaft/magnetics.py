@@ -13,8 +13,8 @@ from .arrays import Array
 from .layout import MODEL
 
 __all__ = ["MU0", "coil_force", "coil_force_gradients", "current_from_flux", "flux_decay_rate", "flux_from_current",
-           "flux_rate", "flux_transition_grid", "force_from_flux", "incremental_inductance", "pair_force",
-           "pair_forces_from_currents", "pair_forces_from_flux", "ripple_mean_square",
+           "flux_rate", "flux_transition_grid", "force_from_flux", "incremental_inductance", "joule_losses",
+           "pair_force", "pair_forces_from_currents", "pair_forces_from_flux", "ripple_mean_square",
            "saturation_current_factor", "saturation_force_factor", "turns_from_force_constant"]
 
 #: permeability of vacuum [V s/(A m)]
@@ -110,6 +110,16 @@ def saturation_current_factor(y, n):
     current of a flux (32) scaled by the knee (the inverse of :func:`saturation_force_factor`'s
     curve; ``|y| < 1``, kept below ``1 - 1e-12``)."""
     return max(1.0 - abs(y) ** n, 1e-12) ** (-1.0 / n)
+
+
+@njit
+def joule_losses(R, i):
+    """Joule losses ``sum_c R_c i_c^2`` [W] of the coils with resistances ``R`` and currents
+    ``i`` (1-D, summed in coil order)."""
+    p = 0.0
+    for c in range(i.shape[0]):
+        p += R[c] * (i[c] * i[c])
+    return p
 
 
 @njit

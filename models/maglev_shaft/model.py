@@ -294,7 +294,7 @@ class ShaftModel:
     # ------------------------------------------------------------------ energy
     def joule_power(self, i: Array) -> float:
         """Joule losses ``sum_c R_c i_c^2`` [W]."""
-        return float(np.dot(self.R, np.asarray(i) ** 2))
+        return float(magnetics.joule_losses.py_func(self.R, np.asarray(i, dtype=float)))
 
     def hover_currents(self) -> Array:
         """Currents of (5) and (8) that hold the shaft at rest at the centre against gravity."""

@@ -35,7 +35,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-__all__ = ["run_benchmarks", "format_table"]
+__all__ = ["README_BEGIN", "README_END", "format_readme", "format_table", "run_benchmarks", "update_readme"]
 
 _clock = time.perf_counter
 
@@ -299,39 +299,52 @@ def _host_env(work: Path) -> dict[str, str]:
     return env
 
 
+def _c_host_plan(fmus: Mapping[str, Path], work: Path, params: Mapping[str, Mapping[str, Any]],
+                 steps: int, Ta: float | None = None) -> tuple[Path, float, float]:
+    """The C host's plan for the plant and controller ``fmus`` (extracted into ``work``): their
+    parameters, every connection by name, ``plant.Y`` recorded, ``steps`` steps of ``Ta`` (the
+    controller's default without one).  Returns the plan, the extraction's wall time, ``Ta``."""
+    from ..scenario import read_interface
+
+    ifaces: dict[str, Any] = {}
+    lines: list[str] = []
+    t0 = _clock()
+    for role, fmu in fmus.items():
+        iface = ifaces[role] = read_interface(fmu)
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(work / role)
+        lines.append(f"fmu {role} {work / role} {iface.model_identifier} {iface.guid}")
+    extract_s = _clock() - t0
+    for role, values in params.items():
+        for n, value in values.items():
+            v = ifaces[role].variables[n]
+            kind = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "String": "string"}.get(v.type)
+            if kind is None:
+                raise ValueError(f"the C host sets no {v.type} parameter ({role}.{n})")
+            lines.append(f"{kind} {role} {v.value_reference} {' '.join(str(value).split())}")
+    pv, cv = ifaces["plant"].variables, ifaces["controller"].variables
+    Ta = float(cv["Ta"].start) if Ta is None else Ta
+    for src, dst, sv, dv in (("plant", "controller", pv, cv), ("controller", "plant", cv, pv)):
+        for n, v in sv.items():
+            if v.causality == "output" and n in dv and dv[n].causality == "input" and v.kind == "float":
+                lines.append(f"connect {src} {v.value_reference} {dst} {dv[n].value_reference}")
+    lines.append(f"record plant {pv['Y'].value_reference}")
+    lines.append(f"run {steps} {Ta!r}")
+    plan = work / "plan.txt"
+    plan.write_text("\n".join(lines) + "\n")
+    return plan, extract_s, Ta
+
+
 def c_host_loop(exe: Path, fmu_dir: Path, name: str, steps: int, compiled: bool) -> dict[str, Any]:
     """The closed loop ``name`` (its parameters, step ``Ta``) in the C host ``tests/c_host/fmu_host.c``
     (one ``fmi2GetReal``/``fmi2SetReal`` per connection, as that host does), the FMUs'
     compiled path or ``MAGLEV_FMI_COMPILED=0``: the host's own wall time per step (its
     ``#loop`` line: the steps after its first ten)."""
-    from ..scenario import read_interface
-
     sc, params, Ta = _fmi_pair(fmu_dir, name)
     work = Path(tempfile.mkdtemp(prefix="maglev-bench-"))
     try:
-        lines, ifaces = [], {}
-        for role in ("plant", "controller"):
-            fmu = sc.instance(role).fmu
-            iface = ifaces[role] = read_interface(fmu)
-            with zipfile.ZipFile(fmu) as z:
-                z.extractall(work / role)
-            lines.append(f"fmu {role} {work / role} {iface.model_identifier} {iface.guid}")
-        for role in ("plant", "controller"):
-            for n, value in params[role].items():
-                v = ifaces[role].variables[n]
-                kind = {"Real": "real", "Integer": "integer", "Enumeration": "integer", "String": "string"}.get(v.type)
-                if kind is None:
-                    raise ValueError(f"the C host sets no {v.type} parameter ({role}.{n})")
-                lines.append(f"{kind} {role} {v.value_reference} {' '.join(str(value).split())}")
-        pv, cv = ifaces["plant"].variables, ifaces["controller"].variables
-        for src, dst, sv, dv in (("plant", "controller", pv, cv), ("controller", "plant", cv, pv)):
-            for n, v in sv.items():
-                if v.causality == "output" and n in dv and dv[n].causality == "input" and v.kind == "float":
-                    lines.append(f"connect {src} {v.value_reference} {dst} {dv[n].value_reference}")
-        lines.append(f"record plant {pv['Y'].value_reference}")
-        lines.append(f"run {steps + 10} {Ta!r}")
-        plan = work / "plan.txt"
-        plan.write_text("\n".join(lines) + "\n")
+        plan, _, _ = _c_host_plan({role: sc.instance(role).fmu for role in ("plant", "controller")}, work, params,
+                                  steps + 10, Ta)
         env = _host_env(work)
         if not compiled:
             env["MAGLEV_FMI_COMPILED"] = "0"
@@ -449,28 +462,7 @@ def _c_host_exe(work: Path) -> Path | None:
 
 def _c_host_cold(exe: Path, plant: Path, controller: Path, work: Path) -> dict[str, Any]:
     """Wall time of the C host process: extract, load, instantiate, initialize, 10 steps of Ta."""
-    from ..scenario import read_interface
-
-    ifaces: dict[str, Any] = {}
-    lines: list[str] = []
-    t0 = _clock()
-    for name, fmu in (("plant", plant), ("controller", controller)):
-        iface = ifaces[name] = read_interface(fmu)
-        unzip = work / name
-        with zipfile.ZipFile(fmu) as z:
-            z.extractall(unzip)
-        lines.append(f"fmu {name} {unzip} {iface.model_identifier} {iface.guid}")
-    extract_s = _clock() - t0
-    pv, cv = ifaces["plant"].variables, ifaces["controller"].variables
-    Ta = float(cv["Ta"].start)
-    for src, dst, sv, dv in (("plant", "controller", pv, cv), ("controller", "plant", cv, pv)):
-        for n, v in sv.items():
-            if v.causality == "output" and n in dv and dv[n].causality == "input" and v.kind == "float":
-                lines.append(f"connect {src} {v.value_reference} {dst} {dv[n].value_reference}")
-    lines.append(f"record plant {pv['Y'].value_reference}")
-    lines.append(f"run 10 {Ta!r}")
-    plan = work / "plan.txt"
-    plan.write_text("\n".join(lines) + "\n")
+    plan, extract_s, _ = _c_host_plan({"plant": plant, "controller": controller}, work, {}, 10)
     env = _host_env(work)
     t0 = _clock()
     done = subprocess.run([str(exe), str(plan)], capture_output=True, text=True, env=env, timeout=900,
@@ -528,7 +520,8 @@ def run_benchmarks(fmu_dir: Path, samples: int = 2000, repeats: int = 3,
     cold = cold_start(fmu_dir, repeats=repeats)
 
     res: dict[str, Any] = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
-                                       "processor": platform.processor()},
+                                       "processor": platform.processor(), "cpus": os.cpu_count()},
+                           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                            "compiled_kernels": JIT_ENABLED, "cold_start": cold}
     res["controller"] = []
     for name, mode in (("fig2-mean", "current"), ("fig4", "voltage")):
@@ -640,6 +633,64 @@ def format_table(res: Mapping[str, Any]) -> str:
         if cold.get("c_host_error"):
             L.append(f"  C host: {cold['c_host_error'].splitlines()[0]}")
     return "\n".join(L)
+
+
+#: the lines between which ``orchestrate bench --readme`` writes :func:`format_readme`
+README_BEGIN = "<!-- orchestrate bench --readme: begin (generated, do not edit) -->"
+README_END = "<!-- orchestrate bench --readme: end -->"
+
+
+def format_readme(res: Mapping[str, Any]) -> str:
+    """The README's benchmark table (Markdown) of one run ``res``, with its machine and date."""
+    ctl = {(c["mode"], c["n_sub"]): c for c in res["controller"]}
+    loops = {(c["scenario"], c.get("master_loop", "Python")): c for c in res["closed_loop"]}
+    m = res["machine"]
+    rows = [(f"One `orchestrate bench` run, {res.get('date', 'date not recorded')}, {m['platform']}, "
+             f"Python {m['python']}", "")]
+    for name in ("fig2-mean", "fig4"):
+        c, p = loops.get((name, "C")), loops.get((name, "Python"))
+        if c is not None:
+            rows.append((f"closed loop `{name}` through the master, step Ta: per step / real-time factor / "
+                         "FMI over in process",
+                         f"{c['per_step_us']['fmi_loop']:.1f} us / {c['real_time_factor']:.0f}x / "
+                         f"{c['fmi_over_in_process']:.2f}"))
+        if c is not None and p is not None:
+            rows.append((f"the master's own part per communication point, `{name}`: C loop / Python loop",
+                         f"{c['per_step_us']['master']:.1f} / {p['per_step_us']['master']:.1f} us"))
+    for mode, n_sub in (("current", 11), ("voltage", 11)):
+        c = ctl.get((mode, n_sub))
+        if c is not None:
+            b, off = c["fmu_doStep"], c.get("fmu_doStep_between_samples", {})
+            rows.append((f"{mode} controller `doStep` at a sample, n_sub = {n_sub}, Ta = {c['Ta_s'] * 1e3:g} ms: "
+                         "median / p99 (p99 of Ta) / between samples",
+                         f"{b['median_us']:.1f} / {b['p99_us']:.1f} us ({b['p99_us'] * 1e-4 / c['Ta_s']:.1f} %) / "
+                         f"{off.get('median_us', float('nan')):.1f} us"))
+    s = res["plant"]["per_1ms_of_simulated_time"]
+    rows.append(("plant `doStep` per 1 ms simulated: median / p99", f"{s['median_us']:.1f} / {s['p99_us']:.1f} us"))
+    for host, label in (("fmpy", "plain FMPy `FMU2Slave` loop"), ("c_host", "C host (`tests/c_host`)")):
+        by = {(r["scenario"], r["compiled_path"]): r["per_step_us"] for r in res.get("fmi_paths", {}).get(host, [])}
+        if ("fig2-mean", True) in by and ("fig2-mean", False) in by:
+            rows.append((f"{label}, `fig2-mean` per step: compiled path / Python path (`MAGLEV_FMI_COMPILED=0`)",
+                         f"{by['fig2-mean', True]:.1f} / {by['fig2-mean', False]:.1f} us"))
+    cold = {c["mode"]: c for c in res.get("cold_start", {}).get("fmpy", [])}
+    if cold:
+        rows.append(("cold start, fresh process, FMPy, plant + controller, 10 steps: current / voltage pair",
+                     " / ".join(f"{cold[k]['total_s']:.2f} s" for k in ("current", "voltage") if k in cold)))
+    lines = ["| " + rows[0][0] + " | |", "|---|---|"]
+    lines += [f"| {what} | {value} |" for what, value in rows[1:]]
+    return "\n".join(lines)
+
+
+def update_readme(res: Mapping[str, Any], readme: Path) -> Path:
+    """Replace the block between :data:`README_BEGIN` and :data:`README_END` in ``readme`` by
+    :func:`format_readme` of ``res`` (``ValueError`` without both lines)."""
+    text = readme.read_text()
+    start, end = text.find(README_BEGIN), text.find(README_END)
+    if start < 0 or end < start:
+        raise ValueError(f"{readme} has no block between {README_BEGIN!r} and {README_END!r}")
+    head = text[:start + len(README_BEGIN)]
+    readme.write_text(head + "\n" + format_readme(res) + "\n" + text[end:])
+    return readme
 
 
 def write_json(res: Mapping[str, Any], path: Path) -> Path:

@@ -29,7 +29,7 @@ from maglev_shaft.arrays import Array
 from maglev_shaft.dynamics import INPUTS, sensor_inputs
 from maglev_shaft.geometry import air_gaps, sensor_signals
 from maglev_shaft.layout import MODEL, Layout
-from maglev_shaft.magnetics import current_from_flux, saturation_current_factor
+from maglev_shaft.magnetics import current_from_flux, joule_losses, saturation_current_factor
 from maglev_shaft.status import OK
 
 from .integrator import STEP, plant_step
@@ -107,7 +107,7 @@ def plant_outputs(m: Array, x: Array, u: Array, pstate: Array, outputs: Array) -
     for j in range(4):
         outputs[base + j] = x[1 + j]
     outputs[base + 4] = pstate[_P_TOUCH]
-    outputs[base + 5] = np.dot(m[_R:_R + 10], i ** 2)
+    outputs[base + 5] = joule_losses(m[_R:_R + 10], i)
 
 
 @njit

@@ -5,13 +5,12 @@ of the model (those live in :mod:`maglev_shaft`).
 """
 from __future__ import annotations
 
-import operator
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
 from maglev_fmi import FmuDeclaration, ModelSlave
-from maglev_fmi.compiled import DONE, FAILED, CompiledStep
+from maglev_fmi.compiled import DONE, FAILED
 from maglev_shaft import MODEL_SHA256
 from maglev_shaft.arrays import Array
 
@@ -53,17 +52,12 @@ class ShaftPlantBase(ModelSlave):
         # the packed layouts of maglev_plant.fmi_step: inputs (coil, torque, force) as
         # ShaftSimulator.hold_inputs takes them; outputs in declared order (sensor, current, truth,
         # status), the position sensors first
-        self._input_names_packed = decl.inputs
-        self._output_names_packed = decl.outputs
         assert decl.inputs == decl.layout("coil", "torque", "force")
         assert decl.outputs == decl.layout("sensor", "current", "truth", "status") if "current" in decl.groups \
             else decl.outputs == decl.layout("sensor", "truth", "status")
-        self._read_packed_inputs = operator.attrgetter(*decl.inputs)
-        self._read_packed_outputs = operator.attrgetter(*decl.outputs)
-        self._io_in = np.zeros(len(decl.inputs))
-        self._io_out = np.zeros(len(decl.outputs))
         self._pstate = np.zeros(PSTATE.size)
-        self._entry_step: CompiledStep | None = None       # the C entry of the kernel (_initialize)
+        #: the step kernel, called from Python where the compiled path is off
+        self._kernel: Callable[..., int] = plant_fmi_step
 
     @classmethod
     def interface_declaration(cls) -> FmuDeclaration:
@@ -80,8 +74,8 @@ class ShaftPlantBase(ModelSlave):
     def _initialize(self) -> None:
         sim, self.sensors = build_plant({p.name: getattr(self, p.name) for p in self._parameters}, self.mode)
         self.sim = sim
-        self._io_in[:] = self._read_packed_inputs(self)
-        sim.hold_inputs(self._io_in.tolist())
+        self.pack_ports()
+        sim.hold_inputs(self.io_in.tolist())
         sim.settle()
         self._pstate[:] = 0.0
         self._pstate[_P_RUNOUT] = 1.0 if sim.has_runout else 0.0
@@ -90,16 +84,18 @@ class ShaftPlantBase(ModelSlave):
         # the outputs of the initial state through the step kernel: its C entry where there is one
         # (so that a process loads that machine code alone), else the kernel from Python
         self._pstate[_P_ONLY] = 1.0
-        entry = PLANT_ENTRY.address()
-        self._entry_step = None if entry is None else self.compiled_step(
-            entry, self._kernel_arrays, self._io_in, self._io_out, self._input_names_packed, self._output_names_packed)
-        if self._entry_step is not None:
-            self._entry_step.step(0.0, 0.0)
+        entry = None
+        if not self.sensors.ideal or self.sensors.noise_density > 0.0:    # the kernel from Python, then the noise
+            self._entry_step = None
+            self._no_entry = "sensor noise and quantization are drawn by numpy's generator in Python"
         else:
-            plant_fmi_step(sim.packed, sim.x, sim.inputs, self._io_in, self._io_out, self._pstate, sim.step_results,
-                           0.0, 0.0)
+            entry = self.use_entry(PLANT_ENTRY.address(), self._kernel_arrays)
+        if entry is not None:
+            entry.step(0.0, 0.0)
+        else:
+            self._kernel(*self._kernel_arrays(), 0.0, 0.0)
         self._noisy_outputs(0.0)
-        self._unpack_outputs()
+        self.unpack_outputs()
 
     def _pack_step_state(self) -> None:
         """The tunable ``sensor_dropout`` into the step's state (:data:`maglev_plant.fmi_step.PSTATE`)."""
@@ -118,26 +114,22 @@ class ShaftPlantBase(ModelSlave):
         """The arrays of :func:`maglev_plant.fmi_step.plant_fmi_step`, in order."""
         sim = self.sim
         assert sim is not None
-        return (sim.packed, sim.x, sim.inputs, self._io_in, self._io_out, self._pstate, sim.step_results)
+        return (sim.packed, sim.x, sim.inputs, self.io_in, self.io_out, self._pstate, sim.step_results)
 
     def _step_impl(self, current_time: float, step_size: float) -> None:
         sim = self.sim
         assert sim is not None
-        self._io_in[:] = self._read_packed_inputs(self)
-        self._io_out[:] = self._read_packed_outputs(self)
+        self.pack_ports()
         self._pack_step_state()
         if sim.filtered and self.sensors.noise_density > 0.0:      # noise into the filter
             sim.hold_noise(self.sensors.density_samples(step_size))
         compiled = self._compiled
-        if compiled is not None:           # the compiled path's entry (module docstring of maglev_fmi.compiled)
-            code = compiled.step(float(current_time), float(step_size))
-        else:
-            m, x, u, inputs, outputs, pstate, out = self._kernel_arrays()
-            code = plant_fmi_step(m, x, u, inputs, outputs, pstate, out, float(current_time), float(step_size))
+        code = (compiled.step(float(current_time), float(step_size)) if compiled is not None else
+                self._kernel(*self._kernel_arrays(), float(current_time), float(step_size)))
         if code != DONE:
             self._compiled_report(current_time, step_size, code)
         self._noisy_outputs(step_size)
-        self._unpack_outputs()
+        self.unpack_outputs()
 
     def _noisy_outputs(self, step_size: float) -> None:
         """The sensor noise and quantization (numpy's generator, Python only) on the outputs of
@@ -147,28 +139,16 @@ class ShaftPlantBase(ModelSlave):
         if sensors.ideal and not (not sim.filtered and sensors.noise_density > 0.0 and step_size > 0.0):
             return
         dropout = int(self.sensor_dropout)
-        true = np.array(self._io_out[:5]) if dropout == 0 else self._true_sensor_signals()
+        true = np.array(self.io_out[:5]) if dropout == 0 else self._true_sensor_signals()
         if not sim.filtered and sensors.noise_density > 0.0 and step_size > 0.0:
             true = true + sensors.density_samples(step_size)
-        self._io_out[:5] = true if dropout == 0 and sensors.ideal else sensors.measure(true, dropout)
+        self.io_out[:5] = true if dropout == 0 and sensors.ideal else sensors.measure(true, dropout)
 
     def _true_sensor_signals(self) -> Array:
         """The sensor signals without the failed sensor (the kernel wrote NaN there)."""
         sim = self.sim
         assert sim is not None
         return np.array(sim.sensor_signals())
-
-    def _unpack_outputs(self) -> None:
-        vars(self).update(zip(self._output_names_packed, self._io_out.tolist(), strict=True))
-
-    def _compiled_path(self) -> CompiledStep | str:
-        sim, sensors = self.sim, self.sensors
-        assert sim is not None
-        if not sensors.ideal or sensors.noise_density > 0.0:
-            return "sensor noise and quantization are drawn by numpy's generator in Python"
-        if self._entry_step is None:
-            return "the kernels run as Python (MAGLEV_JIT=0, or numba is not installed)"
-        return self._entry_step
 
     def _compiled_report(self, current_time: float, step_size: float, code: int) -> None:
         """A step the model could not complete: the simulator's error (state unchanged)."""

@@ -129,9 +129,10 @@ def test_two_plants_side_by_side_do_not_share_state(fmu_dir):
 
 def test_ctrl_c_stops_cleanly_and_keeps_results(tmp_path, fmu_dir):
     env = dict(os.environ)
+    # 3 s of simulated time (30000 communication points): long enough to be interrupted while it runs
     proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", "fig2", "--out", str(tmp_path),
-                             "--fmu-dir", str(fmu_dir)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env, cwd=str(tmp_path))
+                             "--fmu-dir", str(fmu_dir), "--set", "scenario.stop_time=3"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=str(tmp_path))
     def growing() -> bool:  # while running, the files are in fig2.incomplete-XXXXXXXX/
         return any(p.stat().st_size >= 20000 for p in tmp_path.glob("fig2.incomplete-*/fig2.csv"))
 
@@ -146,7 +147,7 @@ def test_ctrl_c_stops_cleanly_and_keeps_results(tmp_path, fmu_dir):
     assert not (tmp_path / "fig2").exists() and not list(tmp_path.glob("fig2.incomplete-*"))
     assert "interrupted" in (kept / "INCOMPLETE.txt").read_text()
     lines = (kept / "fig2.csv").read_text().splitlines()
-    assert lines[0].startswith("time,") and 10 < len(lines) < 1002
+    assert lines[0].startswith("time,") and 10 < len(lines) < 30002
     assert all(len(line.split(",")) == len(lines[0].split(",")) for line in lines)
     assert (kept / "fig2.mat").exists()
 

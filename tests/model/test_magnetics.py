@@ -47,3 +47,16 @@ def test_force_gradients_are_the_derivatives_of_the_force_law() -> None:
         hi, hs = 1e-6, 1e-10
         assert dF_di == pytest.approx((force(k, i + hi, gap) - force(k, i - hi, gap)) / (2 * hi), rel=1e-7)
         assert dF_ds == pytest.approx((force(k, i, gap - hs) - force(k, i, gap + hs)) / (2 * hs), rel=1e-6)
+
+
+def test_joule_losses_sum_r_i_squared_in_coil_order() -> None:
+    from maglev_shaft.magnetics import joule_losses
+
+    rng = np.random.default_rng(3)
+    R, i = rng.uniform(0.5, 2.0, 10), rng.normal(0.0, 3.0, 10)
+    expected = 0.0
+    for r, c in zip(R.tolist(), i.tolist(), strict=True):     # in coil order, as Python floats
+        expected += r * (c * c)
+    assert joule_losses.py_func(R, i) == expected
+    assert joule_losses(R, i) == expected                       # compiled: the same operations
+    assert joule_losses(R, np.zeros(10)) == 0.0

@@ -191,7 +191,9 @@ def test_plant_drop_free_fall_then_touchdown(plant_drop: RunResult) -> None:
     assert r.data["plant.touchdown"][-1] == 1.0
     assert -CLEARANCE - 30e-6 < y[-1] < -CLEARANCE + 5e-6  # resting on the backup bearing
     assert r.progress_calls[0] == (0, 100) and r.progress_calls[-1] == (100, 100)  # type: ignore[attr-defined]
-    assert [k for k, _ in r.progress_calls] == list(range(101))  # type: ignore[attr-defined]
+    # after every step, or after every chunk of the C loop (orchestrator.native_loop): increasing
+    steps = [k for k, _ in r.progress_calls]  # type: ignore[attr-defined]
+    assert steps == sorted(set(steps)) and all(n == 100 for _, n in r.progress_calls)  # type: ignore[attr-defined]
 
 
 def test_time_grid_is_k_times_h_exactly(plant_drop: RunResult) -> None:
